@@ -1,0 +1,222 @@
+"""One control step of a set of buildings: estimate δ_i, then the consensus controller.
+
+The same object runs the whole campus inside the simulator and one building inside an edge
+agent; it only ever sees its own buildings' measurements, what its in-neighbours published
+(one row per in-edge) and, for the leader, the manager's plan.
+
+What a building publishes for its neighbours (``SHARED_COLUMNS``):
+  comfort_index   ε it shares: measured (paper, sta, fd) or estimated ε̂ (meter modes)
+  comfort_rate    ξ̂ (meter modes; 0 otherwise — the paper's buildings do not know it)
+  input_effect    b_i·u_i of the ramp it commands for the coming step [1/s²], the known part
+                  of ξ̇_i = a_i ξ_i + b_i u_i (read by modes with ``known_input`` or
+                  ``feedforward``: the receiver integrates it over the same step, one period
+                  later, which is exactly when it was applied)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from edge_agent.config import ControlConfig
+from edge_agent.controller import (
+    ControllerGains,
+    control_explicit,
+    control_implicit,
+    saturate,
+)
+from edge_agent.graph import InEdges
+from edge_agent.modes import EstimationMode
+from edge_agent.observer import ObserverGains, sta_explicit, sta_implicit
+from edge_agent.thermal import BuildingParameters
+
+FloatArray = NDArray[np.float64]
+
+SHARED_COLUMNS = ("comfort_index", "comfort_rate", "input_effect")
+COMFORT, RATE, INPUT_EFFECT = 0, 1, 2
+
+# Residual perturbation of the known-input observer as a share of the worst case: what is left
+# is (a_i − a_j)ξ_j, the ambient's drift and model error, orders below |b_i|·U_i.
+KNOWN_INPUT_PERTURBATION_SHARE = 0.02
+
+
+@dataclass(frozen=True)
+class PlanReference:
+    """The manager's plan at one instant, as the leader's virtual neighbour sees it."""
+
+    comfort_index: float = 0.5  # ε_ref
+    comfort_rate: float = 0.0  # ξ_ref [1/s]
+    input_effect: float = 0.0  # dξ_ref/dt − a_0 ξ_ref: the plan's b·u as if it were B0 [1/s²]
+    commitment_kw: float = 0.0  # R*(t), used only by the open-loop baseline
+
+
+@dataclass
+class StepResult:
+    ramp: FloatArray  # commanded u_i [kW/s]
+    shared: FloatArray  # (n, 3) rows to publish, SHARED_COLUMNS
+    consensus_output: FloatArray  # y^δ_i (eq. 10)
+    consensus_estimate: FloatArray  # (n, 2) δ̂_i the controller used
+    own_state: FloatArray  # (n, 2) the building's own (ε, ξ) as it knows them
+
+
+def worst_case_perturbation(model: BuildingParameters, edges: InEdges,
+                            source_ramp_limit: FloatArray) -> FloatArray:
+    """|b_i|·max|U_i| with |U_i| ≤ d_i ū_i + Σ_j a_ij ū_j (Lemma 1, per building).
+
+    d_i includes the leader's pin to the plan, whose equivalent input is bounded by ū_0.
+    ``source_ramp_limit`` is ū_j of each in-edge's sender.
+    """
+    incoming = np.bincount(edges.target, weights=edges.weight * source_ramp_limit,
+                           minlength=len(edges.degree))
+    return np.abs(model.b) * (edges.degree * model.ramp_limit + incoming
+                              + edges.pin * model.ramp_limit)
+
+
+class ConsensusCore:
+    """Observer (eq. 11–12 or a mode's alternative) and controller (eq. 13–15), vectorized."""
+
+    def __init__(self, model: BuildingParameters, edges: InEdges, mode: EstimationMode,
+                 control: ControlConfig, source_ramp_limit: FloatArray, campus_size: int,
+                 sensor_quantization: float = 0.0) -> None:
+        """``source_ramp_limit``: ū_j of each in-edge's sender; ``campus_size``: N of the
+        open-loop baseline's equal fraction R*/N; ``sensor_quantization``: the temperature
+        sensors' resolution [°C], known from their data sheet."""
+        self.model = model
+        self.edges = edges
+        self.mode = mode
+        self.step_s = control.step
+        self.control = control
+        n = len(model)
+        self.n = n
+        self._a = model.a
+        self._b = model.b
+        self.controller = ControllerGains.design(
+            model.a, model.b, edges.degree, model.ramp_limit, control.rate_time_constant,
+            control.comfort_time_constant if mode.slow_comfort_pole
+            else control.rate_time_constant, control.switching_gain_fraction)
+        share = control.perturbation_share * (KNOWN_INPUT_PERTURBATION_SHARE
+                                              if mode.known_input else 1.0)
+        bound = worst_case_perturbation(model, edges, source_ramp_limit)
+        self.campus_size = campus_size
+        self._comfort_half_step = 0.5 * sensor_quantization / (2.0 * model.tolerance)
+        self.observer = ObserverGains.levant(share * bound, control.observer_k1,
+                                             control.observer_k2)
+        self._sta = sta_implicit if mode.discretization == "implicit" else sta_explicit
+        self._control = control_implicit if mode.discretization == "implicit" \
+            else control_explicit
+        omega = 1.0 / control.meter_observer_time_constant
+        self._meter_gains = (2.0 * omega, omega * omega)
+        self._lowpass = control.step / (control.lowpass_time_constant + control.step)
+        # state
+        self.estimate = np.zeros((n, 2))
+        self.comfort_estimate = np.zeros(n)  # ε̂ (meter)
+        self.bias = np.zeros(n)  # ŵ (meter)
+        self.previous_output = np.zeros(n)
+        self.previous_power = np.zeros(n)
+        self.baseline_calibration = np.zeros((n, 2))  # (P, θamb) at start (open-loop)
+        self.started = False
+
+    def _own_meter_state(self, comfort: FloatArray, power: FloatArray, ambient: FloatArray
+                         ) -> FloatArray:
+        """Luenberger observer of eq. (3) on the building's own meter, with a bias state ŵ.
+
+        ε̂' = a ε̂ + b P + r + ŵ + l1 (ε − ε̂),   ŵ' = l2 (ε − ε̂),   ξ̂ = a ε̂ + b P + r + ŵ.
+        ŵ absorbs the model's offset (calibrated at start assuming the building is settled) and
+        drifts slowly (poles at 1/meter_observer_time_constant).
+        """
+        model_rate = self._a * self.comfort_estimate + self._b * power + self.model.r(ambient)
+        if not self.started:
+            self.comfort_estimate = comfort.copy()
+            self.bias = -(self._a * comfort + self._b * power + self.model.r(ambient))
+            model_rate = -self.bias
+        # A quantized reading only says that ε lies within ± half a step of it: correct ε̂
+        # only by its distance from that interval (set-membership), so that the staircase
+        # of a slowly warming room does not teach ŵ a fictitious bias.
+        half_step = self._comfort_half_step
+        innovation = np.clip(self.comfort_estimate, comfort - half_step,
+                             comfort + half_step) - self.comfort_estimate
+        l1, l2 = self._meter_gains
+        h = self.step_s
+        self.comfort_estimate = self.comfort_estimate + h * (model_rate + self.bias
+                                                             + l1 * innovation)
+        self.bias = self.bias + h * l2 * innovation
+        rate = self._a * self.comfort_estimate + self._b * power + self.model.r(ambient) \
+            + self.bias
+        return np.stack([self.comfort_estimate, rate], axis=1)
+
+    def step(self, temperature: FloatArray, power: FloatArray, ambient: FloatArray | float,
+             neighbours: FloatArray, plan: PlanReference) -> StepResult:
+        """One control period.
+
+        ``temperature`` and ``power`` are this set's own measurements, ``neighbours`` is one
+        row of SHARED_COLUMNS per in-edge (``InEdges`` order), ``plan`` the manager's plan.
+        """
+        h = self.step_s
+        mode = self.mode
+        ambient_arr = np.broadcast_to(np.asarray(ambient, dtype=np.float64), (self.n,))
+        comfort = self.model.comfort_index(temperature)
+        applied_ramp = (power - self.previous_power) / h if self.started else np.zeros(self.n)
+        own = np.stack([comfort, np.zeros(self.n)], axis=1)
+
+        if mode.estimator == "open-loop":
+            ramp = self._open_loop(power, ambient_arr, plan)
+            output = np.zeros(self.n)
+        elif mode.estimator == "meter":
+            own = self._own_meter_state(comfort, power, ambient_arr)
+            self.estimate = np.stack([
+                self.edges.combine(own[:, 0], neighbours[:, COMFORT], plan.comfort_index),
+                self.edges.combine(own[:, 1], neighbours[:, RATE], plan.comfort_rate),
+            ], axis=1)
+            output = self.estimate[:, 0]
+            ramp = self._feedback(neighbours, plan)
+        else:
+            output = self.edges.combine(comfort, neighbours[:, COMFORT], plan.comfort_index)
+            if not self.started:
+                self.estimate[:, 0] = output
+                self.previous_output = output.copy()
+            if mode.estimator == "sta":
+                known = 0.0
+                if mode.known_input:
+                    # Σ a_ij (b_i u_i − b_j u_j): with heterogeneous b_i the paper's
+                    # (B_i − B_j)u_j of H_i is as large as B_i U_i, so neighbours publish b_j u_j
+                    known = self.edges.combine(self._b * applied_ramp,
+                                               neighbours[:, INPUT_EFFECT], plan.input_effect)
+                self.estimate = self._sta(self.estimate, output, self._a, self.observer, h,
+                                          known)
+            else:
+                derivative = (output - self.previous_output) / h
+                rate = self.estimate[:, 1] + self._lowpass * (derivative - self.estimate[:, 1]) \
+                    if mode.lowpass else derivative
+                self.estimate = np.stack([output, rate], axis=1)
+            self.previous_output = output
+            ramp = self._feedback(neighbours, plan)
+
+        self.previous_power = power.copy()
+        self.started = True
+        shared = np.stack([own[:, 0], own[:, 1], self._b * ramp], axis=1)
+        return StepResult(ramp=ramp, shared=shared, consensus_output=output,
+                          consensus_estimate=self.estimate.copy(), own_state=own)
+
+    def _feedback(self, neighbours: FloatArray, plan: PlanReference) -> FloatArray:
+        """eq. (13)–(15) on the current δ̂, plus (modes with ``feedforward``, beyond the paper)
+        the neighbours' mean input effect: u_ff = (Σ a_ij b_j u_j + p_i b_0 u_ref)/(d_i b_i),
+        which removes the per-hop lag of following a ramping leader."""
+        v = self._control(self.controller, self.estimate, self._a, self.step_s)
+        if self.mode.feedforward:
+            v = v + self.edges.neighbour_sum(neighbours[:, INPUT_EFFECT], plan.input_effect) / (
+                self.edges.degree * self._b)
+        return saturate(v, self.controller.ramp_limit)
+
+    def _open_loop(self, power: FloatArray, ambient: FloatArray, plan: PlanReference
+                   ) -> FloatArray:
+        """Equal-fraction cut: P → P_cal + ΔP̂_base(θamb) − R*/N, ramp-limited, no feedback."""
+        if not self.started:
+            self.baseline_calibration = np.stack([power, ambient], axis=1)
+        sensitivity = self.model.tcl_count / (self.model.cop * self.model.resistance)
+        baseline = self.baseline_calibration[:, 0] + sensitivity * (
+            ambient - self.baseline_calibration[:, 1])
+        target = baseline - plan.commitment_kw / self.campus_size
+        return np.clip((target - power) / self.step_s, -self.model.ramp_limit,
+                       self.model.ramp_limit)

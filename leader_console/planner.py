@@ -1,0 +1,199 @@
+"""From the manager's commitment R*(t) to the leader's comfort trajectory, and its limits.
+
+If every building shares one comfort state (ε0, ξ0), building i's reduction below its own
+baseline is (ξ0 + |a_i|(ε0 − ½))/|b_i| (PHYSICS.md; the ambient term cancels).  Summing over
+the campus, the commitment is met when
+
+    ξ0 = (R*(t) − S_a (ε0 − ½)) / S_b,   S_b = Σ 1/|b_i|,   S_a = Σ |a_i|/|b_i|,
+
+an ODE dε0/dt = ξ0 that the leader integrates exactly (first order, time constant S_b/S_a).
+Each building's share is then 1/|b_i| / S_b of the slope term: equal comfort use everywhere.
+
+The trajectory generator runs inside the leader (in the simulator or in B0's edge agent), so the
+plan is followed to its end whatever happens to the console.  With ``campus_loop`` it also closes
+a slow integral loop on the campus main meter (beyond the paper): R_eff = R* + c,
+ċ = (R* − R̂_delivered)/T, frozen while the commitment ramps and shortly after, clamped to
+± authority·R*, and released to 0 outside events.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from edge_agent.core import PlanReference
+from edge_agent.thermal import AmbientProfile, BuildingParameters
+from leader_console.schedule import CommitmentSchedule
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class CampusAggregate:
+    """S_a, S_b of the campus as the planner's model knows it, and the leader's a_0, b_0."""
+
+    slope_capacity: float  # S_b = Σ 1/|b_i| [kW·s]
+    decay_capacity: float  # S_a = Σ |a_i|/|b_i| [kW]
+    leader_a: float
+    leader_b: float
+
+    @classmethod
+    def from_model(cls, model: BuildingParameters, leader: int) -> CampusAggregate:
+        return cls(slope_capacity=float(np.sum(model.flexibility)),
+                   decay_capacity=float(np.sum(np.abs(model.a) * model.flexibility)),
+                   leader_a=float(model.a[leader]), leader_b=float(model.b[leader]))
+
+    def rate_for(self, commitment_kw: float, comfort_index: float) -> float:
+        return (commitment_kw - self.decay_capacity * (comfort_index - 0.5)) / self.slope_capacity
+
+    def advance(self, comfort_index: float, commitment_kw: float, step: float) -> float:
+        """Exact step of dε/dt = (R − S_a(ε − ½))/S_b with R held."""
+        equilibrium = 0.5 + commitment_kw / self.decay_capacity
+        return equilibrium + (comfort_index - equilibrium) * np.exp(
+            -step * self.decay_capacity / self.slope_capacity)
+
+
+@dataclass
+class CampusLoopState:
+    correction_kw: float = 0.0
+    baseline_power_kw: float | None = None  # metered campus power when the event started
+    baseline_ambient: float = 0.0
+    frozen: bool = True
+
+
+class TrajectoryGenerator:
+    """Steps the leader's reference (ε_ref, ξ_ref) along a schedule, one control period a call."""
+
+    def __init__(self, schedule: CommitmentSchedule, model: BuildingParameters, leader: int,
+                 step: float, campus_loop: bool = False, loop_time_constant: float = 600.0,
+                 loop_authority: float = 0.3, settle_s: float = 300.0) -> None:
+        self.schedule = schedule
+        self.aggregate = CampusAggregate.from_model(model, leader)
+        self.sensitivity_kw_per_degc = float(np.sum(
+            model.tcl_count / (model.cop * model.resistance)))
+        self.step_s = step
+        self.campus_loop = campus_loop
+        self.loop_time_constant = loop_time_constant
+        self.loop_authority = loop_authority
+        self.settle_s = settle_s
+        self.comfort_index = 0.5
+        self.loop = CampusLoopState()
+        self._previous_effective: float | None = None
+
+    def replace_schedule(self, schedule: CommitmentSchedule) -> None:
+        """A newer plan takes over from the current state (no jump in ε_ref)."""
+        self.schedule = schedule
+
+    def _update_loop(self, t: float, commitment: float, campus_meter_kw: float | None,
+                     ambient: float) -> None:
+        loop = self.loop
+        if campus_meter_kw is None:
+            return
+        before_event = t < self.schedule.start_s
+        if before_event or loop.baseline_power_kw is None:
+            # the meter's pre-event reading is the baseline (day-of adjustment by the model's
+            # ambient sensitivity during the event)
+            loop.baseline_power_kw = campus_meter_kw
+            loop.baseline_ambient = ambient
+        if before_event:
+            return
+        baseline = loop.baseline_power_kw + self.sensitivity_kw_per_degc * (
+            ambient - loop.baseline_ambient)
+        delivered = baseline - campus_meter_kw
+        k = int(np.searchsorted([c.time_s for c in self.schedule.changes], t, side="right")) - 1
+        change = self.schedule.changes[k]
+        settling = t < change.time_s + change.ramp_s + self.settle_s
+        loop.frozen = settling or commitment <= 0.0
+        if commitment <= 0.0:
+            loop.correction_kw *= max(0.0, 1.0 - self.step_s / self.loop_time_constant)
+        elif not settling:
+            loop.correction_kw += self.step_s * (commitment - delivered) / self.loop_time_constant
+            bound = self.loop_authority * commitment
+            loop.correction_kw = float(np.clip(loop.correction_kw, -bound, bound))
+
+    def reference(self, t: float, campus_meter_kw: float | None = None,
+                  ambient: float = 0.0) -> PlanReference:
+        """The plan at time t; call once per control period, in time order."""
+        commitment = float(self.schedule.level(t))
+        if self.campus_loop:
+            self._update_loop(t, commitment, campus_meter_kw, ambient)
+        effective = commitment + self.loop.correction_kw
+        aggregate = self.aggregate
+        rate = aggregate.rate_for(effective, self.comfort_index)
+        effective_rate = float(self.schedule.rate(t)) if self._previous_effective is None else \
+            (effective - self._previous_effective) / self.step_s
+        acceleration = (effective_rate - aggregate.decay_capacity * rate) / \
+            aggregate.slope_capacity
+        reference = PlanReference(comfort_index=self.comfort_index, comfort_rate=rate,
+                                  input_effect=acceleration - aggregate.leader_a * rate,
+                                  commitment_kw=commitment)
+        self._previous_effective = effective
+        self.comfort_index = float(aggregate.advance(self.comfort_index, effective, self.step_s))
+        return reference
+
+    @property
+    def effective_commitment_kw(self) -> float:
+        return (self._previous_effective or 0.0)
+
+
+def leader_trajectory(schedule: CommitmentSchedule, model: BuildingParameters, leader: int,
+                      times: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """(ε_ref, ξ_ref) of the open-loop plan at uniformly spaced ``times``."""
+    step = float(times[1] - times[0]) if len(times) > 1 else 1.0
+    generator = TrajectoryGenerator(schedule, model, leader, step)
+    comfort, rate = np.empty(len(times)), np.empty(len(times))
+    for k, t in enumerate(times):
+        ref = generator.reference(float(t))
+        comfort[k], rate[k] = ref.comfort_index, ref.comfort_rate
+    return comfort, rate
+
+
+@dataclass(frozen=True)
+class Feasibility:
+    """Whether the campus can deliver a schedule, and the largest scale of it that it can."""
+
+    feasible: bool
+    ceiling_kw: float  # the largest peak commitment of this schedule's shape
+    binding_building: str
+    binding_limit: str  # "zero power", "rated power" or "ramp limit"
+    binding_time_s: float
+    peak_kw: float
+
+
+def feasibility(schedule: CommitmentSchedule, model: BuildingParameters, leader: int,
+                ambient: AmbientProfile, step: float = 30.0, ramp_headroom: float = 0.05,
+                tail_s: float = 3600.0) -> Feasibility:
+    """The feasibility ceiling: no building may need negative power, more than its rated power,
+    or a ramp beyond (1 − headroom)·ū, anywhere on the consensus trajectory of the schedule.
+
+    Everything is linear in the schedule's scale, so one unit-scaled trajectory gives the
+    ceiling as the minimum over buildings and time of limit/requirement.
+    """
+    peak = schedule.peak_kw
+    unit = schedule.scaled(1.0 / peak) if peak > 0 else schedule
+    times = np.arange(schedule.start_s, schedule.end_s + tail_s, step)
+    comfort, rate = leader_trajectory(unit, model, leader, times)
+    reduction = model.reduction_for_state(comfort[:, None], rate[:, None])  # (T, n) per unit
+    baseline = model.baseline_power(ambient(times)[:, None])
+    reduction_rate = np.gradient(reduction, step, axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        limits = {
+            "zero power": np.where(reduction > 1e-12, baseline / reduction, np.inf),
+            "rated power": np.where(reduction < -1e-12, (model.max_power - baseline) / -reduction,
+                                    np.inf),
+            "ramp limit": np.where(np.abs(reduction_rate) > 1e-15,
+                                   (1 - ramp_headroom) * model.ramp_limit
+                                   / np.abs(reduction_rate), np.inf),
+        }
+    best_name, best_value, best_index = "", np.inf, (0, 0)
+    for name, values in limits.items():
+        index = np.unravel_index(int(np.argmin(values)), values.shape)
+        if values[index] < best_value:
+            best_name, best_value, best_index = name, float(values[index]), (int(index[0]),
+                                                                            int(index[1]))
+    ceiling = max(best_value, 0.0)
+    return Feasibility(feasible=peak <= ceiling, ceiling_kw=ceiling,
+                       binding_building=model.ids[best_index[1]], binding_limit=best_name,
+                       binding_time_s=float(times[best_index[0]]), peak_kw=peak)

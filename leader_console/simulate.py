@@ -1,0 +1,189 @@
+"""The whole campus in one process, faster than real time.
+
+Each step: the sensors read the true plant, the leader's trajectory generator gives the plan,
+the :class:`~edge_agent.core.ConsensusCore` (the same code an edge agent runs for one building)
+computes every building's ramp from its own measurements and what its in-neighbours published
+one step earlier (as over a network), and the plant integrates.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from edge_agent.config import CampusConfig, ControlConfig
+from edge_agent.core import COMFORT, SHARED_COLUMNS, ConsensusCore
+from edge_agent.graph import CommunicationGraph
+from edge_agent.modes import DEFAULT_MODE, EstimationMode, get_mode
+from edge_agent.thermal import AmbientProfile, BuildingParameters, TemperatureSensor, ThermalPlant
+from leader_console.planner import TrajectoryGenerator
+from leader_console.schedule import CommitmentSchedule
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Campus:
+    """Everything the simulator needs about a campus, whether from a file or synthetic."""
+
+    name: str
+    params: BuildingParameters
+    graph: CommunicationGraph
+    ambient: AmbientProfile
+    control: ControlConfig
+    sensor_noise: float = 0.0
+    sensor_quantization: float = 0.0
+
+    @classmethod
+    def from_config(cls, config: CampusConfig) -> Campus:
+        return cls(name=config.name, params=BuildingParameters.from_config(config.buildings),
+                   graph=CommunicationGraph.from_config(config),
+                   ambient=AmbientProfile.from_config(config.ambient), control=config.control,
+                   sensor_noise=config.sensors.temperature_noise,
+                   sensor_quantization=config.sensors.temperature_quantization)
+
+    @property
+    def leader(self) -> int:
+        return self.graph.leader
+
+
+@dataclass(frozen=True)
+class SimulationOptions:
+    mode: str = DEFAULT_MODE
+    sensor_noise: float | None = None  # °C std; None: the campus file's
+    quantization: float | None = None  # °C; None: the campus file's
+    model_error: float = 0.0  # controllers' R and C off by up to this fraction
+    seed: int = 0
+    step: float | None = None  # s; None: the campus file's control.step
+    lead_s: float = 900.0  # simulated time before the first change
+    tail_s: float = 1800.0  # after the last change has ramped
+
+
+@dataclass
+class SimulationResult:
+    campus: Campus
+    schedule: CommitmentSchedule
+    mode: EstimationMode
+    options: SimulationOptions
+    model: BuildingParameters  # what the controllers believe
+    time: FloatArray  # (T,)
+    temperature: FloatArray  # (T, n) true
+    measured_temperature: FloatArray  # (T, n)
+    power: FloatArray  # (T, n) at the start of each step
+    ramp: FloatArray  # (T, n) commanded u
+    comfort_index: FloatArray  # (T, n) true ε
+    comfort_rate: FloatArray  # (T, n) true ξ
+    consensus_error: FloatArray  # (T, n, 2) true δ
+    consensus_estimate: FloatArray  # (T, n, 2) δ̂
+    reference: FloatArray  # (T, 2) ε_ref, ξ_ref
+    commitment: FloatArray  # (T,) R*
+    effective_commitment: FloatArray  # (T,) R* + campus-loop correction
+    counterfactual: FloatArray  # (T, n) power that holds the setpoint (true plant)
+    wall_time_s: float = 0.0
+    extra: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def ids(self) -> tuple[str, ...]:
+        return self.campus.params.ids
+
+    @property
+    def observer_error(self) -> FloatArray:
+        return self.consensus_error - self.consensus_estimate
+
+
+def _model_error_factors(n: int, fraction: float, rng: np.random.Generator
+                         ) -> tuple[FloatArray, FloatArray]:
+    if fraction <= 0:
+        return np.ones(n), np.ones(n)
+    return (1.0 + rng.uniform(-fraction, fraction, n), 1.0 + rng.uniform(-fraction, fraction, n))
+
+
+def simulate(campus: Campus, schedule: CommitmentSchedule,
+             options: SimulationOptions = SimulationOptions(),
+             progress: Callable[[float], None] | None = None) -> SimulationResult:
+    """Run ``schedule`` on ``campus``; ``progress`` is called with the fraction done."""
+    mode = get_mode(options.mode)
+    control = campus.control if options.step is None else \
+        campus.control.model_copy(update={"step": options.step})
+    h = control.step
+    rng = np.random.default_rng(options.seed)
+    truth = campus.params
+    n = len(truth)
+    model = truth.with_model_error(*_model_error_factors(n, options.model_error, rng))
+    graph = campus.graph
+    edges = graph.in_edges()
+    sources = graph.source_index()
+    sensor = TemperatureSensor(
+        campus.sensor_noise if options.sensor_noise is None else options.sensor_noise,
+        campus.sensor_quantization if options.quantization is None else options.quantization)
+    core = ConsensusCore(model, edges, mode, control,
+                         source_ramp_limit=model.ramp_limit[sources], campus_size=n,
+                         sensor_quantization=sensor.quantization)
+    generator = TrajectoryGenerator(
+        schedule, model, campus.leader, h, campus_loop=mode.campus_loop,
+        loop_time_constant=control.campus_loop_time_constant,
+        loop_authority=control.campus_loop_authority)
+
+    t0 = schedule.start_s - options.lead_s
+    steps = int(np.ceil((schedule.end_s + options.tail_s - t0) / h))
+    times = t0 + h * np.arange(steps)
+    ambient = campus.ambient(times)
+    ambient_mid = campus.ambient(times + 0.5 * h)
+    plant = ThermalPlant.at_setpoint(truth, float(ambient[0]))
+    a_true, b_true = truth.a, truth.b
+    r_true = truth.r(ambient[:, None])  # (T, n)
+
+    record = {name: np.empty((steps, n)) for name in
+              ("temperature", "measured", "power", "ramp", "comfort", "rate")}
+    delta = np.empty((steps, n, 2))
+    delta_hat = np.empty((steps, n, 2))
+    reference = np.empty((steps, 2))
+    commitment = np.empty(steps)
+    effective = np.empty(steps)
+
+    shared = np.zeros((n, len(SHARED_COLUMNS)))
+    shared[:, COMFORT] = truth.comfort_index(sensor.read(plant.temperature, rng))
+    report_every = max(1, steps // 100)
+    started = time.perf_counter()
+    for k in range(steps):
+        t = float(times[k])
+        measured = sensor.read(plant.temperature, rng)
+        power = plant.power
+        ref = generator.reference(t, campus_meter_kw=float(power.sum()),
+                                  ambient=float(ambient[k]))
+        result = core.step(measured, power, ambient[k], shared[sources], ref)
+
+        comfort = truth.comfort_index(plant.temperature)
+        rate = a_true * comfort + b_true * power + r_true[k]
+        delta[k, :, 0] = edges.combine(comfort, comfort[sources], ref.comfort_index)
+        delta[k, :, 1] = edges.combine(rate, rate[sources], ref.comfort_rate)
+        delta_hat[k] = result.consensus_estimate
+        record["temperature"][k] = plant.temperature
+        record["measured"][k] = measured
+        record["power"][k] = power
+        record["ramp"][k] = result.ramp
+        record["comfort"][k] = comfort
+        record["rate"][k] = rate
+        reference[k] = (ref.comfort_index, ref.comfort_rate)
+        commitment[k] = ref.commitment_kw
+        effective[k] = generator.effective_commitment_kw
+
+        plant.step(result.ramp, ambient_mid[k], h)
+        shared = result.shared
+        if progress is not None and k % report_every == 0:
+            progress(k / steps)
+    wall = time.perf_counter() - started
+    if progress is not None:
+        progress(1.0)
+
+    return SimulationResult(
+        campus=campus, schedule=schedule, mode=mode, options=options, model=model, time=times,
+        temperature=record["temperature"], measured_temperature=record["measured"],
+        power=record["power"], ramp=record["ramp"], comfort_index=record["comfort"],
+        comfort_rate=record["rate"], consensus_error=delta, consensus_estimate=delta_hat,
+        reference=reference, commitment=commitment, effective_commitment=effective,
+        counterfactual=truth.baseline_power(ambient[:, None]), wall_time_s=wall)
