@@ -8,6 +8,7 @@ errors naming the field's path.  After validation every number is in internal un
 
 from __future__ import annotations
 
+import itertools
 import tomllib
 from collections import deque
 from pathlib import Path
@@ -84,7 +85,7 @@ class AmbientConfig(_Strict):
     @model_validator(mode="after")
     def _increasing(self) -> AmbientConfig:
         times = [p.time for p in self.profile]
-        if any(b <= a for a, b in zip(times, times[1:], strict=False)):
+        if any(b <= a for a, b in itertools.pairwise(times)):
             raise ValueError("ambient.profile: times must be strictly increasing")
         return self
 
@@ -110,7 +111,7 @@ class ControlConfig(_Strict):
         description="L as a share of the worst case |b_i|·d_i·(ū_i + max ū_j) (Lemma 1)",
     )
     meter_observer_time_constant: Annotated[Duration, Field(gt=0)] = 7200.0
-    lowpass_time_constant: Annotated[Duration, Field(gt=0)] = 120.0
+    lowpass_time_constant: Annotated[Duration, Field(gt=0)] = 30.0
     campus_loop_time_constant: Annotated[Duration, Field(gt=0)] = 600.0
     campus_loop_authority: float = Field(default=0.3, ge=0, le=1)
 
@@ -155,7 +156,8 @@ class CampusConfig(_Strict):
             if (edge.source, edge.target) in seen:
                 raise ValueError(f"{where}: duplicate edge {edge.source} -> {edge.target}")
             seen.add((edge.source, edge.target))
-        unreachable = _unreachable(self.leader, ids, [(e.source, e.target) for e in self.graph.edges])
+        pairs = [(e.source, e.target) for e in self.graph.edges]
+        unreachable = _unreachable(self.leader, ids, pairs)
         if unreachable:
             raise ValueError(
                 f"graph.edges: no spanning tree rooted at {self.leader}: "

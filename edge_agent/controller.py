@@ -62,7 +62,7 @@ def sliding_variable(gains: ControllerGains, estimate: FloatArray) -> FloatArray
 
 def saturate(value: FloatArray, limit: FloatArray) -> FloatArray:
     """eq. (13): sat_ū(v) = sgn(v)·min(|v|, ū)."""
-    return np.clip(value, -limit, limit)
+    return np.minimum(np.maximum(value, -limit), limit)
 
 
 def control_explicit(gains: ControllerGains, estimate: FloatArray, a: FloatArray, step: float
@@ -80,5 +80,5 @@ def control_implicit(gains: ControllerGains, estimate: FloatArray, a: FloatArray
     free = (1.0 - step * k2) * sigma + step * (gains.gain[:, 0] + gains.gain[:, 1] * a) \
         * estimate[:, 1]
     width = step * k2 * gains.switching
-    selection = np.clip(free / np.where(width > 0, width, 1.0), -1.0, 1.0)
+    selection = np.minimum(np.maximum(free / np.where(width > 0, width, 1.0), -1.0), 1.0)
     return -sigma - gains.switching * selection

@@ -56,9 +56,13 @@ class PlanReference:
 class StepResult:
     ramp: FloatArray  # commanded u_i [kW/s]
     shared: FloatArray  # (n, 3) rows to publish, SHARED_COLUMNS
-    consensus_output: FloatArray  # y^δ_i (eq. 10)
-    consensus_estimate: FloatArray  # (n, 2) δ̂_i the controller used
-    own_state: FloatArray  # (n, 2) the building's own (ε, ξ) as it knows them
+    consensus_estimate: FloatArray  # (n, 2) δ̂_i the controller used (δ̂_i1 ≈ y^δ_i, eq. 10)
+    own_state: FloatArray  # (n, 2) the building's own (ε, ξ) as it shares them (ξ = 0: unknown)
+
+    @property
+    def consensus_output(self) -> FloatArray:
+        """y^δ_i of eq. (10) as the estimator saw it (the observer's δ̂_i1 for STA modes)."""
+        return self.consensus_estimate[:, 0]
 
 
 def worst_case_perturbation(model: BuildingParameters, edges: InEdges,
@@ -118,33 +122,33 @@ class ConsensusCore:
         self.baseline_calibration = np.zeros((n, 2))  # (P, θamb) at start (open-loop)
         self.started = False
 
-    def _own_meter_state(self, comfort: FloatArray, power: FloatArray, ambient: FloatArray
-                         ) -> FloatArray:
+    def _own_meter_state(self, comfort: FloatArray, power: FloatArray,
+                         ambient: FloatArray | float) -> tuple[FloatArray, FloatArray]:
         """Luenberger observer of eq. (3) on the building's own meter, with a bias state ŵ.
 
-        ε̂' = a ε̂ + b P + r + ŵ + l1 (ε − ε̂),   ŵ' = l2 (ε − ε̂),   ξ̂ = a ε̂ + b P + r + ŵ.
+        ε̂' = a ε̂ + b P + r + ŵ + l1 ν,   ŵ' = l2 ν,   ξ̂ = a ε̂ + b P + r + ŵ,   ν = ε − ε̂.
         ŵ absorbs the model's offset (calibrated at start assuming the building is settled) and
-        drifts slowly (poles at 1/meter_observer_time_constant).
+        drifts slowly (double pole at 1/meter_observer_time_constant), so that noise on ε barely
+        reaches ξ̂.  Returns (ε̂, ξ̂).
         """
-        model_rate = self._a * self.comfort_estimate + self._b * power + self.model.r(ambient)
+        known = self._b * power + self.model.r(ambient)
         if not self.started:
             self.comfort_estimate = comfort.copy()
-            self.bias = -(self._a * comfort + self._b * power + self.model.r(ambient))
-            model_rate = -self.bias
+            self.bias = -(self._a * comfort + known)
+        model_rate = self._a * self.comfort_estimate + known
         # A quantized reading only says that ε lies within ± half a step of it: correct ε̂
         # only by its distance from that interval (set-membership), so that the staircase
         # of a slowly warming room does not teach ŵ a fictitious bias.
         half_step = self._comfort_half_step
-        innovation = np.clip(self.comfort_estimate, comfort - half_step,
-                             comfort + half_step) - self.comfort_estimate
+        nearest = np.minimum(np.maximum(self.comfort_estimate, comfort - half_step),
+                             comfort + half_step)
+        innovation = nearest - self.comfort_estimate
         l1, l2 = self._meter_gains
         h = self.step_s
         self.comfort_estimate = self.comfort_estimate + h * (model_rate + self.bias
                                                              + l1 * innovation)
         self.bias = self.bias + h * l2 * innovation
-        rate = self._a * self.comfort_estimate + self._b * power + self.model.r(ambient) \
-            + self.bias
-        return np.stack([self.comfort_estimate, rate], axis=1)
+        return self.comfort_estimate, self._a * self.comfort_estimate + known + self.bias
 
     def step(self, temperature: FloatArray, power: FloatArray, ambient: FloatArray | float,
              neighbours: FloatArray, plan: PlanReference) -> StepResult:
@@ -155,49 +159,51 @@ class ConsensusCore:
         """
         h = self.step_s
         mode = self.mode
-        ambient_arr = np.broadcast_to(np.asarray(ambient, dtype=np.float64), (self.n,))
+        edges = self.edges
         comfort = self.model.comfort_index(temperature)
-        applied_ramp = (power - self.previous_power) / h if self.started else np.zeros(self.n)
-        own = np.stack([comfort, np.zeros(self.n)], axis=1)
+        own_rate = np.zeros(self.n)
+        estimate = np.empty((self.n, 2))
 
         if mode.estimator == "open-loop":
-            ramp = self._open_loop(power, ambient_arr, plan)
-            output = np.zeros(self.n)
+            ramp = self._open_loop(power, ambient, plan)
+            estimate[:] = 0.0
         elif mode.estimator == "meter":
-            own = self._own_meter_state(comfort, power, ambient_arr)
-            self.estimate = np.stack([
-                self.edges.combine(own[:, 0], neighbours[:, COMFORT], plan.comfort_index),
-                self.edges.combine(own[:, 1], neighbours[:, RATE], plan.comfort_rate),
-            ], axis=1)
-            output = self.estimate[:, 0]
+            comfort, own_rate = self._own_meter_state(comfort, power, ambient)
+            estimate[:, 0] = edges.combine(comfort, neighbours[:, COMFORT], plan.comfort_index)
+            estimate[:, 1] = edges.combine(own_rate, neighbours[:, RATE], plan.comfort_rate)
+            self.estimate = estimate
             ramp = self._feedback(neighbours, plan)
         else:
-            output = self.edges.combine(comfort, neighbours[:, COMFORT], plan.comfort_index)
+            output = edges.combine(comfort, neighbours[:, COMFORT], plan.comfort_index)
             if not self.started:
                 self.estimate[:, 0] = output
-                self.previous_output = output.copy()
+                self.previous_output = output
             if mode.estimator == "sta":
-                known = 0.0
+                known: FloatArray | float = 0.0
                 if mode.known_input:
                     # Σ a_ij (b_i u_i − b_j u_j): with heterogeneous b_i the paper's
                     # (B_i − B_j)u_j of H_i is as large as B_i U_i, so neighbours publish b_j u_j
-                    known = self.edges.combine(self._b * applied_ramp,
-                                               neighbours[:, INPUT_EFFECT], plan.input_effect)
-                self.estimate = self._sta(self.estimate, output, self._a, self.observer, h,
-                                          known)
+                    applied = (power - self.previous_power) / h if self.started else 0.0 * power
+                    known = edges.combine(self._b * applied, neighbours[:, INPUT_EFFECT],
+                                          plan.input_effect)
+                estimate = self._sta(self.estimate, output, self._a, self.observer, h, known)
             else:
                 derivative = (output - self.previous_output) / h
-                rate = self.estimate[:, 1] + self._lowpass * (derivative - self.estimate[:, 1]) \
-                    if mode.lowpass else derivative
-                self.estimate = np.stack([output, rate], axis=1)
+                estimate[:, 0] = output
+                estimate[:, 1] = self.estimate[:, 1] + self._lowpass * (
+                    derivative - self.estimate[:, 1]) if mode.lowpass else derivative
+            self.estimate = estimate
             self.previous_output = output
             ramp = self._feedback(neighbours, plan)
 
-        self.previous_power = power.copy()
+        self.previous_power = power
         self.started = True
-        shared = np.stack([own[:, 0], own[:, 1], self._b * ramp], axis=1)
-        return StepResult(ramp=ramp, shared=shared, consensus_output=output,
-                          consensus_estimate=self.estimate.copy(), own_state=own)
+        shared = np.empty((self.n, len(SHARED_COLUMNS)))
+        shared[:, COMFORT] = comfort
+        shared[:, RATE] = own_rate
+        shared[:, INPUT_EFFECT] = self._b * ramp
+        return StepResult(ramp=ramp, shared=shared, consensus_estimate=estimate,
+                          own_state=shared[:, :2])
 
     def _feedback(self, neighbours: FloatArray, plan: PlanReference) -> FloatArray:
         """eq. (13)–(15) on the current δ̂, plus (modes with ``feedforward``, beyond the paper)
@@ -209,14 +215,14 @@ class ConsensusCore:
                 self.edges.degree * self._b)
         return saturate(v, self.controller.ramp_limit)
 
-    def _open_loop(self, power: FloatArray, ambient: FloatArray, plan: PlanReference
+    def _open_loop(self, power: FloatArray, ambient: FloatArray | float, plan: PlanReference
                    ) -> FloatArray:
         """Equal-fraction cut: P → P_cal + ΔP̂_base(θamb) − R*/N, ramp-limited, no feedback."""
         if not self.started:
-            self.baseline_calibration = np.stack([power, ambient], axis=1)
+            self.baseline_calibration = np.stack([power, np.broadcast_to(ambient, power.shape)],
+                                                 axis=1)
         sensitivity = self.model.tcl_count / (self.model.cop * self.model.resistance)
         baseline = self.baseline_calibration[:, 0] + sensitivity * (
             ambient - self.baseline_calibration[:, 1])
         target = baseline - plan.commitment_kw / self.campus_size
-        return np.clip((target - power) / self.step_s, -self.model.ramp_limit,
-                       self.model.ramp_limit)
+        return saturate((target - power) / self.step_s, self.model.ramp_limit)

@@ -26,7 +26,8 @@ IndexArray = NDArray[np.intp]
 
 @dataclass(frozen=True)
 class InEdges:
-    """In-edges of ``len(degree)`` local buildings; edge e brings ``sources[e]`` to ``target[e]``."""
+    """In-edges of ``len(degree)`` local buildings; edge e brings ``sources[e]`` to
+    ``target[e]``."""
 
     target: IndexArray  # local index of the receiving building, per edge
     weight: FloatArray  # a_ij, per edge
@@ -103,7 +104,8 @@ class CommunicationGraph:
 
     def in_degree(self) -> FloatArray:
         """d_i = Σ_j a_ij + pin_i for every building (the leader's pin to the plan is 1)."""
-        degree = np.bincount(self.target, weights=self.weight, minlength=self.size)
+        degree = np.bincount(self.target, weights=self.weight, minlength=self.size).astype(
+            np.float64)
         degree[self.leader] += 1.0
         return degree
 

@@ -54,7 +54,8 @@ MODES: dict[str, EstimationMode] = {
             "meter",
             "each building estimates its own (ε, ξ) from its power meter and eq. (3) "
             "(Luenberger observer with a bias state); neighbours share x̂; implicit",
-            "meter", "implicit", feedforward=True, slow_comfort_pole=True, shares="estimated state (ε̂, ξ̂), b·u",
+            "meter", "implicit", feedforward=True, slow_comfort_pole=True,
+            shares="estimated state (ε̂, ξ̂), b·u",
         ),
         EstimationMode(
             "meter-campus",

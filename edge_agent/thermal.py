@@ -160,6 +160,7 @@ class ThermalPlant:
         self.power = np.array(power, dtype=np.float64)
         self._tau = params.resistance * params.capacitance
         self._gain = params.cop * params.resistance / params.tcl_count
+        self._decay: tuple[float, FloatArray] = (0.0, np.ones(len(params)))
 
     @classmethod
     def at_setpoint(cls, params: BuildingParameters, ambient: float) -> ThermalPlant:
@@ -172,11 +173,15 @@ class ThermalPlant:
 
         The power moves linearly from P_k to P_{k+1} within the step, so θ sees its mean.
         """
-        limited = np.clip(ramp, -self.params.ramp_limit, self.params.ramp_limit)
-        new_power = np.clip(self.power + step * limited, 0.0, self.params.max_power)
+        limit = self.params.ramp_limit
+        limited = np.minimum(np.maximum(ramp, -limit), limit)
+        new_power = np.minimum(np.maximum(self.power + step * limited, 0.0),
+                               self.params.max_power)
         realised = (new_power - self.power) / step
         steady = np.asarray(ambient_mid) - self._gain * 0.5 * (self.power + new_power)
-        self.temperature = steady + (self.temperature - steady) * np.exp(-step / self._tau)
+        if self._decay[0] != step:
+            self._decay = (step, np.exp(-step / self._tau))
+        self.temperature = steady + (self.temperature - steady) * self._decay[1]
         self.power = new_power
         return realised
 

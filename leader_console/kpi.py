@@ -38,7 +38,7 @@ def day_of_baseline(time: FloatArray, power: FloatArray, counterfactual: FloatAr
                     event_start_s: float) -> FloatArray:
     """(T, n) baseline: counterfactual shifted to the metered power at event start."""
     k = min(int(np.searchsorted(time, event_start_s)), len(time) - 1)
-    return counterfactual + (power[k] - counterfactual[k])
+    return np.asarray(counterfactual + (power[k] - counterfactual[k]), dtype=np.float64)
 
 
 def settled_mask(time: FloatArray, schedule: CommitmentSchedule, settle_s: float = SETTLE_S

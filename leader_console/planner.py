@@ -18,6 +18,7 @@ a slow integral loop on the campus main meter (beyond the paper): R_eff = R* + c
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,7 +52,7 @@ class CampusAggregate:
     def advance(self, comfort_index: float, commitment_kw: float, step: float) -> float:
         """Exact step of dε/dt = (R − S_a(ε − ½))/S_b with R held."""
         equilibrium = 0.5 + commitment_kw / self.decay_capacity
-        return equilibrium + (comfort_index - equilibrium) * np.exp(
+        return equilibrium + (comfort_index - equilibrium) * math.exp(
             -step * self.decay_capacity / self.slope_capacity)
 
 
@@ -102,8 +103,7 @@ class TrajectoryGenerator:
         baseline = loop.baseline_power_kw + self.sensitivity_kw_per_degc * (
             ambient - loop.baseline_ambient)
         delivered = baseline - campus_meter_kw
-        k = int(np.searchsorted([c.time_s for c in self.schedule.changes], t, side="right")) - 1
-        change = self.schedule.changes[k]
+        change = self.schedule.changes[self.schedule.change_index(t)]
         settling = t < change.time_s + change.ramp_s + self.settle_s
         loop.frozen = settling or commitment <= 0.0
         if commitment <= 0.0:
@@ -111,18 +111,18 @@ class TrajectoryGenerator:
         elif not settling:
             loop.correction_kw += self.step_s * (commitment - delivered) / self.loop_time_constant
             bound = self.loop_authority * commitment
-            loop.correction_kw = float(np.clip(loop.correction_kw, -bound, bound))
+            loop.correction_kw = min(max(loop.correction_kw, -bound), bound)
 
     def reference(self, t: float, campus_meter_kw: float | None = None,
                   ambient: float = 0.0) -> PlanReference:
         """The plan at time t; call once per control period, in time order."""
-        commitment = float(self.schedule.level(t))
+        commitment = self.schedule.level_at(t)
         if self.campus_loop:
             self._update_loop(t, commitment, campus_meter_kw, ambient)
         effective = commitment + self.loop.correction_kw
         aggregate = self.aggregate
         rate = aggregate.rate_for(effective, self.comfort_index)
-        effective_rate = float(self.schedule.rate(t)) if self._previous_effective is None else \
+        effective_rate = self.schedule.rate_at(t) if self._previous_effective is None else \
             (effective - self._previous_effective) / self.step_s
         acceleration = (effective_rate - aggregate.decay_capacity * rate) / \
             aggregate.slope_capacity

@@ -8,7 +8,10 @@ ends with a change to 0 kW.  Times are seconds after midnight of the campus day.
 
 from __future__ import annotations
 
+import itertools
 import re
+from bisect import bisect_right
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,7 +36,7 @@ class CommitmentSchedule(BaseModel):
     @model_validator(mode="after")
     def _ordered(self) -> CommitmentSchedule:
         times = [c.time_s for c in self.changes]
-        if any(b <= a for a, b in zip(times, times[1:], strict=False)):
+        if any(b <= a for a, b in itertools.pairwise(times)):
             raise ValueError("changes must be in strictly increasing time order")
         return self
 
@@ -77,8 +80,40 @@ class CommitmentSchedule(BaseModel):
             out[mask] = (change.level_kw - starts[j]) / change.ramp_s
         return out
 
+    # scalar evaluation, once per control step in the leader's loop --------------------
+    @cached_property
+    def _times(self) -> list[float]:
+        return [c.time_s for c in self.changes]
+
+    @cached_property
+    def _starts(self) -> list[float]:
+        return self._start_values()
+
+    def change_index(self, t: float) -> int:
+        """Index of the change in force at t, −1 before the first."""
+        return bisect_right(self._times, t) - 1
+
+    def level_at(self, t: float) -> float:
+        """R*(t) for one instant (same as :meth:`level`, without numpy)."""
+        k = self.change_index(t)
+        if k < 0:
+            return 0.0
+        change, start = self.changes[k], self._starts[k]
+        if change.ramp_s == 0 or t >= change.time_s + change.ramp_s:
+            return change.level_kw
+        return start + (change.level_kw - start) * (t - change.time_s) / change.ramp_s
+
+    def rate_at(self, t: float) -> float:
+        k = self.change_index(t)
+        if k < 0:
+            return 0.0
+        change = self.changes[k]
+        if change.ramp_s == 0 or t >= change.time_s + change.ramp_s:
+            return 0.0
+        return (change.level_kw - self._starts[k]) / change.ramp_s
+
     def is_ramping(self, t: float) -> bool:
-        k = int(np.searchsorted([c.time_s for c in self.changes], t, side="right")) - 1
+        k = self.change_index(t)
         return k >= 0 and t < self.changes[k].time_s + self.changes[k].ramp_s
 
     @property

@@ -130,7 +130,7 @@ def simulate(campus: Campus, schedule: CommitmentSchedule,
 
     t0 = schedule.start_s - options.lead_s
     steps = int(np.ceil((schedule.end_s + options.tail_s - t0) / h))
-    times = t0 + h * np.arange(steps)
+    times = (t0 + h * np.arange(steps)).astype(np.float64)
     ambient = campus.ambient(times)
     ambient_mid = campus.ambient(times + 0.5 * h)
     plant = ThermalPlant.at_setpoint(truth, float(ambient[0]))
