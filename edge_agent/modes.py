@@ -28,6 +28,9 @@ class EstimationMode:
     lowpass: bool = False  # low-pass the finite-difference derivative
     campus_loop: bool = False  # the leader closes a slow loop on the campus meter
     shares: str = "measured comfort index ε"
+    # explicit sign terms chatter with an amplitude ∝ step: these modes need a faster loop than
+    # the campus default to meet the noise-free accuracy they are capable of
+    recommended_step_s: float | None = None
 
 
 MODES: dict[str, EstimationMode] = {
@@ -36,7 +39,7 @@ MODES: dict[str, EstimationMode] = {
         EstimationMode(
             "paper",
             "eq. (11)-(15) as published: STA observer of δ from y^δ alone, forward Euler",
-            "sta", "explicit", from_paper=True,
+            "sta", "explicit", from_paper=True, recommended_step_s=1.0,
         ),
         EstimationMode(
             "paper-implicit",
@@ -67,12 +70,12 @@ MODES: dict[str, EstimationMode] = {
         EstimationMode(
             "fd",
             "baseline: δ2 by finite difference of y^δ (the paper's eq. after (10))",
-            "finite-difference", "explicit",
+            "finite-difference", "explicit", recommended_step_s=1.0,
         ),
         EstimationMode(
             "fd-lowpass",
             "baseline: finite difference of y^δ through a first-order low-pass filter",
-            "finite-difference", "explicit", lowpass=True,
+            "finite-difference", "explicit", lowpass=True, recommended_step_s=1.0,
         ),
         EstimationMode(
             "open-loop",

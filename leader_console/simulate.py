@@ -102,13 +102,19 @@ def _model_error_factors(n: int, fraction: float, rng: np.random.Generator
     return (1.0 + rng.uniform(-fraction, fraction, n), 1.0 + rng.uniform(-fraction, fraction, n))
 
 
+def control_step(campus: Campus, mode: EstimationMode, options: SimulationOptions) -> float:
+    """The step asked for, else the campus file's, capped by the mode's recommendation."""
+    if options.step is not None:
+        return options.step
+    return min(campus.control.step, mode.recommended_step_s or campus.control.step)
+
+
 def simulate(campus: Campus, schedule: CommitmentSchedule,
              options: SimulationOptions = SimulationOptions(),
              progress: Callable[[float], None] | None = None) -> SimulationResult:
     """Run ``schedule`` on ``campus``; ``progress`` is called with the fraction done."""
     mode = get_mode(options.mode)
-    control = campus.control if options.step is None else \
-        campus.control.model_copy(update={"step": options.step})
+    control = campus.control.model_copy(update={"step": control_step(campus, mode, options)})
     h = control.step
     rng = np.random.default_rng(options.seed)
     truth = campus.params

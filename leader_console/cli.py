@@ -1,0 +1,279 @@
+"""``leader-console``: the facility manager's command line.
+
+    leader-console simulate --scenario A            the paper's Scenario A, whole campus in-process
+    leader-console simulate --reduce 300kW --start 16:00 --for 1h --change 16:30=100kW
+    leader-console certify                          the paper's assumptions and Theorem 1 bounds
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from edge_agent.config import DEFAULT_CAMPUS, ConfigError, load_campus
+from edge_agent.modes import DEFAULT_MODE, MODES, get_mode
+from edge_agent.units import format_clock, parse_clock
+from leader_console.schedule import (
+    SCENARIOS,
+    CommitmentSchedule,
+    parse_change,
+    parse_duration,
+    parse_power,
+)
+
+
+def _typed(parser: argparse.ArgumentParser, convert: Any, what: str) -> Any:
+    def wrapped(text: str) -> Any:
+        try:
+            return convert(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(f"{what}: {exc}") from None
+    return wrapped
+
+
+def _non_negative(text: str) -> float:
+    value = float(text)
+    if value < 0 or value != value:
+        raise ValueError(f"must be a number >= 0, got {text!r}")
+    return value
+
+
+def _fraction(text: str) -> float:
+    value = _non_negative(text)
+    if value >= 1:
+        raise ValueError(f"must be below 1, got {text!r}")
+    return value
+
+
+def add_campus_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--campus", type=Path, default=DEFAULT_CAMPUS, metavar="FILE",
+                        help="campus file (default: the embedded deploy/campus.toml, Table 1)")
+
+
+def add_schedule_arguments(parser: argparse.ArgumentParser) -> None:
+    group = parser.add_argument_group(
+        "commitment", "one of the paper's scenarios, or a request of your own")
+    group.add_argument("--scenario", choices=sorted(SCENARIOS), default=None,
+                       help="A: 300 kW for 1 h; B: 300 kW revised to 100 kW after 120 s; "
+                            "C: 300 kW, then 500 kW from 17:00 to 18:00 (default: A)")
+    group.add_argument("--reduce", type=_typed(parser, parse_power, "--reduce"),
+                       metavar="POWER", help="commit to shed POWER, e.g. 300kW")
+    group.add_argument("--start", type=_typed(parser, parse_clock, "--start"), default=None,
+                       metavar="HH:MM", help="start of the event (default 16:00)")
+    group.add_argument("--for", dest="duration", type=_typed(parser, parse_duration, "--for"),
+                       default=3600.0, metavar="DURATION", help="length, e.g. 1h (default 1h)")
+    group.add_argument("--ramp", type=_typed(parser, parse_duration, "--ramp"), default=300.0,
+                       metavar="DURATION", help="ramp of each change (default 5min)")
+    group.add_argument("--change", action="append", default=[], metavar="HH:MM=POWER",
+                       help="revise or add a stage, e.g. 16:02=100kW (repeatable)")
+
+
+def schedule_from_args(parser: argparse.ArgumentParser, args: argparse.Namespace
+                       ) -> tuple[str, str, CommitmentSchedule]:
+    """(label, description, schedule) from the commitment arguments."""
+    if args.reduce is not None and args.scenario is not None:
+        parser.error("give either --scenario or --reduce, not both")
+    if args.reduce is None:
+        if args.change and args.scenario is None:
+            parser.error("--change needs --reduce or --scenario to change")
+        name = args.scenario or "A"
+        description, schedule = SCENARIOS[name]
+        label = name
+    else:
+        if args.reduce <= 0:
+            parser.error("--reduce must be positive")
+        start = parse_clock("16:00") if args.start is None else args.start
+        schedule = CommitmentSchedule.request(args.reduce, start, args.duration, args.ramp)
+        label, description = "custom", f"shed {args.reduce:g} kW from {format_clock(start)} " \
+            f"for {args.duration / 3600:g} h"
+    for text in args.change:
+        try:
+            change = parse_change(text, args.ramp)
+        except ValueError as exc:
+            parser.error(f"--change: {exc}")
+        schedule = schedule.with_change(change.time_s, change.level_kw, change.ramp_s)
+        description += f"; {text}"
+    return label, description, schedule
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="leader-console",
+        description="The facility manager's console for campus demand response: plan, "
+                    "simulate and certify leader-follower DR events.")
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    sim = commands.add_parser(
+        "simulate", help="run the whole campus in one process, faster than real time",
+        description="Simulate a DR event on the whole campus in one process (the same "
+                    "observer and controller code the edge agents run) and print its KPIs.",
+        epilog="Modes: " + "; ".join(f"{m.name}: {m.summary}" for m in MODES.values()))
+    add_campus_argument(sim)
+    add_schedule_arguments(sim)
+    sim.add_argument("--mode", choices=list(MODES), default=DEFAULT_MODE,
+                     help=f"estimation mode (default {DEFAULT_MODE}; 'paper' is the published "
+                          "method exactly)")
+    sim.add_argument("--sensor-noise", type=_typed(sim, _non_negative, "--sensor-noise"),
+                     default=None, metavar="DEGC", help="white noise std of temperature sensors")
+    sim.add_argument("--quantization", type=_typed(sim, _non_negative, "--quantization"),
+                     default=None, metavar="DEGC", help="resolution of temperature sensors")
+    sim.add_argument("--model-error", type=_typed(sim, _fraction, "--model-error"), default=0.0,
+                     metavar="FRACTION",
+                     help="controllers' R and C differ from the plant's by up to this fraction")
+    sim.add_argument("--seed", type=int, default=0, help="random seed (noise, model error)")
+    sim.add_argument("--synthetic", type=int, default=None, metavar="N",
+                     help="a random heterogeneous campus of N buildings instead of --campus; "
+                          "the commitment is scaled by N/6")
+    sim.add_argument("--step", type=_typed(sim, _non_negative, "--step"), default=None,
+                     metavar="SECONDS", help="control step (default: the campus file's, 1 s "
+                                             "for the explicit modes)")
+    sim.add_argument("--allow-infeasible", action="store_true",
+                     help="simulate a commitment above the feasibility ceiling anyway")
+    sim.add_argument("--json", action="store_true", help="print the KPIs as one JSON object")
+    sim.add_argument("--plot", type=Path, default=None, metavar="DIR",
+                     help="write PNG figures like the paper's into DIR")
+
+    cert = commands.add_parser(
+        "certify", help="check the paper's assumptions and print the Theorem 1 bounds",
+        description="Check Assumptions 1-5 and the conditions of Theorem 1 for a campus file "
+                    "and the gain design of a mode; print the bounds or say which condition "
+                    "fails. Exit status 0 if all hold, 1 otherwise.")
+    add_campus_argument(cert)
+    add_schedule_arguments(cert)
+    cert.add_argument("--mode", choices=list(MODES), default="paper",
+                      help="whose gain design to certify (default paper)")
+    cert.add_argument("--json", action="store_true")
+    return parser
+
+
+def _print_simulation(kpis: dict[str, Any], description: str, campus_name: str, steps: int
+                      ) -> None:
+    c, comfort, act = kpis["commitment"], kpis["comfort"], kpis["actuation"]
+    settle = ", ".join("not before the next change" if t is None else f"{t:.0f} s"
+                       for t in c["time_to_5pct_s"])
+    print(f"Scenario {kpis['scenario']}: {description}")
+    print(f"  campus {campus_name}, mode {kpis['mode']}, step {kpis['step_s']:g} s")
+    print(f"  schedule   {kpis['schedule']}")
+    print(f"  baseline at event start  {kpis['baseline_kw']:8.1f} kW; feasibility ceiling "
+          f"{kpis['feasibility']['ceiling_kw']:.1f} kW ({kpis['feasibility']['binding_building']}"
+          f", {kpis['feasibility']['binding_limit']})")
+    print(f"  commitment RMS error {c['rms_error_kw']:.2f} kW ({c['rms_error_pct']:.2f} % of "
+          f"{c['peak_kw']:g} kW), max {c['max_error_kw']:.2f} kW; within 5 % after: {settle}")
+    print(f"  comfort    band use max {comfort['band_use_max']:.3f}, ε max "
+          f"{comfort['comfort_index_max']:.4f}, ε spread max {comfort['comfort_spread_max']:.4f}"
+          f", discomfort {sum(comfort['discomfort_kh'].values()):.3f} K·h")
+    print(f"  actuation  power variation {act['power_variation_kw_per_h']:.1f} kW/h, input sign "
+          f"reversals {act['input_sign_reversals_per_h']:.1f} /h per building")
+    buildings = kpis["buildings"]
+    if len(buildings) <= 20:
+        print(f"  {'building':<9}{'baseline kW':>12}{'share':>8}{'ε max':>8}{'K·h':>8}")
+        for name, b in buildings.items():
+            print(f"  {name:<9}{b['baseline_kw']:>12.1f}{b['reduction_share']:>8.3f}"
+                  f"{b['comfort_index_max']:>8.4f}{b['discomfort_kh']:>8.3f}")
+    print(f"  wall time {kpis['wall_time_s']:.3f} s for {steps} steps")
+
+
+def run_simulate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from leader_console.kpi import event_kpis
+    from leader_console.planner import feasibility
+    from leader_console.progress import ProgressBar
+    from leader_console.simulate import Campus, SimulationOptions, simulate
+    from leader_console.synthetic import synthetic_campus
+
+    label, description, schedule = schedule_from_args(parser, args)
+    config = load_campus(args.campus)
+    if args.synthetic is not None:
+        if args.synthetic < 1:
+            parser.error("--synthetic needs at least 1 building")
+        campus = synthetic_campus(args.synthetic, args.seed, base=config)
+        schedule = schedule.scaled(args.synthetic / 6.0)
+        description += f" (scaled ×{args.synthetic / 6:g} for {args.synthetic} buildings)"
+    else:
+        campus = Campus.from_config(config)
+    check = feasibility(schedule, campus.params, campus.leader, campus.ambient)
+    if not check.feasible and not args.allow_infeasible:
+        print(f"leader-console: infeasible commitment: {schedule.peak_kw:g} kW exceeds the "
+              f"ceiling of {check.ceiling_kw:.1f} kW for this schedule; {check.binding_building}"
+              f" binds ({check.binding_limit} at {format_clock(check.binding_time_s)}). "
+              "Lower the commitment or pass --allow-infeasible to simulate it anyway.",
+              file=sys.stderr)
+        return 3
+    options = SimulationOptions(mode=args.mode, sensor_noise=args.sensor_noise,
+                                quantization=args.quantization, model_error=args.model_error,
+                                seed=args.seed, step=args.step or None)
+    result = simulate(campus, schedule, options,
+                      progress=ProgressBar(f"simulating {label}") if not args.json else None)
+    kpis = event_kpis(result, label)
+    kpis["feasibility"] = {"feasible": check.feasible, "ceiling_kw": check.ceiling_kw,
+                           "binding_building": check.binding_building,
+                           "binding_limit": check.binding_limit}
+    if args.plot is not None:
+        from leader_console.plots import write_figures
+        args.plot.mkdir(parents=True, exist_ok=True)
+        kpis["figures"] = [str(p) for p in write_figures(result, args.plot)]
+    if args.json:
+        print(json.dumps(kpis, indent=2, allow_nan=True))
+    else:
+        _print_simulation(kpis, description, campus.name, len(result.time))
+        for figure in kpis.get("figures", []):
+            print(f"  figure {figure}")
+    return 0
+
+
+def run_certify(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from leader_console.certify import certify
+    from leader_console.simulate import Campus
+
+    _, _, schedule = schedule_from_args(parser, args)
+    campus = Campus.from_config(load_campus(args.campus))
+    cert = certify(campus, get_mode(args.mode), schedule)
+    if args.json:
+        print(json.dumps({
+            "holds": cert.holds,
+            "checks": [{"name": c.name, "holds": c.holds, "detail": c.detail}
+                       for c in cert.checks],
+            "figures": {k: float(v) for k, v in cert.figures.items()},
+            "closed_loop_eigenvalues": [[z.real, z.imag] for z in cert.closed_loop_eigenvalues],
+        }, indent=2))
+    else:
+        print(f"Certificate for campus {campus.name}, gains of mode {args.mode} (SI units)")
+        for check in cert.checks:
+            print(f"  [{'ok' if check.holds else 'FAILS'}] {check.name}\n         {check.detail}")
+        if cert.closed_loop_eigenvalues:
+            poles = sorted({f"{z.real:.3e}" for z in cert.closed_loop_eigenvalues})
+            print(f"  closed-loop eigenvalue real parts: {', '.join(poles)} 1/s")
+        figures = cert.figures
+        if "consensus_error_bound" in figures:
+            print(f"  Theorem 1 (μ → ∞): limsup ‖δ‖ ≤ {figures['consensus_error_bound']:.3e}, "
+                  f"limsup ‖x̃‖ ≤ {figures['tracking_error_bound']:.3e} "
+                  "(valid only where every condition above holds)")
+        failing = cert.failing()
+        print("  all conditions hold" if not failing else
+              "  fails: " + "; ".join(c.name for c in failing))
+    return 0 if cert.holds else 1
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    # behave like a Unix filter when piped into `head`
+    signal.signal(signal.SIGPIPE, signal.SIG_DFL)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        if args.command == "simulate":
+            return run_simulate(parser, args)
+        if args.command == "certify":
+            return run_certify(parser, args)
+    except ConfigError as exc:
+        print(f"leader-console: {exc}", file=sys.stderr)
+        return 2
+    parser.error(f"unknown command {args.command}")
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
