@@ -10,7 +10,9 @@ conditions, then the comfort spread max and the input sign reversals per hour un
 reference condition (noise 0.01 °C).  Explicit modes (forward Euler on the sign terms or a
 finite difference: ``discretization == "explicit"``, except ``open-loop``, which integrates
 nothing) run at step 1 s, since they are inaccurate at the campus's 5 s; the others at the
-campus file's step.  One seed per run: noise and model-error draws are those of seed 0.
+campus file's step.  Each cell is the mean over ``--seeds`` seeds (default 3; 1 with
+``--quick``) of the noise and model-error draws; a deterministic condition (no noise, no
+model error) runs once.
 
 (ii) Speed.  Wall time of ``simulate()`` for the 6-building campus over Scenario C at the
 default mode's step, and for a synthetic campus of 1000 buildings; best of a few repeats,
@@ -101,7 +103,24 @@ def no_action_error(schedule: CommitmentSchedule, step: float) -> tuple[float, f
 
 
 def run_cell(campus: Campus, scenario: str, mode: EstimationMode, condition: Condition,
-             seed: int) -> Cell:
+             seeds: list[int]) -> Cell:
+    """The mean KPIs over ``seeds``."""
+    random = condition.sensor_noise > 0 or condition.model_error > 0
+    runs = [run_one(campus, scenario, mode, condition, seed)
+            for seed in (seeds if random else seeds[:1])]
+    failed = [run for run in runs if run.error]
+    if failed:
+        return failed[0]
+    def mean(name: str) -> float:
+        return float(np.mean([getattr(run, name) for run in runs]))
+
+    return Cell(rms_kw=mean("rms_kw"), rms_pct=mean("rms_pct"), spread=mean("spread"),
+                reversals_per_h=mean("reversals_per_h"),
+                variation_kw_per_h=mean("variation_kw_per_h"))
+
+
+def run_one(campus: Campus, scenario: str, mode: EstimationMode, condition: Condition,
+            seed: int) -> Cell:
     _, schedule = SCENARIOS[scenario]
     options = SimulationOptions(mode=mode.name, sensor_noise=condition.sensor_noise,
                                 quantization=condition.quantization,
@@ -119,16 +138,17 @@ def run_cell(campus: Campus, scenario: str, mode: EstimationMode, condition: Con
 
 
 def accuracy_tables(campus: Campus, conditions: tuple[Condition, ...], scenarios: list[str],
-                    modes: list[str], seed: int, out: Callable[[str], None]) -> float:
+                    modes: list[str], seeds: list[int], out: Callable[[str], None]) -> float:
     started = time.perf_counter()
     default_step = campus.control.step
     out("(i) ACCURACY: RMS commitment error outside the settling windows, kW (% of peak)")
     out(f"    step: {EXPLICIT_STEP_S:g} s for the explicit modes "
         f"({', '.join(m for m in modes if needs_fine_step(MODES[m]))}), "
-        f"{default_step:g} s (campus file) for the others; seed {seed}")
-    out("    conditions: " + "; ".join(
-        f"{c.label} = noise {c.sensor_noise:g} °C, quantization {c.quantization:g} °C, "
-        f"model error {c.model_error:g}" for c in conditions))
+        f"{default_step:g} s (campus file) for the others")
+    out(f"    mean over seeds {seeds} where the condition is random")
+    for c in conditions:
+        out(f"    {c.label:<10} = sensor noise {c.sensor_noise:g} °C, quantization "
+            f"{c.quantization:g} °C, model error (R, C) ±{c.model_error:g}")
     out(f"    at {REFERENCE.label}: spread = max over the event of max_i ε_i − min_i ε_i; "
         f"rev/h = sign reversals of u per hour (building mean); TV = total variation of the "
         f"buildings' power, kW/h")
@@ -146,7 +166,7 @@ def accuracy_tables(campus: Campus, conditions: tuple[Condition, ...], scenarios
         out(f"{'(no action)':<15}{default_step:>4g}s " + f"{idle:>14}" * len(conditions))
         for name in modes:
             mode = MODES[name]
-            cells = {c.label: run_cell(campus, scenario, mode, c, seed) for c in conditions}
+            cells = {c.label: run_cell(campus, scenario, mode, c, seeds) for c in conditions}
             for label, cell in cells.items():
                 if cell.error:
                     errors.append(f"{scenario} {name} {label}: {cell.error}")
@@ -218,7 +238,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenarios", default="ABC", help="subset of ABC (default: all)")
     parser.add_argument("--modes", default=",".join(MODES),
                         help="comma-separated modes (default: every mode in MODES)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seeds", type=int, default=None,
+                        help="seeds 0..N-1 per random condition (default 3, --quick 1)")
     parser.add_argument("--no-speed", action="store_true", help="skip the speed table")
     parser.add_argument("--no-accuracy", action="store_true", help="skip the accuracy tables")
     args = parser.parse_args(argv)
@@ -231,12 +252,15 @@ def main(argv: list[str] | None = None) -> int:
     def out(line: str) -> None:
         print(line, flush=True)
 
+    seeds = list(range(args.seeds if args.seeds is not None else 1 if args.quick else 3))
+    if not seeds:
+        parser.error("--seeds must be at least 1")
     started = time.perf_counter()
     campus = Campus.from_config(load_campus())
     extra: dict[str, Any] = {}
     if not args.no_accuracy:
         conditions = QUICK_CONDITIONS if args.quick else CONDITIONS
-        extra["accuracy_s"] = accuracy_tables(campus, conditions, scenarios, modes, args.seed,
+        extra["accuracy_s"] = accuracy_tables(campus, conditions, scenarios, modes, seeds,
                                               out)
     if not args.no_speed:
         speed_table(campus, 1 if args.quick else 3, out)
