@@ -120,17 +120,18 @@ class _Context:
         self.title = f"{label} · mode {result.mode.name}"
         self.subtitle = (f"{result.campus.name}, {n} buildings, step {step:g} s, "
                          f"sensor noise {noise:g} °C, model error {options.model_error:g}")
-        if n > len(self.shown):
-            self.subtitle += f" (first {len(self.shown)} of {n} buildings shown)"
+        self.subset_note = f" (first {len(self.shown)} of {n} buildings shown)" \
+            if n > len(self.shown) else ""
         colors = [f"C{i % 10}" for i in range(n)]
         self.colors = colors
 
     def figure(self, heading: str, rows: int, cols: int = 1, height: float = 3.2,
-               width: float = 10.0) -> tuple[Figure, list[Axes]]:
+               width: float = 10.0, per_building: bool = True) -> tuple[Figure, list[Axes]]:
         figure = Figure(figsize=(width, 1.0 + height * rows), layout="constrained")
         grid = figure.subplots(rows, cols, sharex=True, squeeze=False)
         axes = [ax for row in grid for ax in row]
-        figure.suptitle(f"{heading} — {self.title}\n{self.subtitle}", fontsize=10)
+        note = self.subset_note if per_building else ""
+        figure.suptitle(f"{heading} — {self.title}\n{self.subtitle}{note}", fontsize=10)
         return figure, axes
 
     def time_axis(self, axes: Sequence[Axes]) -> None:
@@ -156,7 +157,8 @@ class _Context:
 
 
 def _campus_power(c: _Context) -> Figure:
-    figure, (top, bottom) = c.figure("(a) campus power", 2, height=3.0)
+    figure, (top, bottom) = c.figure("(a) campus power", 2, height=3.0,
+                                     per_building=False)
     result = c.result
     power = result.power.sum(axis=1)
     baseline = c.baseline.sum(axis=1)
