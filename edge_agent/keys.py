@@ -1,0 +1,70 @@
+"""The Zenoh key space of a campus (documented in ``docs/keys.md``).
+
+    dr/<campus>/building/<id>/state    BuildingState, once per tick, after the control step
+    dr/<campus>/building/<id>/power    PowerReading, once per tick, right after the meter read
+    dr/<campus>/building/<id>/alive    liveliness token, held while the agent runs
+    dr/<campus>/leader/plan            LeaderPlan, the manager's commitment (console → leader)
+    dr/<campus>/meter/campus           CampusMeter, the campus main meter, once per tick
+
+An agent subscribes to the ``state`` key of each of its in-neighbours, one exact key per
+neighbour (never a wildcard), and the leader also to ``leader/plan`` and ``meter/campus``.
+"""
+
+from __future__ import annotations
+
+import re
+
+PREFIX = "dr"
+_CHUNK = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
+
+
+def _check(kind: str, value: str) -> str:
+    if not _CHUNK.match(value):
+        raise ValueError(f"{kind} {value!r} is not a valid key chunk ([A-Za-z0-9_-]{{1,64}})")
+    return value
+
+
+def building_state(campus: str, building: str) -> str:
+    return f"{PREFIX}/{_check('campus', campus)}/building/{_check('building', building)}/state"
+
+
+def building_power(campus: str, building: str) -> str:
+    return f"{PREFIX}/{_check('campus', campus)}/building/{_check('building', building)}/power"
+
+
+def building_alive(campus: str, building: str) -> str:
+    return f"{PREFIX}/{_check('campus', campus)}/building/{_check('building', building)}/alive"
+
+
+def all_building_alive(campus: str) -> str:
+    """Wildcard for liveliness queries and subscriptions (monitoring only, never data)."""
+    return f"{PREFIX}/{_check('campus', campus)}/building/*/alive"
+
+
+def all_building_power(campus: str) -> str:
+    """Wildcard read by the campus meter process only."""
+    return f"{PREFIX}/{_check('campus', campus)}/building/*/power"
+
+
+def all_building_state(campus: str) -> str:
+    """Wildcard for monitors (console, recorder), never for an agent's observer."""
+    return f"{PREFIX}/{_check('campus', campus)}/building/*/state"
+
+
+def leader_plan(campus: str) -> str:
+    return f"{PREFIX}/{_check('campus', campus)}/leader/plan"
+
+
+def campus_meter(campus: str) -> str:
+    return f"{PREFIX}/{_check('campus', campus)}/meter/campus"
+
+
+_BUILDING_KEY = re.compile(
+    rf"^{PREFIX}/(?P<campus>[A-Za-z0-9_-]+)/building/(?P<building>[A-Za-z0-9_-]+)/"
+    r"(?P<kind>state|power|alive)$")
+
+
+def building_of(key: str) -> str | None:
+    """The building id in a ``dr/<campus>/building/<id>/...`` key, else None."""
+    match = _BUILDING_KEY.match(key)
+    return match.group("building") if match else None

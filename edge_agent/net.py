@@ -1,0 +1,95 @@
+"""Zenoh sessions for the agents, the campus meter and the router, configured explicitly.
+
+A default Zenoh session listens on every interface and scouts by multicast; ours never rely on
+defaults: ``mode``, ``listen/endpoints``, ``connect/endpoints`` and multicast scouting (off) are
+always set, from the command line or from a JSON5 file whose values the command line overrides.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import zenoh
+
+ZenohMode = Literal["peer", "client", "router"]
+DEFAULT_ROUTER = "tcp/127.0.0.1:7447"
+
+
+@dataclass(frozen=True)
+class ZenohOptions:
+    mode: ZenohMode = "client"
+    connect: list[str] | None = None  # None: the config file's, else [DEFAULT_ROUTER] (client)
+    listen: list[str] | None = None  # None: the config file's, else none
+    config_file: Path | None = None
+    extra: dict[str, object] = field(default_factory=dict)
+
+    def build(self) -> zenoh.Config:
+        config = zenoh.Config.from_file(str(self.config_file)) if self.config_file \
+            else zenoh.Config()
+        config.insert_json5("mode", json.dumps(self.mode))
+        connect, listen = self.connect, self.listen
+        if self.config_file is None:
+            if connect is None:
+                connect = [DEFAULT_ROUTER] if self.mode == "client" else []
+            if listen is None:
+                listen = []
+        if connect is not None:
+            config.insert_json5("connect/endpoints", json.dumps(connect))
+        if listen is not None:
+            config.insert_json5("listen/endpoints", json.dumps(listen))
+        config.insert_json5("scouting/multicast/enabled", "false")
+        for key, value in self.extra.items():
+            config.insert_json5(key, json.dumps(value))
+        return config
+
+    def describe(self) -> str:
+        return (f"zenoh {self.mode}, connect {self.connect or '-'}, listen {self.listen or '-'}"
+                + (f", config {self.config_file}" if self.config_file else ""))
+
+
+def add_zenoh_arguments(parser: argparse.ArgumentParser, default_mode: ZenohMode = "client"
+                        ) -> None:
+    group = parser.add_argument_group(
+        "zenoh", "the session (zenoh-python's -m/--mode is --zenoh-mode here: --mode is the "
+                 "estimation mode); multicast scouting is always off")
+    group.add_argument("--zenoh-mode", choices=["peer", "client", "router"], default=default_mode,
+                       help=f"zenoh session mode (default {default_mode})")
+    group.add_argument("-e", "--connect", action="append", metavar="ENDPOINT",
+                       help=f"endpoint to connect to, repeatable (default for a client: "
+                            f"{DEFAULT_ROUTER})")
+    group.add_argument("-l", "--listen", action="append", metavar="ENDPOINT",
+                       help="endpoint to listen on, repeatable (default: none)")
+    group.add_argument("-c", "--config", type=Path, metavar="FILE.json5",
+                       help="zenoh configuration file; --connect/--listen override its values")
+
+
+def zenoh_options(args: argparse.Namespace) -> ZenohOptions:
+    return ZenohOptions(mode=args.zenoh_mode, connect=args.connect, listen=args.listen,
+                        config_file=args.config)
+
+
+def close_session(session: zenoh.Session) -> None:
+    """Close a session (undeclares everything on it; callback subscribers would otherwise
+    keep the interpreter alive)."""
+    session.close()  # type: ignore[no-untyped-call]
+
+
+def open_session(options: ZenohOptions, logger: logging.Logger, attempts: int = 20,
+                 delay_s: float = 0.25) -> zenoh.Session:
+    """Open a session; a client retries while its router is not yet up."""
+    last: Exception | None = None
+    for attempt in range(attempts):
+        try:
+            return zenoh.open(options.build())
+        except zenoh.ZError as exc:
+            last = exc
+            if attempt == 0:
+                logger.info("zenoh: %s; retrying", exc)
+            time.sleep(delay_s)
+    raise RuntimeError(f"cannot open zenoh session ({options.describe()}): {last}")
