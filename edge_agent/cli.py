@@ -1,0 +1,168 @@
+"""``edge-agent``: one building of the campus as its own process over Zenoh.
+
+    edge-agent --campus deploy/campus.toml --building B1 --zenoh-mode client \\
+        --connect tcp/127.0.0.1:7447 --time-scale 60 --epoch 1760000000 --start 15:45
+
+``--mode`` is the estimation mode (as ``leader-console simulate --mode``); the Zenoh session's
+mode is ``--zenoh-mode``.  SIGTERM or SIGINT stops the agent within a second: the record is
+flushed, the liveliness token dropped and the session closed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from types import FrameType
+
+import numpy as np
+
+from edge_agent.adapters import Plant, ReplayAdapter, SimulatedPlant
+from edge_agent.agent import AgentSettings, EdgeAgent
+from edge_agent.clock import CampusClock
+from edge_agent.config import DEFAULT_CAMPUS, ConfigError, load_campus
+from edge_agent.modes import DEFAULT_MODE, MODES
+from edge_agent.net import add_zenoh_arguments, close_session, open_session, zenoh_options
+from edge_agent.thermal import AmbientProfile, BuildingParameters, TemperatureSensor
+from leader_console.schedule import SCENARIOS, CommitmentSchedule
+
+
+def add_clock_arguments(parser: argparse.ArgumentParser) -> None:
+    group = parser.add_argument_group("campus clock",
+                                      "campus_time = start + (wall - epoch) * time_scale")
+    group.add_argument("--time-scale", type=float, default=1.0, metavar="K",
+                       help="run K times faster than the wall clock (default 1: real time)")
+    group.add_argument("--epoch", type=float, metavar="UNIX_S",
+                       help="wall time (unix s) shared by every process of a run (default: now)")
+    group.add_argument("--start", metavar="HH:MM",
+                       help="campus time at the epoch (default: the local time of day)")
+
+
+def setup_logging(name: str, level: str) -> logging.Logger:
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter(f"[{name}] %(asctime)s %(levelname)s %(message)s",
+                                           "%H:%M:%S"))
+    root = logging.getLogger()
+    root.handlers[:] = [handler]
+    root.setLevel(level.upper())
+    return logging.getLogger(f"edge_agent.{name}")
+
+
+def install_stop_handlers(stop: threading.Event) -> None:
+    def handler(signum: int, _frame: FrameType | None) -> None:
+        stop.set()
+    signal.signal(signal.SIGTERM, handler)
+    signal.signal(signal.SIGINT, handler)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="edge-agent", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--campus", type=Path, default=DEFAULT_CAMPUS, metavar="FILE",
+                        help=f"campus file (default {DEFAULT_CAMPUS})")
+    parser.add_argument("--building", required=True, metavar="ID", help="this building's id")
+    parser.add_argument("--mode", choices=list(MODES), default=DEFAULT_MODE,
+                        help=f"estimation mode, as leader-console simulate --mode "
+                             f"(default {DEFAULT_MODE}); NOT the zenoh mode (--zenoh-mode)")
+    plan = parser.add_mutually_exclusive_group()
+    plan.add_argument("--scenario", choices=sorted(SCENARIOS),
+                      help="leader only: the plan to follow until the console sends one")
+    plan.add_argument("--schedule", type=Path, metavar="FILE.json",
+                      help="leader only: a CommitmentSchedule as JSON, as --scenario")
+    parser.add_argument("--replay", type=Path, metavar="FILE.csv",
+                        help="read measurements from a CSV (time,temperature_c,power_kw,"
+                             "ambient_c) instead of simulating the building")
+    parser.add_argument("--seed", type=int, help="sensor noise seed (default: building index)")
+    parser.add_argument("--duration", type=float, metavar="S",
+                        help="campus seconds to run from --start (default: until stopped)")
+    parser.add_argument("--record", type=Path, metavar="FILE.jsonl",
+                        help="write one JSON line per control tick")
+    parser.add_argument("--wait-fraction", type=float, default=0.4, metavar="F",
+                        help="wait at most F of the period for neighbours' messages of the "
+                             "previous tick (default 0.4)")
+    parser.add_argument("--log-level", default="info")
+    add_clock_arguments(parser)
+    add_zenoh_arguments(parser)
+    return parser
+
+
+def load_schedule(args: argparse.Namespace) -> CommitmentSchedule | None:
+    if args.scenario:
+        return SCENARIOS[args.scenario][1]
+    if args.schedule:
+        return CommitmentSchedule.model_validate_json(args.schedule.read_text())
+    return None
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    log = setup_logging(args.building, args.log_level)
+    try:
+        campus = load_campus(args.campus)
+        campus.building(args.building)
+        schedule = load_schedule(args)
+        clock = CampusClock.from_args(args.epoch, args.start, args.time_scale)
+    except (ConfigError, KeyError, ValueError) as exc:
+        log.error("%s", exc)
+        return 2
+    stop = threading.Event()
+    install_stop_handlers(stop)
+    index = campus.ids.index(args.building)
+    plant: Plant
+    if args.replay:
+        plant = ReplayAdapter(args.replay)
+    else:
+        params = BuildingParameters.from_config(campus.buildings).subset([index])
+        sensor = TemperatureSensor(campus.sensors.temperature_noise,
+                                   campus.sensors.temperature_quantization)
+        first = max(clock.tick_at(clock.campus_time(), campus.control.step), 0)
+        plant = SimulatedPlant(params, AmbientProfile.from_config(campus.ambient), sensor,
+                               clock.tick_time(first, campus.control.step),
+                               seed=index if args.seed is None else args.seed)
+    options = zenoh_options(args)
+    settings = AgentSettings(mode=args.mode, clock=clock, duration_s=args.duration,
+                             wait_fraction=args.wait_fraction, record=args.record,
+                             schedule=schedule)
+    log.info("%s%s, mode %s, %s, step %g s, time scale %g", args.building,
+             " (leader)" if args.building == campus.leader else "", args.mode,
+             options.describe(), campus.control.step, clock.time_scale)
+    session = None
+    agent: EdgeAgent | None = None
+    try:
+        session = open_session(options, log)
+        agent = EdgeAgent(campus, args.building, plant, session, settings, log)
+        agent.declare()
+        started = time.perf_counter()
+        cpu = time.process_time()
+        ticks = agent.run(stop)
+        wall = time.perf_counter() - started
+        lat = np.array(agent.latencies_s) * 1e3
+        summary = {
+            "building": args.building, "ticks": ticks, "wall_s": round(wall, 3),
+            "cpu_s": round(time.process_time() - cpu, 3), "stale_inputs": agent.stale_inputs,
+            "rejected": agent.decoder.counts(), "accepted": agent.decoder.accepted,
+            "latency_ms": {"n": int(lat.size), **({
+                "p50": float(np.percentile(lat, 50)), "p99": float(np.percentile(lat, 99)),
+                "max": float(lat.max())} if lat.size else {})},
+        }
+        log.info("summary %s", json.dumps(summary))
+        return 0
+    except RuntimeError as exc:
+        log.error("%s", exc)
+        return 1
+    finally:
+        if agent is not None:
+            agent.close()
+        if session is not None:
+            close_session(session)
+        log.info("stopped")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

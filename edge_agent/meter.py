@@ -1,0 +1,133 @@
+"""A virtual campus main meter: sums the buildings' power readings of each tick.
+
+    python -m edge_agent.meter --campus deploy/campus.toml --time-scale 60 --epoch T --start 15:45
+
+Subscribes to ``dr/<campus>/building/*/power`` (the meter reads every building; it is not a
+building and feeds no observer) and publishes ``dr/<campus>/meter/campus`` for tick k as soon
+as every building's reading of tick k is in, or at the deadline with the missing buildings'
+newest readings (``complete = false``).  On a real campus the main meter replaces it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import zenoh
+
+from edge_agent import keys
+from edge_agent.cli import add_clock_arguments, install_stop_handlers, setup_logging
+from edge_agent.clock import CampusClock
+from edge_agent.config import DEFAULT_CAMPUS, ConfigError, load_campus
+from edge_agent.net import add_zenoh_arguments, close_session, open_session, zenoh_options
+from edge_agent.wire import CampusMeter, Decoder, PowerReading
+
+
+class CampusMeterProcess:
+    def __init__(self, campus_name: str, ids: list[str], step_s: float, clock: CampusClock,
+                 session: zenoh.Session, wait_fraction: float, log: logging.Logger) -> None:
+        self.campus_name, self.ids, self.step_s, self.clock = campus_name, ids, step_s, clock
+        self.session, self.wait_fraction, self.log = session, wait_fraction, log
+        self.decoder = Decoder(log)
+        self.readings: dict[int, dict[str, float]] = {}
+        self.latest: dict[str, float] = {}
+        self.cond = threading.Condition()
+        self.seq = 0
+        self.published = 0
+        self.incomplete = 0
+
+    def on_power(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        building = keys.building_of(key)
+        if building not in self.ids:
+            return
+        message = self.decoder.decode(sample.payload.to_bytes(), PowerReading, key,
+                                      expected_sender=building)
+        if message is None:
+            return
+        with self.cond:
+            self.readings.setdefault(message.tick, {})[building] = message.power_kw
+            self.latest[building] = message.power_kw
+            self.cond.notify_all()
+
+    def run(self, stop: threading.Event, duration_s: float | None) -> None:
+        self._sub = self.session.declare_subscriber(keys.all_building_power(self.campus_name),
+                                                    self.on_power)
+        publisher = self.session.declare_publisher(keys.campus_meter(self.campus_name))
+        h = self.step_s
+        k = max(self.clock.tick_at(self.clock.campus_time(), h), 0)
+        last = None if duration_s is None else math.ceil(duration_s / h - 1e-9)
+        n = len(self.ids)
+        while not stop.is_set() and (last is None or k < last):
+            t = self.clock.tick_time(k, h)
+            if not self.clock.sleep_until(t, stop):
+                break
+            deadline = self.clock.wall_time(t) + self.wait_fraction * h / self.clock.time_scale
+            with self.cond:
+                while len(self.readings.get(k, {})) < n and not stop.is_set():
+                    remaining = deadline - time.time()
+                    if remaining <= 0:
+                        break
+                    self.cond.wait(min(remaining, 0.1))
+                tick = self.readings.pop(k, {})
+                for old in [j for j in self.readings if j < k]:
+                    del self.readings[old]
+                values = {b: tick.get(b, self.latest.get(b)) for b in self.ids}
+            present = [v for v in values.values() if v is not None]
+            complete = len(tick) == n
+            if not complete:
+                self.incomplete += 1
+            message = CampusMeter(sender="meter", seq=self.seq, tick=k, campus_time_s=t,
+                                  wall_time_s=time.time(), power_kw=float(sum(present)),
+                                  buildings=len(present), complete=complete)
+            publisher.put(message.encode())
+            self.seq += 1
+            self.published += 1
+            k += 1
+        self.log.info("published %d ticks, %d incomplete, rejected %s", self.published,
+                      self.incomplete, self.decoder.counts())
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m edge_agent.meter", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--campus", type=Path, default=DEFAULT_CAMPUS, metavar="FILE")
+    parser.add_argument("--duration", type=float, metavar="S",
+                        help="campus seconds to run from --start (default: until stopped)")
+    parser.add_argument("--wait-fraction", type=float, default=0.4, metavar="F")
+    parser.add_argument("--log-level", default="info")
+    add_clock_arguments(parser)
+    add_zenoh_arguments(parser)
+    args = parser.parse_args(argv)
+    log = setup_logging("meter", args.log_level)
+    try:
+        campus = load_campus(args.campus)
+        clock = CampusClock.from_args(args.epoch, args.start, args.time_scale)
+    except (ConfigError, ValueError) as exc:
+        log.error("%s", exc)
+        return 2
+    stop = threading.Event()
+    install_stop_handlers(stop)
+    session = None
+    try:
+        session = open_session(zenoh_options(args), log)
+        CampusMeterProcess(campus.name, campus.ids, campus.control.step, clock, session,
+                           args.wait_fraction, log).run(stop, args.duration)
+        return 0
+    except RuntimeError as exc:
+        log.error("%s", exc)
+        return 1
+    finally:
+        if session is not None:
+            close_session(session)
+        log.info("stopped")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,71 @@
+"""Per-tick records of edge agents (``edge-agent --record``), assembled into campus arrays."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from leader_console.kpi import CommitmentKPIs, commitment_tracking, day_of_baseline
+from leader_console.schedule import CommitmentSchedule
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class CampusRecord:
+    ids: tuple[str, ...]
+    time: FloatArray  # (T,) ticks present in every building's record
+    power: FloatArray  # (T, n)
+    counterfactual: FloatArray  # (T, n)
+    comfort_index: FloatArray  # (T, n) measured
+    shared_comfort: FloatArray  # (T, n) ε each building published (ε̂ in meter modes)
+    stale: FloatArray  # (T, n) in-neighbour inputs (and the meter) not of the previous tick
+    rows: dict[str, list[dict[str, Any]]]
+
+    def reduction(self, event_start_s: float) -> FloatArray:
+        baseline = day_of_baseline(self.time, self.power, self.counterfactual, event_start_s)
+        return np.asarray((baseline - self.power).sum(axis=1), dtype=np.float64)
+
+    def kpis(self, schedule: CommitmentSchedule) -> CommitmentKPIs:
+        return commitment_tracking(self.time, self.reduction(schedule.start_s), schedule)
+
+
+def read_record(path: Path) -> list[dict[str, Any]]:
+    rows = []
+    with path.open() as handle:
+        for line in handle:
+            if line.strip():
+                rows.append(json.loads(line))
+    return rows
+
+
+def assemble(paths: dict[str, Path]) -> CampusRecord:
+    """Campus arrays over the ticks every building recorded."""
+    ids = tuple(paths)
+    rows = {b: read_record(p) for b, p in paths.items()}
+    by_tick = {b: {r["tick"]: r for r in rs} for b, rs in rows.items()}
+    ticks = sorted(set.intersection(*(set(t) for t in by_tick.values()))) if ids else []
+
+    def column(name: str) -> FloatArray:
+        return np.array([[by_tick[b][k][name] for b in ids] for k in ticks], dtype=np.float64)
+
+    def stale(row: dict[str, Any]) -> int:
+        lags = [v for v in row["neighbour_lag"].values()]
+        count = sum(1 for v in lags if v != 0)
+        if row.get("meter_lag") not in (None, 0):
+            count += 1
+        return count
+
+    return CampusRecord(
+        ids=ids,
+        time=np.array([by_tick[ids[0]][k]["time_s"] for k in ticks], dtype=np.float64),
+        power=column("power_kw"), counterfactual=column("counterfactual_kw"),
+        comfort_index=column("comfort_index"),
+        shared_comfort=np.array([[by_tick[b][k]["shared"][0] for b in ids] for k in ticks]),
+        stale=np.array([[stale(by_tick[b][k]) for b in ids] for k in ticks], dtype=np.float64),
+        rows=rows)
