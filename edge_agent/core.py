@@ -121,6 +121,7 @@ class ConsensusCore:
         self.previous_power = np.zeros(n)
         self.baseline_calibration = np.zeros((n, 2))  # (P, θamb) at start (open-loop)
         self.started = False
+        self.samples = 0  # control periods run so far (the meter observer's warm-up)
 
     def _own_meter_state(self, comfort: FloatArray, power: FloatArray,
                          ambient: FloatArray | float) -> tuple[FloatArray, FloatArray]:
@@ -145,8 +146,11 @@ class ConsensusCore:
         innovation = nearest - self.comfort_estimate
         l1, l2 = self._meter_gains
         h = self.step_s
-        self.comfort_estimate = self.comfort_estimate + h * (model_rate + self.bias
-                                                             + l1 * innovation)
+        # warm-up: until the observer's own gain takes over, ε̂ is the running mean of the
+        # readings (gain 1/k), so a noisy first sample does not linger for hours
+        correction = max(l1 * h, 1.0 / (self.samples + 1))
+        self.comfort_estimate = self.comfort_estimate + h * (model_rate + self.bias) \
+            + correction * innovation
         self.bias = self.bias + h * l2 * innovation
         return self.comfort_estimate, self._a * self.comfort_estimate + known + self.bias
 
@@ -198,6 +202,7 @@ class ConsensusCore:
 
         self.previous_power = power
         self.started = True
+        self.samples += 1
         shared = np.empty((self.n, len(SHARED_COLUMNS)))
         shared[:, COMFORT] = comfort
         shared[:, RATE] = own_rate

@@ -128,7 +128,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--seed", type=int, default=0, help="random seed (noise, model error)")
     sim.add_argument("--synthetic", type=int, default=None, metavar="N",
                      help="a random heterogeneous campus of N buildings instead of --campus; "
-                          "the commitment is scaled by N/6")
+                          "the commitment is scaled with the campus baseline, or to 80 %% of "
+                          "its ceiling if that is lower")
     sim.add_argument("--step", type=_typed(sim, _non_negative, "--step"), default=None,
                      metavar="SECONDS", help="control step (default: the campus file's, 1 s "
                                              "for the explicit modes)")
@@ -191,8 +192,19 @@ def run_simulate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> i
         if args.synthetic < 1:
             parser.error("--synthetic needs at least 1 building")
         campus = synthetic_campus(args.synthetic, args.seed, base=config)
-        schedule = schedule.scaled(args.synthetic / 6.0)
-        description += f" (scaled ×{args.synthetic / 6:g} for {args.synthetic} buildings)"
+        reference = Campus.from_config(config)
+        ambient = float(campus.ambient(schedule.start_s))
+        factor = float(campus.params.baseline_power(ambient).sum()
+                       / reference.params.baseline_power(ambient).sum())
+        ceiling = feasibility(schedule.scaled(factor), campus.params, campus.leader,
+                              campus.ambient).ceiling_kw
+        if schedule.peak_kw * factor > ceiling:  # random campuses are often less flexible
+            factor = 0.8 * ceiling / schedule.peak_kw
+            description += " (scaled to 80 % of this campus's ceiling"
+        else:
+            description += " (scaled with the campus baseline"
+        schedule = schedule.scaled(factor)
+        description += f", ×{factor:.3g}, {args.synthetic} buildings)"
     else:
         campus = Campus.from_config(config)
     check = feasibility(schedule, campus.params, campus.leader, campus.ambient)

@@ -2,9 +2,9 @@
 
 Baseline.  The counterfactual is the power that holds each building's setpoint at the same
 ambient (eq. 1 at steady state with the plant's true parameters), aligned to the building's
-metered power at the start of the event (a utility's day-of adjustment): a building that sat a
-little off its setpoint before the event, e.g. because of a quantized thermostat, is not paid
-for that offset.
+metered power over the 10 minutes before the event (a utility's day-of adjustment): a building
+that sat a little off its setpoint before the event, e.g. because of a quantized thermostat, is
+not paid for that offset.
 
 Commitment tracking: e(t) = campus reduction − R*(t), RMS and max outside a settling window
 after each change; time until the 60 s moving average of the reduction stays within 5 % of the
@@ -24,6 +24,7 @@ from leader_console.schedule import CommitmentSchedule
 FloatArray = NDArray[np.float64]
 
 SETTLE_S = 600.0
+PRE_EVENT_WINDOW_S = 600.0
 
 
 @dataclass(frozen=True)
@@ -35,10 +36,13 @@ class CommitmentKPIs:
 
 
 def day_of_baseline(time: FloatArray, power: FloatArray, counterfactual: FloatArray,
-                    event_start_s: float) -> FloatArray:
-    """(T, n) baseline: counterfactual shifted to the metered power at event start."""
+                    event_start_s: float, window_s: float = PRE_EVENT_WINDOW_S) -> FloatArray:
+    """(T, n) baseline: the counterfactual shifted by each building's mean offset from it over
+    the ``window_s`` before the event (one sample if the run starts later)."""
     k = min(int(np.searchsorted(time, event_start_s)), len(time) - 1)
-    return np.asarray(counterfactual + (power[k] - counterfactual[k]), dtype=np.float64)
+    first = min(int(np.searchsorted(time, event_start_s - window_s)), k)
+    offset = np.mean(power[first:k + 1] - counterfactual[first:k + 1], axis=0)
+    return np.asarray(counterfactual + offset, dtype=np.float64)
 
 
 def settled_mask(time: FloatArray, schedule: CommitmentSchedule, settle_s: float = SETTLE_S

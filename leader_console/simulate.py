@@ -11,6 +11,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -77,7 +78,6 @@ class SimulationResult:
     ramp: FloatArray  # (T, n) commanded u
     comfort_index: FloatArray  # (T, n) true ε
     comfort_rate: FloatArray  # (T, n) true ξ
-    consensus_error: FloatArray  # (T, n, 2) true δ
     consensus_estimate: FloatArray  # (T, n, 2) δ̂
     reference: FloatArray  # (T, 2) ε_ref, ξ_ref
     commitment: FloatArray  # (T,) R*
@@ -89,6 +89,14 @@ class SimulationResult:
     @property
     def ids(self) -> tuple[str, ...]:
         return self.campus.params.ids
+
+    @cached_property
+    def consensus_error(self) -> FloatArray:
+        """(T, n, 2) true δ of eq. (9), from the true states (computed on first use)."""
+        graph = self.campus.graph
+        return np.stack([_consensus_over_time(graph, self.comfort_index, self.reference[:, 0]),
+                         _consensus_over_time(graph, self.comfort_rate, self.reference[:, 1])],
+                        axis=2)
 
     @property
     def observer_error(self) -> FloatArray:
@@ -113,6 +121,7 @@ def simulate(campus: Campus, schedule: CommitmentSchedule,
              options: SimulationOptions = SimulationOptions(),
              progress: Callable[[float], None] | None = None) -> SimulationResult:
     """Run ``schedule`` on ``campus``; ``progress`` is called with the fraction done."""
+    started = time.perf_counter()
     mode = get_mode(options.mode)
     control = campus.control.model_copy(update={"step": control_step(campus, mode, options)})
     h = control.step
@@ -140,12 +149,8 @@ def simulate(campus: Campus, schedule: CommitmentSchedule,
     ambient = campus.ambient(times)
     ambient_mid = campus.ambient(times + 0.5 * h)
     plant = ThermalPlant.at_setpoint(truth, float(ambient[0]))
-    a_true, b_true = truth.a, truth.b
-    r_true = truth.r(ambient[:, None])  # (T, n)
 
-    record = {name: np.empty((steps, n)) for name in
-              ("temperature", "measured", "power", "ramp", "comfort", "rate")}
-    delta = np.empty((steps, n, 2))
+    record = {name: np.empty((steps, n)) for name in ("temperature", "measured", "power", "ramp")}
     delta_hat = np.empty((steps, n, 2))
     reference = np.empty((steps, 2))
     commitment = np.empty(steps)
@@ -154,7 +159,6 @@ def simulate(campus: Campus, schedule: CommitmentSchedule,
     shared = np.zeros((n, len(SHARED_COLUMNS)))
     shared[:, COMFORT] = truth.comfort_index(sensor.read(plant.temperature, rng))
     report_every = max(1, steps // 100)
-    started = time.perf_counter()
     for k in range(steps):
         t = float(times[k])
         measured = sensor.read(plant.temperature, rng)
@@ -162,18 +166,11 @@ def simulate(campus: Campus, schedule: CommitmentSchedule,
         ref = generator.reference(t, campus_meter_kw=float(power.sum()),
                                   ambient=float(ambient[k]))
         result = core.step(measured, power, ambient[k], shared[sources], ref)
-
-        comfort = truth.comfort_index(plant.temperature)
-        rate = a_true * comfort + b_true * power + r_true[k]
-        delta[k, :, 0] = edges.combine(comfort, comfort[sources], ref.comfort_index)
-        delta[k, :, 1] = edges.combine(rate, rate[sources], ref.comfort_rate)
         delta_hat[k] = result.consensus_estimate
         record["temperature"][k] = plant.temperature
         record["measured"][k] = measured
         record["power"][k] = power
         record["ramp"][k] = result.ramp
-        record["comfort"][k] = comfort
-        record["rate"][k] = rate
         reference[k] = (ref.comfort_index, ref.comfort_rate)
         commitment[k] = ref.commitment_kw
         effective[k] = generator.effective_commitment_kw
@@ -182,14 +179,32 @@ def simulate(campus: Campus, schedule: CommitmentSchedule,
         shared = result.shared
         if progress is not None and k % report_every == 0:
             progress(k / steps)
-    wall = time.perf_counter() - started
     if progress is not None:
         progress(1.0)
 
+    # the true states, for KPIs and observer errors, computed once over the whole run
+    comfort = truth.comfort_index(record["temperature"])
+    rate = truth.a * comfort + truth.b * record["power"] + truth.r(ambient[:, None])
     return SimulationResult(
         campus=campus, schedule=schedule, mode=mode, options=options, model=model, time=times,
         temperature=record["temperature"], measured_temperature=record["measured"],
-        power=record["power"], ramp=record["ramp"], comfort_index=record["comfort"],
-        comfort_rate=record["rate"], consensus_error=delta, consensus_estimate=delta_hat,
-        reference=reference, commitment=commitment, effective_commitment=effective,
-        counterfactual=truth.baseline_power(ambient[:, None]), wall_time_s=wall)
+        power=record["power"], ramp=record["ramp"], comfort_index=comfort, comfort_rate=rate,
+        consensus_estimate=delta_hat, reference=reference,
+        commitment=commitment, effective_commitment=effective,
+        counterfactual=truth.baseline_power(ambient[:, None]),
+        wall_time_s=time.perf_counter() - started)
+
+
+def _consensus_over_time(graph: CommunicationGraph, values: FloatArray, plan: FloatArray
+                         ) -> FloatArray:
+    """eq. (9) for every sample at once: (T, n) values, (T,) plan → (T, n)."""
+    received = np.zeros_like(values)
+    order = np.argsort(graph.target, kind="stable")
+    targets = graph.target[order]
+    weighted = values[:, graph.source[order]] * graph.weight[order]
+    if len(targets):
+        starts = np.flatnonzero(np.r_[True, targets[1:] != targets[:-1]])
+        received[:, targets[starts]] = np.add.reduceat(weighted, starts, axis=1)
+    out = graph.in_degree() * values - received
+    out[:, graph.leader] -= plan
+    return np.asarray(out, dtype=np.float64)

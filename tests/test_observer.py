@@ -1,4 +1,4 @@
-"""Super-twisting observer eq. (11)–(12): finite-time convergence noise-free, both discretizations."""
+"""Super-twisting observer eq. (11)–(12): finite-time convergence noise-free, both schemes."""
 
 from __future__ import annotations
 

@@ -15,7 +15,7 @@ def test_coefficient_magnitudes_in_si(campus: Campus) -> None:
     assert np.all((np.abs(p.a) > 1e-6) & (np.abs(p.a) < 1e-4))
     assert np.all((np.abs(p.b) > 1e-8) & (np.abs(p.b) < 1e-6))
     tau_h = p.resistance * p.capacitance / 3600
-    assert 7 <= tau_h.min() and tau_h.max() <= 19
+    assert tau_h.min() >= 7 and tau_h.max() <= 19
     assert_allclose(p.a[0], -1 / (1.5 * 10 * 3600))
     assert_allclose(p.b[0], -2.5 / (2 * 2 * 10 * 3600 * 100))
 
@@ -44,7 +44,7 @@ def test_free_response_is_exponential(campus: Campus) -> None:
     assert_allclose(plant.temperature, expected, rtol=1e-12)
     # PHYSICS.md: with every TCL off ε rises only about 0.06–0.23 per hour
     rise = p.comfort_index(plant.temperature) - 0.5
-    assert 0.05 < rise.min() and rise.max() < 0.25
+    assert rise.min() > 0.05 and rise.max() < 0.25
 
 
 def test_comfort_rate_is_the_derivative_of_the_comfort_index(campus: Campus) -> None:
