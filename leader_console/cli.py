@@ -284,7 +284,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"leader-console: {exc}", file=sys.stderr)
         return 2
     parser.error(f"unknown command {args.command}")
-    return 2
 
 
 if __name__ == "__main__":
