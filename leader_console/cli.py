@@ -139,6 +139,18 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--plot", type=Path, default=None, metavar="DIR",
                      help="write PNG figures like the paper's into DIR")
 
+    plan = commands.add_parser(
+        "plan", help="preview a DR request before committing to it",
+        description="Show what a request would do before committing: the leader's comfort "
+                    "trajectory, each building's share in kW, its temperature at the end of "
+                    "the event against its band, campus power against baseline, and whether "
+                    "the request is feasible (the ceiling and the building that binds). "
+                    "Exit status 0 if feasible, 3 if not.",
+        epilog="example: leader-console plan --reduce 300kW --for 1h --start 16:00 --ramp 5min")
+    add_campus_argument(plan)
+    add_schedule_arguments(plan)
+    plan.add_argument("--json", action="store_true", help="print the preview as JSON")
+
     cert = commands.add_parser(
         "certify", help="check the paper's assumptions and print the Theorem 1 bounds",
         description="Check Assumptions 1-5 and the conditions of Theorem 1 for a campus file "
@@ -237,6 +249,16 @@ def run_simulate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> i
     return 0
 
 
+def run_plan(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from leader_console.preview import preview, render
+    from leader_console.simulate import Campus
+
+    _, _, schedule = schedule_from_args(parser, args)
+    result = preview(Campus.from_config(load_campus(args.campus)), schedule)
+    print(result.model_dump_json(indent=2) if args.json else render(result))
+    return 0 if result.feasible else 3
+
+
 def run_certify(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     from leader_console.certify import certify
     from leader_console.simulate import Campus
@@ -246,8 +268,8 @@ def run_certify(parser: argparse.ArgumentParser, args: argparse.Namespace) -> in
     cert = certify(campus, get_mode(args.mode), schedule)
     if args.json:
         print(json.dumps({
-            "holds": cert.holds,
-            "checks": [{"name": c.name, "holds": c.holds, "detail": c.detail}
+            "holds": bool(cert.holds),
+            "checks": [{"name": c.name, "holds": bool(c.holds), "detail": c.detail}
                        for c in cert.checks],
             "figures": {k: float(v) for k, v in cert.figures.items()},
             "closed_loop_eigenvalues": [[z.real, z.imag] for z in cert.closed_loop_eigenvalues],
@@ -278,6 +300,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "simulate":
             return run_simulate(parser, args)
+        if args.command == "plan":
+            return run_plan(parser, args)
         if args.command == "certify":
             return run_certify(parser, args)
     except ConfigError as exc:

@@ -1,0 +1,95 @@
+"""The durable decision log of the facility manager.
+
+One JSON object per line, appended and fsync'ed before a decision is published, so that it
+survives a crash of the console (a torn last line from a crash mid-write is skipped on read,
+and reported). A restarted console reads the log to know the active plan.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from leader_console.schedule import CommitmentSchedule
+
+Action = Literal["start", "revise", "extend", "stop"]
+
+
+class Decision(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    schema_version: Literal[1] = 1
+    campus: str
+    operator: str
+    action: Action
+    plan_version: int = Field(ge=1)
+    wall_time_s: float
+    campus_time_s: float
+    schedule: CommitmentSchedule
+    request: str  # what the manager asked for, in their words (the command line)
+    preview: dict[str, Any]
+    override_ceiling: bool = False
+    acknowledged: bool | None = None  # did the leader confirm it follows this version
+
+
+class EventLog:
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def append(self, decision: Decision) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        line = decision.model_dump_json() + "\n"
+        fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        try:
+            os.write(fd, line.encode())
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+    def read(self) -> tuple[list[Decision], list[str]]:
+        """All decisions in order, and a note for every line that could not be read."""
+        if not self.path.exists():
+            return [], []
+        decisions, problems = [], []
+        for number, line in enumerate(self.path.read_text().splitlines(), start=1):
+            if not line.strip():
+                continue
+            try:
+                decisions.append(Decision.model_validate(json.loads(line)))
+            except (ValueError, ValidationError) as exc:
+                problems.append(f"{self.path}:{number}: unreadable entry skipped ({exc})"[:300])
+        return decisions, problems
+
+    def latest(self, campus: str) -> Decision | None:
+        for decision in reversed(self.read()[0]):
+            if decision.campus == campus:
+                return decision
+        return None
+
+    def active(self, campus: str, campus_time_s: float) -> Decision | None:
+        """The decision whose plan is still running at ``campus_time_s`` (None if ended)."""
+        last = self.latest(campus)
+        if last is None or campus_time_s >= last.schedule.end_s:
+            return None
+        return last
+
+    def next_version(self, campus: str) -> int:
+        last = self.latest(campus)
+        return 1 if last is None else last.plan_version + 1
+
+
+def default_log_path(campus: str) -> Path:
+    base = Path(os.environ.get("CAMPUS_DR_STATE", Path.home() / ".local" / "state" / "campus-dr"))
+    return base / f"{campus}-decisions.jsonl"
+
+
+def operator_name() -> str:
+    return os.environ.get("USER") or os.environ.get("LOGNAME") or f"uid{os.getuid()}"
+
+
+def now() -> float:
+    return time.time()
