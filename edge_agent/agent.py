@@ -321,7 +321,10 @@ class EdgeAgent:
             "consensus_estimate": [float(v) for v in result.consensus_estimate[0]],
             "own_state": [float(v) for v in result.own_state[0]],
             "comfort_index": measured_comfort,
-            "neighbour_lag": lags, "meter_kw": meter_kw, "meter_lag": meter_lag,
+            "neighbour_lag": lags,
+            "neighbour_rows": {s: [float(v) for v in rows[e]]
+                               for e, s in enumerate(self.neighbours)},
+            "meter_kw": meter_kw, "meter_lag": meter_lag,
             "commitment_kw": plan.commitment_kw if self.is_leader else None,
             "reference": [plan.comfort_index, plan.comfort_rate] if self.is_leader else None,
             "plan_version": self.plan_version if self.is_leader else None,

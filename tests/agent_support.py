@@ -1,0 +1,175 @@
+"""Helpers of the edge-agent tests: real processes, real zenoh sessions, stopped by PID."""
+
+from __future__ import annotations
+
+import json
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from edge_agent.config import CampusConfig
+from edge_agent.records import CampusRecord, assemble
+from edge_agent.units import format_clock
+from leader_console.kpi import commitment_tracking, day_of_baseline
+from leader_console.schedule import SCENARIOS
+from leader_console.simulate import Campus, SimulationOptions, simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+ROUTER = ROOT / "deploy" / "router.py"
+PY = sys.executable
+LEAD_S, TAIL_S = 900.0, 1800.0
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class Processes:
+    """Child processes of one test; every one is stopped by its own PID at the end."""
+
+    def __init__(self, log_dir: Path) -> None:
+        self.log_dir = log_dir
+        self.children: dict[str, subprocess.Popen[bytes]] = {}
+
+    def start(self, name: str, command: list[str], prefix: list[str] | None = None,
+              stdout_pipe: bool = False) -> subprocess.Popen[bytes]:
+        log = (self.log_dir / f"{name}.log").open("wb")
+        process = subprocess.Popen([*(prefix or []), *command], stderr=log,
+                                   stdout=subprocess.PIPE if stdout_pipe else log,
+                                   stdin=subprocess.DEVNULL, cwd=ROOT)
+        self.children[name] = process
+        return process
+
+    def log(self, name: str) -> str:
+        return (self.log_dir / f"{name}.log").read_text(errors="replace")
+
+    def summary(self, name: str) -> dict[str, Any]:
+        for line in self.log(name).splitlines():
+            if " summary " in line:
+                return dict(json.loads(line.split(" summary ", 1)[1]))
+        raise AssertionError(f"{name} printed no summary:\n{self.log(name)[-3000:]}")
+
+    def stop_all(self, grace_s: float = 3.0) -> None:
+        for process in self.children.values():
+            if process.poll() is None:
+                process.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + grace_s
+        for process in self.children.values():
+            try:
+                process.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+
+
+@contextmanager
+def processes(log_dir: Path) -> Iterator[Processes]:
+    procs = Processes(log_dir)
+    try:
+        yield procs
+    finally:
+        procs.stop_all()
+
+
+def start_router(procs: Processes, listen: list[str], prefix: list[str] | None = None,
+                 timeout_s: float = 20.0) -> None:
+    command = [PY, str(ROUTER)]
+    for endpoint in listen:
+        command += ["--listen", endpoint]
+    process = procs.start("router", command, prefix, stdout_pipe=True)
+    assert process.stdout is not None
+    line: list[bytes] = []
+    reader = threading.Thread(target=lambda: line.append(process.stdout.readline()  # type: ignore[union-attr]
+                                                         ), daemon=True)
+    reader.start()
+    reader.join(timeout_s)
+    if not line or not line[0].startswith(b"READY"):
+        raise AssertionError(f"router did not start:\n{procs.log('router')}")
+
+
+@dataclass
+class CampusRun:
+    record: CampusRecord
+    summaries: dict[str, dict[str, Any]]
+    wall_s: float
+
+
+def run_campus(procs: Processes, campus: CampusConfig, record_dir: Path, mode: str,
+               time_scale: float, connect_for: Callable[[str], str],
+               prefix_for: Callable[[str], list[str] | None] = lambda _: None,
+               scenario: str = "A", warmup_s: float = 6.0, timeout_s: float = 150.0,
+               campus_file: Path | None = None) -> CampusRun:
+    """Meter (if the mode needs it) and one agent process per building; waits for the end."""
+    from edge_agent.modes import get_mode
+
+    schedule = SCENARIOS[scenario][1]
+    start = schedule.start_s - LEAD_S
+    duration = schedule.end_s + TAIL_S - start
+    epoch = time.time() + warmup_s
+    common = ["--time-scale", repr(time_scale), "--epoch", repr(epoch),
+              "--start", format_clock(start), "--duration", repr(duration)]
+    if campus_file is not None:
+        common += ["--campus", str(campus_file)]
+    if get_mode(mode).campus_loop:
+        procs.start("meter", [PY, "-m", "edge_agent.meter", *common, "--zenoh-mode", "client",
+                              "--connect", connect_for("meter")], prefix_for("meter"))
+    for building in campus.ids:
+        command = [PY, "-m", "edge_agent.cli", *common, "--building", building, "--mode", mode,
+                   "--zenoh-mode", "client", "--connect", connect_for(building),
+                   "--record", str(record_dir / f"{building}.jsonl")]
+        if building == campus.leader:
+            command += ["--scenario", scenario]
+        procs.start(building, command, prefix_for(building))
+    started = time.monotonic()
+    for building in campus.ids:
+        process = procs.children[building]
+        try:
+            code = process.wait(max(1.0, timeout_s - (time.monotonic() - started)))
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"{building} did not finish:\n{procs.log(building)[-3000:]}"
+                                 ) from None
+        assert code == 0, f"{building} exited with {code}:\n{procs.log(building)[-3000:]}"
+    wall = time.monotonic() - started
+    record = assemble({b: record_dir / f"{b}.jsonl" for b in campus.ids})
+    return CampusRun(record=record, summaries={b: procs.summary(b) for b in campus.ids},
+                     wall_s=wall)
+
+
+def compare_with_simulator(run: CampusRun, campus: CampusConfig, mode: str,
+                           scenario: str = "A") -> dict[str, float]:
+    schedule = SCENARIOS[scenario][1]
+    sim = simulate(Campus.from_config(campus), schedule, SimulationOptions(mode=mode))
+    reduction = (day_of_baseline(sim.time, sim.power, sim.counterfactual, schedule.start_s)
+                 - sim.power).sum(axis=1)
+    reference = commitment_tracking(sim.time, reduction, schedule)
+    record = run.record
+    assert len(record.time) == len(sim.time), (len(record.time), len(sim.time))
+    np.testing.assert_array_equal(record.time, sim.time)
+    distributed = record.kpis(schedule)
+    settled = record.time >= schedule.start_s + 1800.0
+    leader = record.ids.index(campus.leader)
+    spread = np.abs(record.comfort_index - record.comfort_index[:, [leader]])
+    sim_spread = np.abs(sim.comfort_index - sim.comfort_index[:, [leader]])
+    return {
+        "rms_distributed_kw": distributed.rms_error_kw,
+        "rms_simulator_kw": reference.rms_error_kw,
+        "rms_gap_pct_of_commitment": 100.0 * abs(distributed.rms_error_kw
+                                                 - reference.rms_error_kw) / schedule.peak_kw,
+        "max_power_gap_kw": float(np.max(np.abs(record.power - sim.power))),
+        "max_consensus_gap": float(spread[settled].max()),
+        "max_consensus_gap_simulator": float(sim_spread[settled].max()),
+        "stale_inputs": float(record.stale.sum()),
+        "ticks": float(len(record.time)),
+    }

@@ -1,0 +1,114 @@
+"""The six buildings as separate edge-agent processes over real zenoh sessions.
+
+(a) on loopback, (c) across network namespaces joined by veth links; both run Scenario A
+accelerated and compare the campus with ``simulate()`` of the same scenario and mode.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import uuid
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from agent_support import compare_with_simulator, free_port, processes, run_campus, start_router
+
+from edge_agent.config import CampusConfig
+from edge_agent.modes import DEFAULT_MODE
+
+TIME_SCALE = 200.0  # Scenario A (6600 campus s, 1320 ticks of 5 s) in about 33 s
+
+
+def check_agreement(result: dict[str, float]) -> None:
+    # campus reduction RMS vs commitment within 2 % of the commitment of the simulator's
+    assert result["rms_gap_pct_of_commitment"] < 2.0, result
+    # every follower in consensus with the leader after settling (ε within 0.005, and no
+    # further from the leader than in the in-process simulation by more than 0.001)
+    assert result["max_consensus_gap"] < 0.005, result
+    assert result["max_consensus_gap"] < result["max_consensus_gap_simulator"] + 1e-3, result
+    # late messages happen on a loaded 2-core VM at 25 ms periods, but must stay rare
+    assert result["stale_inputs"] < 0.1 * result["ticks"] * 6, result
+
+
+def test_agent_campus_loopback_matches_simulator(tmp_path: Path, campus_config: CampusConfig
+                                                 ) -> None:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    with processes(tmp_path) as procs:
+        start_router(procs, [endpoint])
+        run = run_campus(procs, campus_config, tmp_path, DEFAULT_MODE, TIME_SCALE,
+                         connect_for=lambda _: endpoint)
+    result = compare_with_simulator(run, campus_config, DEFAULT_MODE)
+    print("loopback", run.wall_s, result)
+    check_agreement(result)
+    for building, summary in run.summaries.items():
+        assert summary["ticks"] == result["ticks"], (building, summary)
+        assert sum(summary["rejected"].values()) == 0, (building, summary)
+
+
+# --- network namespaces --------------------------------------------------------------------
+
+def _ip(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(["ip", *args], capture_output=True, text=True, check=False)
+
+
+@pytest.fixture
+def namespaces() -> Iterator[dict[str, str]]:
+    """Three namespaces: the router's and two of agents, each agent one joined to the router's
+    by its own veth link (10.77.1.0/24 and 10.77.2.0/24)."""
+    tag = uuid.uuid4().hex[:6]
+    names = {"router": f"dr-r-{tag}", "a": f"dr-a-{tag}", "b": f"dr-b-{tag}"}
+    created: list[str] = []
+    try:
+        for ns in names.values():
+            result = _ip("netns", "add", ns)
+            if result.returncode != 0:
+                pytest.skip(f"the kernel refuses network namespaces here: `ip netns add` said "
+                            f"{result.stderr.strip()!r}")
+            created.append(ns)
+        for k, side in enumerate(("a", "b"), start=1):
+            left, right = f"vr{side}{tag}", f"v{side}{tag}"
+            steps = [
+                ("link", "add", left, "type", "veth", "peer", "name", right),
+                ("link", "set", left, "netns", names["router"]),
+                ("link", "set", right, "netns", names[side]),
+                ("-n", names["router"], "addr", "add", f"10.77.{k}.1/24", "dev", left),
+                ("-n", names[side], "addr", "add", f"10.77.{k}.2/24", "dev", right),
+                ("-n", names["router"], "link", "set", left, "up"),
+                ("-n", names[side], "link", "set", right, "up"),
+            ]
+            for step in steps:
+                result = _ip(*step)
+                if result.returncode != 0:
+                    pytest.skip(f"cannot build the veth links: ip {' '.join(step)}: "
+                                f"{result.stderr.strip()}")
+        for ns in names.values():
+            _ip("-n", ns, "link", "set", "lo", "up")
+        yield names
+    finally:
+        for ns in created:  # deleting a namespace removes its veth ends too
+            _ip("netns", "del", ns)
+
+
+def test_agent_campus_across_namespaces(tmp_path: Path, campus_config: CampusConfig,
+                                        namespaces: dict[str, str]) -> None:
+    port = free_port()
+    # buildings alternate between the two agent namespaces, so every graph edge but one
+    # crosses namespaces through the router (B0 a, B1 b, B2 a, B3 b, B4 a, B5 b; meter in b)
+    side = {b: ("a", "b")[i % 2] for i, b in enumerate(campus_config.ids)}
+    side["meter"] = "b"
+
+    def connect_for(name: str) -> str:
+        return f"tcp/10.77.{1 if side[name] == 'a' else 2}.1:{port}"
+
+    def prefix_for(name: str) -> list[str]:
+        return ["ip", "netns", "exec", namespaces[side[name]]]
+
+    with processes(tmp_path) as procs:
+        start_router(procs, [f"tcp/0.0.0.0:{port}"],
+                     prefix=["ip", "netns", "exec", namespaces["router"]])
+        run = run_campus(procs, campus_config, tmp_path, DEFAULT_MODE, TIME_SCALE,
+                         connect_for=connect_for, prefix_for=prefix_for)
+    result = compare_with_simulator(run, campus_config, DEFAULT_MODE)
+    print("namespaces", run.wall_s, result)
+    check_agreement(result)
