@@ -51,6 +51,9 @@ class BuildingConfig(_Strict):
     tcl_count: int = Field(gt=0)
     rated_power_per_tcl: Annotated[Power, Field(gt=0)]
     ramp_limit: Annotated[RampRate, Field(gt=0)] = Field(description="ū: max |dP/dt|")
+    comfort_guard: Annotated[TemperatureDelta, Field(gt=0)] = Field(
+        default=1.0, description="hard limit beyond the band edge: past it, protecting the "
+                                 "occupants overrides DR (beyond the paper)")
 
     @property
     def max_power_kw(self) -> float:

@@ -58,6 +58,8 @@ class StepResult:
     shared: FloatArray  # (n, 3) rows to publish, SHARED_COLUMNS
     consensus_estimate: FloatArray  # (n, 2) δ̂_i the controller used (δ̂_i1 ≈ y^δ_i, eq. 10)
     own_state: FloatArray  # (n, 2) the building's own (ε, ξ) as it shares them (ξ = 0: unknown)
+    guard: NDArray[np.int8]  # +1 too warm, −1 too cold: the comfort guard overrode DR
+    isolated: NDArray[np.bool_]  # no live source: returning to baseline at the ramp limit
 
     @property
     def consensus_output(self) -> FloatArray:
@@ -122,6 +124,8 @@ class ConsensusCore:
         self.baseline_calibration = np.zeros((n, 2))  # (P, θamb) at start (open-loop)
         self.started = False
         self.samples = 0  # control periods run so far (the meter observer's warm-up)
+        self.guard_state = np.zeros(n, dtype=np.int8)
+        self._live_cache: dict[bytes, tuple[InEdges, NDArray[np.bool_]]] = {}
 
     def _own_meter_state(self, comfort: FloatArray, power: FloatArray,
                          ambient: FloatArray | float) -> tuple[FloatArray, FloatArray]:
@@ -155,15 +159,24 @@ class ConsensusCore:
         return self.comfort_estimate, self._a * self.comfort_estimate + known + self.bias
 
     def step(self, temperature: FloatArray, power: FloatArray, ambient: FloatArray | float,
-             neighbours: FloatArray, plan: PlanReference) -> StepResult:
+             neighbours: FloatArray, plan: PlanReference,
+             alive: NDArray[np.bool_] | None = None) -> StepResult:
         """One control period.
 
         ``temperature`` and ``power`` are this set's own measurements, ``neighbours`` is one
-        row of SHARED_COLUMNS per in-edge (``InEdges`` order), ``plan`` the manager's plan.
+        row of SHARED_COLUMNS per in-edge (``InEdges`` order), ``plan`` the manager's plan,
+        ``alive`` (per in-edge, default all) whether that neighbour's data is fresh.
+
+        Fail-safe semantics (docs/failsafe.md, beyond the paper): a stale neighbour is dropped
+        from δ_i with the remaining weights renormalized; with no source left the building
+        returns to its baseline at its ramp limit; past the comfort guard the occupants win.
         """
         h = self.step_s
         mode = self.mode
         edges = self.edges
+        isolated = np.zeros(self.n, dtype=bool)
+        if alive is not None and not np.all(alive):
+            edges, isolated = self._live_edges(alive)
         comfort = self.model.comfort_index(temperature)
         own_rate = np.zeros(self.n)
         estimate = np.empty((self.n, 2))
@@ -176,7 +189,7 @@ class ConsensusCore:
             estimate[:, 0] = edges.combine(comfort, neighbours[:, COMFORT], plan.comfort_index)
             estimate[:, 1] = edges.combine(own_rate, neighbours[:, RATE], plan.comfort_rate)
             self.estimate = estimate
-            ramp = self._feedback(neighbours, plan)
+            ramp = self._feedback(edges, neighbours, plan)
         else:
             output = edges.combine(comfort, neighbours[:, COMFORT], plan.comfort_index)
             if not self.started:
@@ -198,7 +211,14 @@ class ConsensusCore:
                     derivative - self.estimate[:, 1]) if mode.lowpass else derivative
             self.estimate = estimate
             self.previous_output = output
-            ramp = self._feedback(neighbours, plan)
+            ramp = self._feedback(edges, neighbours, plan)
+
+        if np.any(isolated):
+            back = saturate((self._baseline_estimate(power, ambient) - power) / h,
+                            self.model.ramp_limit)
+            ramp = np.where(isolated, back, ramp)
+        guard = self._comfort_guard(temperature)
+        ramp = np.where(guard != 0, guard * self.model.ramp_limit, ramp)
 
         self.previous_power = power
         self.started = True
@@ -208,16 +228,43 @@ class ConsensusCore:
         shared[:, RATE] = own_rate
         shared[:, INPUT_EFFECT] = self._b * ramp
         return StepResult(ramp=ramp, shared=shared, consensus_estimate=estimate,
-                          own_state=shared[:, :2])
+                          own_state=shared[:, :2], guard=guard, isolated=isolated)
 
-    def _feedback(self, neighbours: FloatArray, plan: PlanReference) -> FloatArray:
+    def _live_edges(self, alive: NDArray[np.bool_]) -> tuple[InEdges, NDArray[np.bool_]]:
+        key = np.asarray(alive, dtype=bool).tobytes()
+        if key not in self._live_cache:
+            self._live_cache[key] = self.edges.with_alive(np.asarray(alive, dtype=bool))
+        return self._live_cache[key]
+
+    def _baseline_estimate(self, power: FloatArray, ambient: FloatArray | float) -> FloatArray:
+        """Power that holds the setpoint: ξ̂ = 0 at ε = ½ (with the meter observer's bias ŵ
+        where there is one), else the model's n(θamb − θset)/(ηR)."""
+        if self.mode.estimator == "meter":
+            return np.asarray(-(self._a * 0.5 + self.model.r(ambient) + self.bias) / self._b)
+        return np.asarray(self.model.baseline_power(ambient), dtype=np.float64)
+
+    def _comfort_guard(self, temperature: FloatArray) -> NDArray[np.int8]:
+        """+1 (cool at full ramp) above band + guard until back inside the band, −1 below."""
+        high = self.model.setpoint + self.model.tolerance
+        low = self.model.setpoint - self.model.tolerance
+        guard = self.model.guard
+        state = self.guard_state
+        state = np.where(temperature > high + guard, 1, state)
+        state = np.where(temperature < low - guard, -1, state)
+        state = np.where((state == 1) & (temperature <= high), 0, state)
+        state = np.where((state == -1) & (temperature >= low), 0, state)
+        self.guard_state = state.astype(np.int8)
+        return self.guard_state
+
+    def _feedback(self, edges: InEdges, neighbours: FloatArray, plan: PlanReference
+                  ) -> FloatArray:
         """eq. (13)–(15) on the current δ̂, plus (modes with ``feedforward``, beyond the paper)
         the neighbours' mean input effect: u_ff = (Σ a_ij b_j u_j + p_i b_0 u_ref)/(d_i b_i),
         which removes the per-hop lag of following a ramping leader."""
         v = self._control(self.controller, self.estimate, self._a, self.step_s)
         if self.mode.feedforward:
-            v = v + self.edges.neighbour_sum(neighbours[:, INPUT_EFFECT], plan.input_effect) / (
-                self.edges.degree * self._b)
+            v = v + edges.neighbour_sum(neighbours[:, INPUT_EFFECT], plan.input_effect) / (
+                edges.degree * self._b)
         return saturate(v, self.controller.ramp_limit)
 
     def _open_loop(self, power: FloatArray, ambient: FloatArray | float, plan: PlanReference

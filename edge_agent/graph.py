@@ -13,7 +13,7 @@ in-process simulator, one building for an edge agent.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -34,6 +34,17 @@ class InEdges:
     sources: tuple[str, ...]  # id of the sending building, per edge
     pin: FloatArray  # weight on the manager's plan, per local building
     degree: FloatArray  # Σ_j a_ij + pin, per local building
+
+    def with_alive(self, alive: NDArray[np.bool_]) -> tuple[InEdges, NDArray[np.bool_]]:
+        """Drop dead in-edges, renormalizing each building's remaining weights so that its
+        in-degree (and so its designed loop gain) stays the same.  Also returns, per local
+        building, whether it has no source left (no live in-edge and no pin)."""
+        live_weight = np.where(alive, self.weight, 0.0)
+        total = np.bincount(self.target, weights=self.weight, minlength=len(self.degree))
+        remaining = np.bincount(self.target, weights=live_weight, minlength=len(self.degree))
+        scale = np.divide(total, remaining, out=np.zeros_like(total), where=remaining > 0)
+        isolated = (remaining <= 0) & (self.pin <= 0)
+        return replace(self, weight=live_weight * scale[self.target]), isolated
 
     def combine(self, own: FloatArray, neighbours: FloatArray, plan: float) -> FloatArray:
         """Σ_j a_ij (own_i − neighbour_j) + pin_i (own_i − plan)  (eq. 9 and 10)."""

@@ -35,6 +35,7 @@ class BuildingParameters:
     tcl_count: FloatArray  # n
     max_power: FloatArray  # n·rated [kW]
     ramp_limit: FloatArray  # ū [kW/s]
+    comfort_guard: FloatArray | None = None  # [°C] beyond the band edge; None: 1 °C
 
     @classmethod
     def from_config(cls, buildings: list[BuildingConfig]) -> Self:
@@ -51,6 +52,7 @@ class BuildingParameters:
             tcl_count=column("tcl_count"),
             max_power=np.array([b.max_power_kw for b in buildings]),
             ramp_limit=column("ramp_limit"),
+            comfort_guard=column("comfort_guard"),
         )
 
     def __len__(self) -> int:
@@ -61,8 +63,9 @@ class BuildingParameters:
         fields = {
             name: getattr(self, name)[idx]
             for name in ("cop", "tolerance", "setpoint", "resistance", "capacitance",
-                         "tcl_count", "max_power", "ramp_limit")
+                         "tcl_count", "max_power", "ramp_limit", "guard")
         }
+        fields["comfort_guard"] = fields.pop("guard")
         return BuildingParameters(ids=tuple(self.ids[i] for i in idx), **fields)
 
     def with_model_error(self, resistance_factor: FloatArray, capacitance_factor: FloatArray
@@ -70,6 +73,10 @@ class BuildingParameters:
         """The same buildings as a controller with wrong R and C believes them to be."""
         return replace(self, resistance=self.resistance * resistance_factor,
                        capacitance=self.capacitance * capacitance_factor)
+
+    @property
+    def guard(self) -> FloatArray:
+        return np.full(len(self.ids), 1.0) if self.comfort_guard is None else self.comfort_guard
 
     # eq. (4) coefficients
     @property

@@ -53,6 +53,16 @@ class Campus:
 
 
 @dataclass(frozen=True)
+class Outage:
+    """A building's published data goes stale from ``start_s`` to ``end_s`` (its plant and
+    controller keep running); its out-neighbours drop it from their consensus error."""
+
+    building: str
+    start_s: float
+    end_s: float = float("inf")
+
+
+@dataclass(frozen=True)
 class SimulationOptions:
     mode: str = DEFAULT_MODE
     sensor_noise: float | None = None  # °C std; None: the campus file's
@@ -62,6 +72,7 @@ class SimulationOptions:
     step: float | None = None  # s; None: the campus file's control.step
     lead_s: float = 900.0  # simulated time before the first change
     tail_s: float = 1800.0  # after the last change has ramped
+    outages: tuple[Outage, ...] = ()
 
 
 @dataclass
@@ -83,6 +94,8 @@ class SimulationResult:
     commitment: FloatArray  # (T,) R*
     effective_commitment: FloatArray  # (T,) R* + campus-loop correction
     counterfactual: FloatArray  # (T, n) power that holds the setpoint (true plant)
+    guard: NDArray[np.int8]  # (T, n) comfort guard overriding DR (+1 too warm, −1 too cold)
+    isolated: NDArray[np.bool_]  # (T, n) no live source: returning to baseline
     wall_time_s: float = 0.0
     extra: dict[str, float] = field(default_factory=dict)
 
@@ -151,6 +164,10 @@ def simulate(campus: Campus, schedule: CommitmentSchedule,
     plant = ThermalPlant.at_setpoint(truth, float(ambient[0]))
 
     record = {name: np.empty((steps, n)) for name in ("temperature", "measured", "power", "ramp")}
+    guard = np.zeros((steps, n), dtype=np.int8)
+    isolated = np.zeros((steps, n), dtype=bool)
+    outage_source = [(np.flatnonzero(sources == graph.ids.index(o.building)), o.start_s, o.end_s)
+                     for o in options.outages]
     delta_hat = np.empty((steps, n, 2))
     reference = np.empty((steps, 2))
     commitment = np.empty(steps)
@@ -165,8 +182,16 @@ def simulate(campus: Campus, schedule: CommitmentSchedule,
         power = plant.power
         ref = generator.reference(t, campus_meter_kw=float(power.sum()),
                                   ambient=float(ambient[k]))
-        result = core.step(measured, power, ambient[k], shared[sources], ref)
+        alive = None
+        if outage_source:
+            alive = np.ones(len(sources), dtype=bool)
+            for edges_out, start, end in outage_source:
+                if start <= t < end:
+                    alive[edges_out] = False
+        result = core.step(measured, power, ambient[k], shared[sources], ref, alive)
         delta_hat[k] = result.consensus_estimate
+        guard[k] = result.guard
+        isolated[k] = result.isolated
         record["temperature"][k] = plant.temperature
         record["measured"][k] = measured
         record["power"][k] = power
@@ -191,7 +216,7 @@ def simulate(campus: Campus, schedule: CommitmentSchedule,
         power=record["power"], ramp=record["ramp"], comfort_index=comfort, comfort_rate=rate,
         consensus_estimate=delta_hat, reference=reference,
         commitment=commitment, effective_commitment=effective,
-        counterfactual=truth.baseline_power(ambient[:, None]),
+        counterfactual=truth.baseline_power(ambient[:, None]), guard=guard, isolated=isolated,
         wall_time_s=time.perf_counter() - started)
 
 
