@@ -196,7 +196,17 @@ def send_text_events(rec: Any, path: str, times: Sequence[float], texts: Sequenc
                      columns=rr.TextLog.columns(text=list(texts), level=[level] * len(texts)))
 
 
+SLICE = 32  # snapshots per send: a backlog is sent in slices, yielding the GIL in between
+
+
 def _log_batch(rec: Any, snapshots: Sequence[BuildingSnapshot], styled: set[str]) -> None:
+    for start in range(0, len(snapshots), SLICE):
+        if start:
+            time.sleep(0)  # let the control loop run between slices
+        _log_slice(rec, snapshots[start:start + SLICE], styled)
+
+
+def _log_slice(rec: Any, snapshots: Sequence[BuildingSnapshot], styled: set[str]) -> None:
     for snap in snapshots:
         if snap.building not in styled:
             styled.add(snap.building)
@@ -247,6 +257,14 @@ class _Queue:
                 self.dropped += 1
             self._items.append(item)
 
+    def put_back(self, items: Sequence[BuildingSnapshot]) -> None:
+        """Return ``items`` (older than anything queued) to the front; the oldest go first."""
+        with self._lock:
+            merged = [*items, *self._items]
+            excess = max(0, len(merged) - self._capacity)
+            self.dropped += excess
+            self._items = deque(merged[excess:])
+
     def take_all(self) -> list[BuildingSnapshot]:
         with self._lock:
             items = list(self._items)
@@ -267,6 +285,7 @@ class _SinkWorker(threading.Thread):
         self.application_id = application_id
         self.recording_id = recording_id
         self.queue = _Queue(capacity)
+        self.queue_capacity = capacity
         self.stop_event = threading.Event()
         self.sent = 0  # snapshots handed to rerun
         self.styled: set[str] = set()  # buildings whose static styles this stream has logged
@@ -320,6 +339,9 @@ class _GrpcWorker(_SinkWorker):
         self.blueprint = blueprint
         self.connected = False
         self.connections = 0  # successful connects, including reconnects
+        # sent since the last good check: a viewer that died may not have them; resent on
+        # the next connection (bounded like the queue)
+        self.unconfirmed: deque[BuildingSnapshot] = deque(maxlen=self.queue_capacity)
 
     def _connect(self) -> Any | None:
         if not port_open(self.host, self.port):
@@ -360,12 +382,17 @@ class _GrpcWorker(_SinkWorker):
             if batch:
                 _log_batch(rec, batch, self.styled)
                 self.sent += len(batch)
+                self.unconfirmed.extend(batch)
             if time.monotonic() >= next_check:
-                if not self._healthy(rec):
+                if self._healthy(rec):
+                    self.unconfirmed.clear()
+                else:
                     log.info("dashboard: lost the viewer at %s; will reconnect", self.url)
                     self._drop(rec)
                     rec = None
                     self.connected = False
+                    self.queue.put_back(list(self.unconfirmed))
+                    self.unconfirmed.clear()
                 next_check = time.monotonic() + (self.check_s if rec is not None
                                                  else self.retry_s)
             self.stop_event.wait(self.poll_s)

@@ -14,6 +14,7 @@ import os
 import shutil
 import subprocess
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -218,7 +219,9 @@ def read_scalar_series(path: str | os.PathLike[str], recording_id: str | None = 
     entity path (no leading '/') → (campus time s, values), sorted by time."""
     from rerun.chunk import RrdReader
 
-    reader = RrdReader(str(path))
+    with warnings.catch_warnings():  # agents' and live viewers' files have no footer: fine here
+        warnings.filterwarnings("ignore", message=".*no footer.*")
+        reader = RrdReader(str(path))
     store = None
     if recording_id is not None:
         store = next((s for s in reader.recordings() if s.recording_id == recording_id), None)
