@@ -37,45 +37,56 @@ _RED = (220, 50, 50)
 _BLUE = (40, 110, 220)
 _GREY = (150, 150, 150)
 _ORANGE = (240, 150, 30)
+_WHITE = (235, 235, 235)
 
 
-def campus_blueprint(ids: Sequence[str], columns: int | None = None) -> rrb.Blueprint:
+def campus_blueprint(ids: Sequence[str], columns: int | None = None,
+                     window: tuple[float, float] | None = None) -> rrb.Blueprint:
     """Campus reduction against commitment on top, then per-building power, temperatures
-    against their bands, comfort consensus, observer errors, and the decisions' text log."""
+    against their bands, comfort consensus, observer errors, and the decisions' text log.
+
+    ``window`` (campus s) fixes every plot's time axis, e.g. the whole offline run; by default
+    the axes span all the data. The time cursor follows the newest data."""
     ids = list(ids)
     columns = columns or min(len(ids), 6)
+    if window is None:
+        start, end = rrb.TimeRangeBoundary.infinite(), rrb.TimeRangeBoundary.infinite()
+    else:
+        start = rrb.TimeRangeBoundary.absolute(seconds=window[0])
+        end = rrb.TimeRangeBoundary.absolute(seconds=window[1])
+    axis = rrb.TimeAxis(link="Independent", view_range=rr.TimeRange(start=start, end=end))
+
+    def plot(name: str, contents: list[str], legend: bool = True) -> rrb.TimeSeriesView:
+        return rrb.TimeSeriesView(name=name, contents=contents, axis_x=axis,
+                                  plot_legend=rrb.PlotLegend(visible=legend))
 
     def each(leaf: str) -> list[str]:
         return [d.building_path(b, leaf) for b in ids]
 
     top = rrb.Horizontal(
-        rrb.TimeSeriesView(name="Campus reduction vs commitment (kW)",
-                           contents=[d.CAMPUS_REDUCTION, d.CAMPUS_COMMITMENT,
-                                     d.CAMPUS_EFFECTIVE]),
-        rrb.TimeSeriesView(name="Campus power vs baseline (kW)",
-                           contents=[d.CAMPUS_POWER, d.CAMPUS_BASELINE]),
-        rrb.TextLogView(name="Decisions and events",
-                        contents=[d.CAMPUS_EVENTS, *each(d.EVENTS)]),
+        plot("Campus reduction vs commitment (kW)",
+             [d.CAMPUS_REDUCTION, d.CAMPUS_COMMITMENT, d.CAMPUS_EFFECTIVE]),
+        plot("Campus power vs baseline (kW)", [d.CAMPUS_POWER, d.CAMPUS_BASELINE]),
+        rrb.TextLogView(name="Decisions and events", contents=[d.CAMPUS_EVENTS, *each(d.EVENTS)]),
         column_shares=[2, 2, 1.3])
-    power = rrb.Grid(*[rrb.TimeSeriesView(name=f"{b} power (kW)",
-                                          contents=[d.building_path(b, d.POWER),
-                                                    d.building_path(b, d.BASELINE)])
+    # per-building grids: no legends (grey is the baseline or the band, colour the building)
+    power = rrb.Grid(*[plot(f"{b} power (kW)",
+                            [d.building_path(b, d.POWER), d.building_path(b, d.BASELINE)],
+                            legend=False)
                        for b in ids], grid_columns=columns, name="Building power")
-    temperature = rrb.Grid(*[rrb.TimeSeriesView(
-        name=f"{b} temperature (°C)",
-        contents=[d.building_path(b, d.TEMPERATURE), d.building_path(b, d.BAND_LOW),
-                  d.building_path(b, d.BAND_HIGH)]) for b in ids],
-        grid_columns=columns, name="Temperatures and bands")
+    temperature = rrb.Grid(*[plot(f"{b} temperature (°C)",
+                                  [d.building_path(b, d.TEMPERATURE),
+                                   d.building_path(b, d.BAND_LOW), d.building_path(b, d.BAND_HIGH)],
+                                  legend=False)
+                             for b in ids], grid_columns=columns, name="Temperatures and bands")
     consensus = rrb.Horizontal(
-        rrb.TimeSeriesView(name="Comfort consensus: ε of every building and the plan",
-                           contents=[*each(d.COMFORT_ESTIMATE), *each(d.COMFORT_TRUE),
-                                     d.CAMPUS_PLAN[0]]),
-        rrb.TimeSeriesView(name="Observer error δ − δ̂ (comfort)",
-                           contents=each(d.OBSERVER_ERROR[0])),
-        rrb.TimeSeriesView(name="Observer error δ − δ̂ (rate, 1/s)",
-                           contents=each(d.OBSERVER_ERROR[1])))
+        plot("Comfort consensus: ε of every building and the plan",
+             [d.CAMPUS_PLAN[0], *each(d.COMFORT_ESTIMATE), *each(d.COMFORT_TRUE)]),
+        plot("Observer error δ − δ̂ (comfort)", each(d.OBSERVER_ERROR[0])),
+        plot("Observer error δ − δ̂ (rate, 1/s)", each(d.OBSERVER_ERROR[1])))
     layout = rrb.Vertical(top, power, temperature, consensus, row_shares=[1.3, 1, 1, 1.2])
-    return rrb.Blueprint(layout, rrb.TimePanel(timeline=d.TIMELINE, state="collapsed"),
+    return rrb.Blueprint(layout, rrb.TimePanel(timeline=d.TIMELINE, state="collapsed",
+                                               play_state="following"),
                          collapse_panels=True)
 
 
@@ -86,8 +97,8 @@ def _campus_styles() -> dict[str, Any]:
         d.CAMPUS_EFFECTIVE: rr.SeriesLines(names="effective commitment", colors=_ORANGE),
         d.CAMPUS_POWER: rr.SeriesLines(names="campus power", colors=_BLUE, widths=2.0),
         d.CAMPUS_BASELINE: rr.SeriesLines(names="baseline", colors=_GREY, widths=2.0),
-        d.CAMPUS_PLAN[0]: rr.SeriesLines(names="plan ε_ref", colors=_RED, widths=2.5),
-        d.CAMPUS_PLAN[1]: rr.SeriesLines(names="plan ξ_ref", colors=_RED, widths=2.5),
+        d.CAMPUS_PLAN[0]: rr.SeriesLines(names="plan ε_ref", colors=_WHITE, widths=1.0),
+        d.CAMPUS_PLAN[1]: rr.SeriesLines(names="plan ξ_ref", colors=_WHITE, widths=1.0),
     }
 
 
@@ -166,7 +177,8 @@ def write_simulation_rrd(result: SimulationResult, path: str | os.PathLike[str],
     rec = rr.RecordingStream(application_id, recording_id=recording_id or _default_id(scenario),
                              default_enabled=True)
     rec.set_sinks(rr.FileSink(path))
-    rec.send_blueprint(campus_blueprint(result.ids))
+    rec.send_blueprint(campus_blueprint(
+        result.ids, window=(float(result.time[0]), float(result.time[-1]))))
     graph = result.campus.graph
     for building in result.ids:
         d.log_styles(rec, d.building_styles(building, graph.neighbours_of(building)))
