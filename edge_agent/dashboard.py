@@ -134,6 +134,48 @@ class BuildingSnapshot:
             out[f"{NEIGHBOURS}/{neighbour}/alive"] = 1.0 if alive else 0.0
         return {leaf: float(v) for leaf, v in out.items()}
 
+    def entity_scalars(self) -> dict[str, float]:
+        return {building_path(self.building, leaf): v for leaf, v in self.scalars().items()}
+
+    @property
+    def events_path(self) -> str:
+        return building_path(self.building, EVENTS)
+
+    @property
+    def style_key(self) -> str:
+        return self.building
+
+    def styles(self) -> dict[str, Any]:
+        return building_styles(self.building, self.neighbours_alive)
+
+
+@dataclass(frozen=True, slots=True)
+class CampusSnapshot:
+    """What the leader console shows at one instant of a live event (NaN: unknown)."""
+
+    campus_time: float  # s after midnight
+    power: float  # kW, campus meter
+    baseline: float  # kW
+    commitment: float  # kW, R*
+    effective_commitment: float = math.nan  # kW, R* + campus-loop correction
+    plan: tuple[float, float] = NAN2  # (ε_ref, ξ_ref)
+    events: tuple[str, ...] = ()  # plan versions, decisions, warnings
+
+    def entity_scalars(self) -> dict[str, float]:
+        return {CAMPUS_POWER: self.power, CAMPUS_BASELINE: self.baseline,
+                CAMPUS_REDUCTION: self.baseline - self.power,
+                CAMPUS_COMMITMENT: self.commitment, CAMPUS_EFFECTIVE: self.effective_commitment,
+                CAMPUS_PLAN[0]: self.plan[0], CAMPUS_PLAN[1]: self.plan[1]}
+
+    events_path = CAMPUS_EVENTS
+    style_key = ROOT
+
+    def styles(self) -> dict[str, Any]:
+        return campus_styles()
+
+
+Snapshot = BuildingSnapshot | CampusSnapshot
+
 
 _GREY = (150, 150, 150)
 
@@ -159,18 +201,36 @@ def building_styles(building: str, neighbours: Iterable[str] = ()) -> dict[str, 
     return styles
 
 
+_RED = (220, 50, 50)
+_BLUE = (40, 110, 220)
+_ORANGE = (240, 150, 30)
+_WHITE = (235, 235, 235)
+
+
+def campus_styles() -> dict[str, Any]:
+    """Static ``SeriesLines`` of the console's campus-level entities."""
+    return {
+        CAMPUS_REDUCTION: rr.SeriesLines(names="reduction", colors=_BLUE, widths=2.0),
+        CAMPUS_COMMITMENT: rr.SeriesLines(names="commitment R*", colors=_RED, widths=2.0),
+        CAMPUS_EFFECTIVE: rr.SeriesLines(names="effective commitment", colors=_ORANGE),
+        CAMPUS_POWER: rr.SeriesLines(names="campus power", colors=_BLUE, widths=2.0),
+        CAMPUS_BASELINE: rr.SeriesLines(names="baseline", colors=_GREY, widths=2.0),
+        CAMPUS_PLAN[0]: rr.SeriesLines(names="plan ε_ref", colors=_WHITE, widths=1.0),
+        CAMPUS_PLAN[1]: rr.SeriesLines(names="plan ξ_ref", colors=_WHITE, widths=1.0),
+    }
+
+
 def log_styles(rec: Any, styles: Mapping[str, Any]) -> None:
     for path, style in styles.items():
         rec.log(path, style, static=True)
 
 
-def _columns(snapshots: Sequence[BuildingSnapshot]
-             ) -> dict[str, tuple[list[float], list[float]]]:
+def _columns(snapshots: Sequence[Snapshot]) -> dict[str, tuple[list[float], list[float]]]:
     """Entity path → (times, values) over a batch of snapshots."""
     series: dict[str, tuple[list[float], list[float]]] = {}
     for snap in snapshots:
-        for leaf, value in snap.scalars().items():
-            times, values = series.setdefault(building_path(snap.building, leaf), ([], []))
+        for path, value in snap.entity_scalars().items():
+            times, values = series.setdefault(path, ([], []))
             times.append(snap.campus_time)
             values.append(value)
     return series
@@ -199,23 +259,23 @@ def send_text_events(rec: Any, path: str, times: Sequence[float], texts: Sequenc
 SLICE = 32  # snapshots per send: a backlog is sent in slices, yielding the GIL in between
 
 
-def _log_batch(rec: Any, snapshots: Sequence[BuildingSnapshot], styled: set[str]) -> None:
+def _log_batch(rec: Any, snapshots: Sequence[Snapshot], styled: set[str]) -> None:
     for start in range(0, len(snapshots), SLICE):
         if start:
             time.sleep(0)  # let the control loop run between slices
         _log_slice(rec, snapshots[start:start + SLICE], styled)
 
 
-def _log_slice(rec: Any, snapshots: Sequence[BuildingSnapshot], styled: set[str]) -> None:
+def _log_slice(rec: Any, snapshots: Sequence[Snapshot], styled: set[str]) -> None:
     for snap in snapshots:
-        if snap.building not in styled:
-            styled.add(snap.building)
-            log_styles(rec, building_styles(snap.building, snap.neighbours_alive))
+        if snap.style_key not in styled:
+            styled.add(snap.style_key)
+            log_styles(rec, snap.styles())
     send_scalar_columns(rec, _columns(snapshots))
     events: dict[str, tuple[list[float], list[str]]] = {}
     for snap in snapshots:
         for text in snap.events:
-            times, texts = events.setdefault(building_path(snap.building, EVENTS), ([], []))
+            times, texts = events.setdefault(snap.events_path, ([], []))
             times.append(snap.campus_time)
             texts.append(text)
     for path, (times, texts) in events.items():
@@ -245,19 +305,19 @@ class _Queue:
     """Bounded FIFO: ``put`` drops the oldest when full and counts it; O(1), never blocks long."""
 
     def __init__(self, capacity: int) -> None:
-        self._items: deque[BuildingSnapshot] = deque()
+        self._items: deque[Snapshot] = deque()
         self._capacity = capacity
         self._lock = threading.Lock()
         self.dropped = 0
 
-    def put(self, item: BuildingSnapshot) -> None:
+    def put(self, item: Snapshot) -> None:
         with self._lock:
             if len(self._items) >= self._capacity:
                 self._items.popleft()
                 self.dropped += 1
             self._items.append(item)
 
-    def put_back(self, items: Sequence[BuildingSnapshot]) -> None:
+    def put_back(self, items: Sequence[Snapshot]) -> None:
         """Return ``items`` (older than anything queued) to the front; the oldest go first."""
         with self._lock:
             merged = [*items, *self._items]
@@ -265,7 +325,7 @@ class _Queue:
             self.dropped += excess
             self._items = deque(merged[excess:])
 
-    def take_all(self) -> list[BuildingSnapshot]:
+    def take_all(self) -> list[Snapshot]:
         with self._lock:
             items = list(self._items)
             self._items.clear()
@@ -341,7 +401,7 @@ class _GrpcWorker(_SinkWorker):
         self.connections = 0  # successful connects, including reconnects
         # sent since the last good check: a viewer that died may not have them; resent on
         # the next connection (bounded like the queue)
-        self.unconfirmed: deque[BuildingSnapshot] = deque(maxlen=self.queue_capacity)
+        self.unconfirmed: deque[Snapshot] = deque(maxlen=self.queue_capacity)
 
     def _connect(self) -> Any | None:
         if not port_open(self.host, self.port):
@@ -425,7 +485,11 @@ class DashboardStats:
 
 
 class DashboardStream:
-    """Stream :class:`BuildingSnapshot` s to an ``.rrd`` file and/or a viewer, never blocking.
+    """Stream snapshots to an ``.rrd`` file and/or a viewer, never blocking.
+
+    Edge agents log a :class:`BuildingSnapshot` per control tick; the console a
+    :class:`CampusSnapshot` (the DR side) and may pass the campus blueprint, which is sent on
+    every (re)connection.
 
     ``recording_id`` must be the same for every process of one campus run. ``grpc_url`` is the
     viewer's proxy url, e.g. ``rerun+http://127.0.0.1:9876/proxy``. ``capacity`` bounds each
@@ -451,14 +515,14 @@ class DashboardStream:
             worker.start()
         self._closed = False
 
-    def log(self, snapshot: BuildingSnapshot) -> None:
+    def log(self, snapshot: Snapshot) -> None:
         """Queue one snapshot for every sink; returns in microseconds, whatever the sinks do."""
         if self._closed:
             return
         for worker in self._workers:
             worker.queue.put(snapshot)
 
-    def log_many(self, snapshots: Iterable[BuildingSnapshot]) -> None:
+    def log_many(self, snapshots: Iterable[Snapshot]) -> None:
         for snapshot in snapshots:
             self.log(snapshot)
 

@@ -17,7 +17,7 @@ import sys
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 import rerun as rr
@@ -32,12 +32,6 @@ if TYPE_CHECKING:
     from leader_console.simulate import SimulationResult
 
 FloatArray = NDArray[np.float64]
-
-_RED = (220, 50, 50)
-_BLUE = (40, 110, 220)
-_GREY = (150, 150, 150)
-_ORANGE = (240, 150, 30)
-_WHITE = (235, 235, 235)
 
 
 def campus_blueprint(ids: Sequence[str], columns: int | None = None,
@@ -88,18 +82,6 @@ def campus_blueprint(ids: Sequence[str], columns: int | None = None,
     return rrb.Blueprint(layout, rrb.TimePanel(timeline=d.TIMELINE, state="collapsed",
                                                play_state="following"),
                          collapse_panels=True)
-
-
-def _campus_styles() -> dict[str, Any]:
-    return {
-        d.CAMPUS_REDUCTION: rr.SeriesLines(names="reduction", colors=_BLUE, widths=2.0),
-        d.CAMPUS_COMMITMENT: rr.SeriesLines(names="commitment R*", colors=_RED, widths=2.0),
-        d.CAMPUS_EFFECTIVE: rr.SeriesLines(names="effective commitment", colors=_ORANGE),
-        d.CAMPUS_POWER: rr.SeriesLines(names="campus power", colors=_BLUE, widths=2.0),
-        d.CAMPUS_BASELINE: rr.SeriesLines(names="baseline", colors=_GREY, widths=2.0),
-        d.CAMPUS_PLAN[0]: rr.SeriesLines(names="plan ε_ref", colors=_WHITE, widths=1.0),
-        d.CAMPUS_PLAN[1]: rr.SeriesLines(names="plan ξ_ref", colors=_WHITE, widths=1.0),
-    }
 
 
 def simulation_series(result: SimulationResult) -> dict[str, tuple[FloatArray, FloatArray]]:
@@ -182,7 +164,7 @@ def write_simulation_rrd(result: SimulationResult, path: str | os.PathLike[str],
     graph = result.campus.graph
     for building in result.ids:
         d.log_styles(rec, d.building_styles(building, graph.neighbours_of(building)))
-    d.log_styles(rec, _campus_styles())
+    d.log_styles(rec, d.campus_styles())
     d.send_scalar_columns(rec, simulation_series(result))
     for level in ("INFO", "WARN"):
         chosen = [(t, text) for t, lvl, text in simulation_events(result, scenario)

@@ -26,7 +26,7 @@ from numpy.testing import assert_allclose
 from rerun.chunk import RrdReader
 
 from edge_agent import dashboard as d
-from edge_agent.dashboard import BuildingSnapshot, DashboardStream, port_open
+from edge_agent.dashboard import BuildingSnapshot, CampusSnapshot, DashboardStream, port_open
 from leader_console.recording import (
     merge_recordings,
     read_scalar_series,
@@ -156,6 +156,21 @@ def test_two_processes_one_recording_merged(tmp_path: Path) -> None:
         assert_allclose(times, 57600.0 + np.arange(50))
         assert_allclose(power, 100.0 * (k + 1) + np.arange(50))
         assert d.neighbour_alive_path(building, "B0") in series
+
+
+@pytest.mark.filterwarnings("ignore:.*no footer")  # a live stream's file has no footer
+def test_console_side_through_the_stream(tmp_path: Path) -> None:
+    path = tmp_path / "console.rrd"
+    with DashboardStream(recording_id="console", file_path=path) as stream:
+        for k in range(20):
+            stream.log(CampusSnapshot(campus_time=57600.0 + k, power=900.0 + k, baseline=1000.0,
+                                      commitment=100.0, plan=(0.5, 1e-6),
+                                      events=("plan v1: 0 → 100 kW",) if k == 0 else ()))
+    series = read_scalar_series(path)
+    assert_allclose(series[d.CAMPUS_REDUCTION][1], 100.0 - np.arange(20))
+    assert_allclose(series[d.CAMPUS_PLAN[1]][1], 1e-6)
+    events = [c for c in RrdReader(path).stream() if c.entity_path == "/" + d.CAMPUS_EVENTS]
+    assert sum(c.num_rows for c in events) == 1
 
 
 # (c) -----------------------------------------------------------------------------------------
