@@ -17,7 +17,7 @@ import sys
 import textwrap
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -71,18 +71,22 @@ def _snapshot(building: str, k: int, power: float) -> BuildingSnapshot:
         observer_error=(0.0, 1e-6), neighbours_alive={"B0": True})
 
 
-def _paced_loop(stream: DashboardStream, count: int, building: str = "B1"
+def _paced_loop(stream: DashboardStream, count: int, building: str = "B1",
+                done: Callable[[int], bool] | None = None, limit: int = 0
                 ) -> tuple[float, list[float]]:
-    """``count`` ticks at 50 Hz, each logging one snapshot: (elapsed s, log() durations s)."""
+    """Ticks at 50 Hz, each logging one snapshot: ``count`` of them, or with ``done``, until
+    ``done(tick)`` (at most ``limit``). Returns (elapsed s, log() durations s)."""
     durations = []
     start = time.perf_counter()
     deadline = start
-    for k in range(count):
+    k = 0
+    while (k < count) if done is None else (k < limit and not done(k)):
         t = time.perf_counter()
         stream.log(_snapshot(building, k, 100.0 + k))
         durations.append(time.perf_counter() - t)
         deadline += PERIOD_S
         time.sleep(max(0.0, deadline - time.perf_counter()))
+        k += 1
     return time.perf_counter() - start, durations
 
 
@@ -239,38 +243,51 @@ def test_viewer_killed_and_restarted_streaming_resumes(tmp_path: Path,
     stream = DashboardStream(recording_id="restart",
                              grpc_url=f"rerun+http://127.0.0.1:{port}/proxy",
                              file_path=tmp_path / "agent.rrd")
-    count, kill_at, restart_at = 300, 1.5, 2.5  # ticks at 50 Hz: 6 s; kill at 1.5 s
+    kill_at, down_s = 1.5, 1.0  # s after the start; the viewer stays away this long
+    tick = [0]  # the loop's current tick, read by the harness
+    killed_at_tick: list[int] = []
 
     def harness() -> None:  # not the control loop: the world around it
         time.sleep(kill_at)
+        killed_at_tick.append(tick[0])
         viewers[0].kill()
-        time.sleep(restart_at - kill_at)
+        time.sleep(down_s)
         viewers.append(Viewer(port, tmp_path / "second.rrd"))
+
+    reconnected_at: list[int] = []
+
+    def done(k: int) -> bool:
+        """Run until 1.5 s (75 ticks) after the stream has reconnected to the new viewer."""
+        tick[0] = k
+        if not reconnected_at and stream.stats.connections >= 2:
+            reconnected_at.append(k)
+        return bool(reconnected_at) and k >= reconnected_at[0] + 75
 
     chaos = threading.Thread(target=harness)
     chaos.start()
-    elapsed, durations = _paced_loop(stream, count)
+    elapsed, durations = _paced_loop(stream, 0, done=done, limit=1500)  # at most 30 s
     chaos.join()
     stats = stream.stats
     stream.close()
+    count = len(durations)
+    assert reconnected_at, f"never reconnected: {stats}"
     _assert_kept_rate(elapsed, durations, count)
-    assert stats.connections >= 2, stats
     viewers[1].stop()
 
     entity = d.building_path("B1", d.POWER)
-    first_times, _ = read_scalar_series(tmp_path / "first.rrd")[entity]
+    first_ticks = read_scalar_series(tmp_path / "first.rrd")[entity][0] - 57600.0
     times, power = read_scalar_series(tmp_path / "second.rrd")[entity]
     ticks = times - 57600.0
-    assert first_times.size > 0 and first_times.max() - 57600.0 < kill_at / PERIOD_S + 5
-    # the restarted viewer gets every tick from (at the latest) one reconnection period after
-    # its return to the end of the run, plus what was queued while it was away
-    print(f"first viewer: ticks 0..{first_times.max() - 57600.0:.0f}; second viewer: "
-          f"{ticks.min():.0f}..{ticks.max():.0f} ({len(ticks)} ticks); {stats}; "
-          f"loop {elapsed:.3f} s for {count * PERIOD_S:.1f} s nominal, log() median "
+    print(f"killed at tick {killed_at_tick[0]}, reconnected at tick {reconnected_at[0]}; first "
+          f"viewer: ticks 0..{first_ticks.max():.0f}; second viewer: {ticks.min():.0f}.."
+          f"{ticks.max():.0f} ({len(ticks)} ticks); {stats}; loop {elapsed:.3f} s for "
+          f"{count * PERIOD_S:.2f} s nominal, log() median "
           f"{1e6 * statistics.median(durations):.0f} µs, max {1e3 * max(durations):.1f} ms")
+    assert first_ticks.size > 0 and first_ticks.max() <= killed_at_tick[0] + 2
     assert_allclose(power, 100.0 + ticks)
-    resumed = np.arange(int((restart_at + 1.5) / PERIOD_S), count)
-    assert np.isin(resumed, ticks).all()
+    # nothing logged after the kill is lost: the restarted viewer gets what was queued while it
+    # was away and what went to the dead connection since its last good check, then the rest
+    assert np.isin(np.arange(killed_at_tick[0] + 2, count), ticks).all()
     # and the agent's own file has every tick, whatever the viewer did
     all_ticks = read_scalar_series(tmp_path / "agent.rrd")[entity][0] - 57600.0
     assert_allclose(all_ticks, np.arange(count))
