@@ -439,12 +439,18 @@ class _GrpcWorker(_SinkWorker):
                     self.stop_event.wait(self.poll_s)
                     continue
             batch = self.queue.take_all()
+            failed = False
             if batch:
-                _log_batch(rec, batch, self.styled)
-                self.sent += len(batch)
                 self.unconfirmed.extend(batch)
-            if time.monotonic() >= next_check:
-                if self._healthy(rec):
+                try:
+                    _log_batch(rec, batch, self.styled)
+                    self.sent += len(batch)
+                except Exception:  # treated as a lost connection: a fresh stream next time
+                    log.exception("dashboard: logging to %s failed", self.url)
+                    self.errors += 1
+                    failed = True
+            if failed or time.monotonic() >= next_check:
+                if not failed and self._healthy(rec):
                     self.unconfirmed.clear()
                 else:
                     log.info("dashboard: lost the viewer at %s; will reconnect", self.url)
