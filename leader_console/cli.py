@@ -138,6 +138,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--json", action="store_true", help="print the KPIs as one JSON object")
     sim.add_argument("--plot", type=Path, default=None, metavar="DIR",
                      help="write PNG figures like the paper's into DIR")
+    sim.add_argument("--rrd", type=Path, default=None, metavar="FILE",
+                     help="write a Rerun recording (same entities and blueprint as a live "
+                          "event); open it with `rerun FILE`")
 
     plan = commands.add_parser(
         "plan", help="preview a DR request before committing to it",
@@ -150,6 +153,13 @@ def build_parser() -> argparse.ArgumentParser:
     add_campus_argument(plan)
     add_schedule_arguments(plan)
     plan.add_argument("--json", action="store_true", help="print the preview as JSON")
+
+    merge = commands.add_parser(
+        "merge", help="merge the .rrd files of a campus run into one recording",
+        description="Merge the Rerun recordings that the processes of one campus run wrote "
+                    "(same recording id) into one file.")
+    merge.add_argument("inputs", nargs="+", type=Path, metavar="FILE.rrd")
+    merge.add_argument("-o", "--output", type=Path, required=True, metavar="FILE.rrd")
 
     cert = commands.add_parser(
         "certify", help="check the paper's assumptions and print the Theorem 1 bounds",
@@ -240,10 +250,15 @@ def run_simulate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> i
         from leader_console.plots import write_figures
         args.plot.mkdir(parents=True, exist_ok=True)
         kpis["figures"] = [str(p) for p in write_figures(result, args.plot)]
+    if args.rrd is not None:
+        from leader_console.recording import write_simulation_rrd
+        kpis["recording"] = str(write_simulation_rrd(result, args.rrd, label))
     if args.json:
         print(json.dumps(kpis, indent=2, allow_nan=True))
     else:
         _print_simulation(kpis, description, campus.name, len(result.time))
+        if "recording" in kpis:
+            print(f"  recording {kpis['recording']}")
         for figure in kpis.get("figures", []):
             print(f"  figure {figure}")
     return 0
@@ -300,6 +315,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "simulate":
             return run_simulate(parser, args)
+        if args.command == "merge":
+            from leader_console.recording import merge_recordings
+            missing = [str(p) for p in args.inputs if not p.exists()]
+            if missing:
+                parser.error(f"no such recording: {', '.join(missing)}")
+            print(merge_recordings(args.inputs, args.output))
+            return 0
         if args.command == "plan":
             return run_plan(parser, args)
         if args.command == "certify":
