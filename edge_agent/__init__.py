@@ -1,1 +1,1 @@
-"""One building's edge agent: thermal model, observer and consensus controller (the paper's eq. 1–15)."""
+"""One building's edge agent: thermal model, observer, consensus controller (eq. 1–15)."""

@@ -35,7 +35,13 @@ from edge_agent import keys
 from edge_agent.adapters import Plant
 from edge_agent.clock import CampusClock
 from edge_agent.config import CampusConfig
-from edge_agent.core import ConsensusCore, PlanReference
+from edge_agent.core import (
+    SHARED_COLUMNS,
+    ConsensusCore,
+    PlanReference,
+    StepResult,
+    initial_row,
+)
 from edge_agent.graph import CommunicationGraph
 from edge_agent.modes import get_mode
 from edge_agent.thermal import BuildingParameters
@@ -98,6 +104,7 @@ class AgentSettings:
     record: Path | None = None
     schedule: CommitmentSchedule | None = None  # the leader's plan until one arrives
     progress_every_s: float = 600.0  # campus seconds between progress log lines
+    stale_after_s: float = 1.0  # wall s without a neighbour's message before it is dropped
 
 
 class EdgeAgent:
@@ -142,6 +149,13 @@ class EdgeAgent:
         self.ticks_done = 0
         self.latencies_s: list[float] = []  # neighbour publication → validated in the inbox
         self._declared: list[Any] = []
+        self._last_result: StepResult | None = None
+        self._stale: list[str] = []
+        self._tokens: dict[str, bool] = {s: True for s in self.neighbours}
+        # a neighbour is stale without a message for this long (wall s), or when its
+        # liveliness token goes (milliseconds after a crash; the lease for a frozen host)
+        self.stale_after_s = max(settings.stale_after_s,
+                                 3.0 * self.step_s / settings.clock.time_scale)
 
     # --- zenoh ---------------------------------------------------------------------------
     def _on_state(self, expected: str, key: str) -> Any:
@@ -171,6 +185,28 @@ class EdgeAgent:
                                           if self._pending_plan else -1):
                 self._pending_plan = message
 
+    def _on_alive(self, source: str) -> Any:
+        def callback(sample: zenoh.Sample) -> None:
+            alive = sample.kind == zenoh.SampleKind.PUT
+            if self._tokens.get(source) != alive:
+                self.log.warning("neighbour %s %s", source, "is back" if alive else
+                                 "lost its liveliness token")
+            self._tokens[source] = alive
+        return callback
+
+    def _neighbours_alive(self) -> np.ndarray:
+        """Per in-edge: token held and a message within ``stale_after_s``."""
+        now = time.perf_counter()
+        arrivals = self.inbox.arrivals
+        alive = []
+        for source in self.neighbours:
+            if source not in arrivals:  # nothing yet: assumed settled for the first ticks
+                alive.append(self.ticks_done < 3)
+            else:
+                alive.append(self._tokens.get(source, True)
+                             and now - arrivals[source] <= self.stale_after_s)
+        return np.array(alive, dtype=bool)
+
     def declare(self) -> None:
         campus = self.campus.name
         session = self.session
@@ -181,6 +217,8 @@ class EdgeAgent:
         for source in sorted(set(self.neighbours)):
             key = keys.building_state(campus, source)
             self._declared.append(session.declare_subscriber(key, self._on_state(source, key)))
+            self._declared.append(session.liveliness().declare_subscriber(
+                keys.building_alive(campus, source), self._on_alive(source)))
         if self.is_leader:
             self._declared.append(session.declare_subscriber(keys.leader_plan(campus),
                                                              self._on_plan))
@@ -193,13 +231,19 @@ class EdgeAgent:
             if self.is_leader else "")
 
     def _publish_state(self, tick: int, t: float, shared: list[float], temperature: float,
-                       power: float, ramp: float) -> None:
+                       power: float, ramp: float, commitment_kw: float | None = None) -> None:
+        result = self._last_result
         message = BuildingState(
             sender=self.building, seq=self._seq["state"], tick=tick, campus_time_s=t,
             wall_time_s=time.time(), comfort_index=shared[0], comfort_rate=shared[1],
-            input_effect=shared[2], temperature_c=temperature, power_kw=power,
-            ramp_kw_per_s=ramp,
-            measured_comfort_index=float(self.model.comfort_index(np.array([temperature]))[0]))
+            input_effect=shared[2], following=shared[3], temperature_c=temperature,
+            power_kw=power, ramp_kw_per_s=ramp,
+            measured_comfort_index=float(self.model.comfort_index(np.array([temperature]))[0]),
+            guard=0 if result is None else int(result.guard[0]),
+            isolated=False if result is None else bool(result.isolated[0]),
+            stale_neighbours=self._stale, rejected=self.decoder.counts(),
+            plan_version=self.plan_version if self.is_leader else None,
+            commitment_kw=commitment_kw)
         self._seq["state"] += 1
         self._state_pub.put(message.encode())
 
@@ -244,7 +288,7 @@ class EdgeAgent:
                 return 0
             reading = self.plant.read(t)
             comfort = float(self.model.comfort_index(np.array([reading.temperature_c]))[0])
-            initial = [comfort, 0.0, 0.0]
+            initial = initial_row(comfort)
             self._publish_state(k, t, initial, reading.temperature_c, reading.power_kw, 0.0)
             k += 1
             next_progress = clock.tick_time(k, h)
@@ -277,12 +321,13 @@ class EdgeAgent:
 
         deadline = self._deadline(t)
         received = self.inbox.collect(k - 1, deadline, stop)
-        rows = np.empty((len(self.neighbours), 3))
+        rows = np.empty((len(self.neighbours), len(SHARED_COLUMNS)))
         lags: dict[str, int | None] = {}
+        alive = self._neighbours_alive()
         for e, source in enumerate(self.neighbours):
             message = received[source]
             if message is None:
-                rows[e] = (measured_comfort, 0.0, 0.0)
+                rows[e] = initial_row(measured_comfort)
                 lags[source] = None
             else:
                 rows[e] = message.shared_row()
@@ -306,11 +351,14 @@ class EdgeAgent:
                     self.stale_inputs += 1
             plan = self.generator.reference(t, campus_meter_kw=meter_kw,
                                             ambient=reading.ambient_c)
-        result = self.core.step(temperature, power, reading.ambient_c, rows, plan)
+        result = self.core.step(temperature, power, reading.ambient_c, rows, plan, alive)
         ramp = float(result.ramp[0])
         self.plant.command_ramp(ramp, t, self.step_s)
         shared = [float(v) for v in result.shared[0]]
-        self._publish_state(k, t, shared, reading.temperature_c, reading.power_kw, ramp)
+        self._last_result = result
+        self._stale = [s for e, s in enumerate(self.neighbours) if not alive[e]]
+        self._publish_state(k, t, shared, reading.temperature_c, reading.power_kw, ramp,
+                            plan.commitment_kw if self.is_leader else None)
         return {
             "building": self.building, "tick": k, "time_s": t,
             "temperature_c": reading.temperature_c,
@@ -328,6 +376,8 @@ class EdgeAgent:
             "commitment_kw": plan.commitment_kw if self.is_leader else None,
             "reference": [plan.comfort_index, plan.comfort_rate] if self.is_leader else None,
             "plan_version": self.plan_version if self.is_leader else None,
+            "alive": {s: bool(alive[e]) for e, s in enumerate(self.neighbours)},
+            "guard": int(result.guard[0]), "isolated": bool(result.isolated[0]),
             "update_wall_s": time.time(),
         }
 

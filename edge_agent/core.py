@@ -11,6 +11,9 @@ What a building publishes for its neighbours (``SHARED_COLUMNS``):
                   of ξ̇_i = a_i ξ_i + b_i u_i (read by modes with ``known_input`` or
                   ``feedforward``: the receiver integrates it over the same step, one period
                   later, which is exactly when it was applied)
+  following       1 while the building tracks the leader, 0 while it does not (isolated from
+                  every source, or overridden by its comfort guard): its out-neighbours then
+                  drop it from their consensus error like a stale neighbour
 """
 
 from __future__ import annotations
@@ -34,8 +37,13 @@ from edge_agent.thermal import BuildingParameters
 
 FloatArray = NDArray[np.float64]
 
-SHARED_COLUMNS = ("comfort_index", "comfort_rate", "input_effect")
-COMFORT, RATE, INPUT_EFFECT = 0, 1, 2
+SHARED_COLUMNS = ("comfort_index", "comfort_rate", "input_effect", "following")
+COMFORT, RATE, INPUT_EFFECT, FOLLOWING = 0, 1, 2, 3
+
+
+def initial_row(comfort_index: float) -> list[float]:
+    """What a building's neighbours assume before its first message: settled, following."""
+    return [comfort_index, 0.0, 0.0, 1.0]
 
 # Residual perturbation of the known-input observer as a share of the worst case: what is left
 # is (a_i − a_j)ξ_j, the ambient's drift and model error, orders below |b_i|·U_i.
@@ -175,8 +183,11 @@ class ConsensusCore:
         mode = self.mode
         edges = self.edges
         isolated = np.zeros(self.n, dtype=bool)
-        if alive is not None and not np.all(alive):
-            edges, isolated = self._live_edges(alive)
+        usable = neighbours[:, FOLLOWING] > 0.5
+        if alive is not None:
+            usable &= alive
+        if not np.all(usable):
+            edges, isolated = self._live_edges(usable)
         comfort = self.model.comfort_index(temperature)
         own_rate = np.zeros(self.n)
         estimate = np.empty((self.n, 2))
@@ -227,6 +238,7 @@ class ConsensusCore:
         shared[:, COMFORT] = comfort
         shared[:, RATE] = own_rate
         shared[:, INPUT_EFFECT] = self._b * ramp
+        shared[:, FOLLOWING] = (~isolated & (guard == 0)).astype(np.float64)
         return StepResult(ramp=ramp, shared=shared, consensus_estimate=estimate,
                           own_state=shared[:, :2], guard=guard, isolated=isolated)
 

@@ -54,10 +54,18 @@ class BuildingState(Envelope):
     comfort_index: float
     comfort_rate: float
     input_effect: float  # b_i·u_i [1/s²]
+    following: float = Field(default=1.0, ge=0, le=1)  # 0: isolated or guarded, drop me
     temperature_c: float  # measured
     power_kw: float  # metered, at the start of the tick
     ramp_kw_per_s: float  # commanded u_i for the coming period
     measured_comfort_index: float  # ε of the measured temperature
+    guard: Literal[-1, 0, 1] = 0  # the comfort guard overrides DR (+1 too warm, −1 too cold)
+    isolated: bool = False  # no live source: returning to baseline
+    stale_neighbours: list[SenderId] = Field(default_factory=list)
+    rejected: dict[str, int] = Field(default_factory=dict)  # messages refused, per reason
+    # the leader only: the plan it follows
+    plan_version: int | None = None
+    commitment_kw: float | None = None
 
     def shared_row(self) -> list[float]:
         return [float(getattr(self, name)) for name in SHARED_COLUMNS]

@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from edge_agent.config import CampusConfig, ControlConfig
-from edge_agent.core import COMFORT, SHARED_COLUMNS, ConsensusCore
+from edge_agent.core import ConsensusCore, initial_row
 from edge_agent.graph import CommunicationGraph
 from edge_agent.modes import DEFAULT_MODE, EstimationMode, get_mode
 from edge_agent.thermal import AmbientProfile, BuildingParameters, TemperatureSensor, ThermalPlant
@@ -173,8 +173,8 @@ def simulate(campus: Campus, schedule: CommitmentSchedule,
     commitment = np.empty(steps)
     effective = np.empty(steps)
 
-    shared = np.zeros((n, len(SHARED_COLUMNS)))
-    shared[:, COMFORT] = truth.comfort_index(sensor.read(plant.temperature, rng))
+    initial = truth.comfort_index(sensor.read(plant.temperature, rng))
+    shared = np.array([initial_row(float(c)) for c in initial])
     report_every = max(1, steps // 100)
     for k in range(steps):
         t = float(times[k])

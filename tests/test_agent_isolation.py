@@ -82,11 +82,11 @@ def test_agent_uses_only_valid_in_neighbour_messages(tmp_path: Path,
     for r in rows:
         assert set(r["neighbour_rows"]) == {"B1"}
         used = r["neighbour_rows"]["B1"]
-        assert all(abs(v) < 1.0 for v in used), r  # nothing of the absurd 99s
+        assert all(abs(v) <= 1.0 for v in used), r  # nothing of the absurd 99s
         lag = r["neighbour_lag"]["B1"]
         if lag == 0:
             fresh += 1
-            assert used == [0.5 + 1e-4 * (r["tick"] - 1), 0.0, 0.0]
+            assert used == [0.5 + 1e-4 * (r["tick"] - 1), 0.0, 0.0, 1.0]
     assert fresh >= TICKS - 3, rows
     rejected = summary["rejected"]
     # every kind of bad message on the neighbour's key was seen and counted, none accepted

@@ -32,7 +32,7 @@ def test_state_round_trip_is_bit_exact() -> None:
     decoded = Decoder().decode(message.encode(), BuildingState, "k", expected_sender="B1")
     assert decoded == message
     assert decoded.shared_row() == [message.comfort_index, message.comfort_rate,
-                                    message.input_effect]
+                                    message.input_effect, message.following]
 
 
 def test_plan_carries_a_schedule() -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.testing import assert_allclose
 
-from edge_agent.core import ConsensusCore, PlanReference
+from edge_agent.core import ConsensusCore, PlanReference, initial_row
 from edge_agent.modes import get_mode
 from leader_console.kpi import day_of_baseline
 from leader_console.schedule import SCENARIOS
@@ -37,6 +37,7 @@ def test_isolated_follower_returns_to_its_baseline_at_its_ramp_limit(campus: Cam
     t = result.time
     assert result.isolated[t >= T16 + 1200, b3].all()
     assert not result.isolated[t < T16 + 1200].any()
+    assert result.isolated[t >= T16 + 1200].sum(axis=1).max() == 1  # nobody else
     baseline = day_of_baseline(t, result.power, result.counterfactual, T16)
     reduction = baseline - result.power
     before = reduction[np.searchsorted(t, T16 + 1190), b3]
@@ -48,8 +49,8 @@ def test_isolated_follower_returns_to_its_baseline_at_its_ramp_limit(campus: Cam
     # B5 still follows (through B4, which still hears B2)
     b5 = campus.graph.ids.index("B5")
     gap = np.abs(result.comfort_index[:, b5] - result.comfort_index[:, 0])
-    # B4 still averages B3, which no longer follows: half of B3's lag reaches B5
-    assert gap[(t > T16 + 1800) & (t < T16 + 3500)].max() < 0.02
+    # B3 publishes that it no longer follows, so B4 leans on B2 alone
+    assert gap[(t > T16 + 1800) & (t < T16 + 3500)].max() < 2e-3
 
 
 def test_comfort_guard_overrides_dr_with_hysteresis(campus: Campus) -> None:
@@ -57,7 +58,7 @@ def test_comfort_guard_overrides_dr_with_hysteresis(campus: Campus) -> None:
     edges = campus.graph.in_edges([3])
     core = ConsensusCore(model, edges, get_mode("meter"), campus.control,
                          source_ramp_limit=campus.params.ramp_limit[[1]], campus_size=6)
-    neighbour = np.array([[0.5, 0.0, 0.0]])
+    neighbour = np.array([initial_row(0.5)])
     power = np.array([100.0])
     results = [core.step(np.array([theta]), power, 30.0, neighbour, PlanReference())
                for theta in (25.0, 28.2, 27.5, 26.9, 25.0, 21.9)]
