@@ -9,7 +9,9 @@ in-process simulation when every message arrives in time:
    then use its newest older state; before any has arrived, [own measured ε, 0, 0]);
 3. the leader steps its :class:`TrajectoryGenerator` (with the campus meter of tick k when the
    mode closes the campus loop) on the newest plan it has;
-4. ``core.step`` → ramp, shared row; command the ramp; publish the state of tick k.
+4. ``core.step`` → ramp, shared row; command the ramp; publish the state of tick k;
+5. with a :class:`~edge_agent.dashboard.DashboardStream`, queue the tick's
+   :class:`~edge_agent.dashboard.BuildingSnapshot` (non-blocking; never stops the loop).
 
 Tick −1 only publishes the initial state (measured ε, 0, 0), as the simulator's initial rows.
 Only in-neighbours' exact state keys are subscribed; anything else never reaches the core.
@@ -42,6 +44,7 @@ from edge_agent.core import (
     StepResult,
     initial_row,
 )
+from edge_agent.dashboard import BuildingSnapshot, DashboardStream
 from edge_agent.graph import CommunicationGraph
 from edge_agent.modes import get_mode
 from edge_agent.thermal import BuildingParameters
@@ -110,7 +113,8 @@ class AgentSettings:
 class EdgeAgent:
     def __init__(self, campus: CampusConfig, building: str, plant: Plant,
                  session: zenoh.Session, settings: AgentSettings,
-                 logger: logging.Logger | None = None) -> None:
+                 logger: logging.Logger | None = None,
+                 dashboard: DashboardStream | None = None) -> None:
         self.campus = campus
         self.building = building
         self.plant = plant
@@ -156,6 +160,8 @@ class EdgeAgent:
         # liveliness token goes (milliseconds after a crash; the lease for a frozen host)
         self.stale_after_s = max(settings.stale_after_s,
                                  3.0 * self.step_s / settings.clock.time_scale)
+        self.dashboard = dashboard
+        self._shown: dict[str, Any] = {}  # what the last snapshot showed (events on changes)
 
     # --- zenoh ---------------------------------------------------------------------------
     def _on_state(self, expected: str, key: str) -> Any:
@@ -299,6 +305,8 @@ class EdgeAgent:
                 row = self._tick(k, t, comfort, stop)
                 if record is not None:
                     record.write(json.dumps(row) + "\n")
+                if self.dashboard is not None:
+                    self._show(row)
                 self.ticks_done += 1
                 if t >= next_progress:
                     self.log.info("t=%s P=%.1f kW u=%+.3f kW/s stale=%d rejected=%s",
@@ -380,6 +388,52 @@ class EdgeAgent:
             "guard": int(result.guard[0]), "isolated": bool(result.isolated[0]),
             "update_wall_s": time.time(),
         }
+
+    # --- dashboard -----------------------------------------------------------------------
+    def snapshot(self, row: dict[str, Any]) -> BuildingSnapshot:
+        """The dashboard's view of one tick's record ``row``: the values control used."""
+        setpoint, tolerance = float(self.model.setpoint[0]), float(self.model.tolerance[0])
+        alive: dict[str, bool] = row["alive"]
+        return BuildingSnapshot(
+            building=self.building, campus_time=row["time_s"],
+            comfort_measured=row["comfort_index"], comfort_estimate=row["own_state"][0],
+            temperature=row["temperature_c"], band_low=setpoint - tolerance,
+            band_high=setpoint + tolerance, power=row["power_kw"],
+            baseline=row["counterfactual_kw"], ramp=row["ramp_kw_per_s"],
+            # true δ needs the neighbours' true states: unknown to an agent (NaN), and so
+            # is the observer error δ − δ̂
+            consensus_estimate=(row["consensus_estimate"][0], row["consensus_estimate"][1]),
+            neighbours_alive=alive, events=tuple(self._events(row)))
+
+    def _events(self, row: dict[str, Any]) -> list[str]:
+        """Text events on changes: guard, isolation, plan version, neighbours lost or back."""
+        shown, events = self._shown, []
+        guard = row["guard"]
+        if guard != shown.get("guard", 0):
+            events.append("comfort guard: " + {1: "too warm, DR overridden",
+                                               -1: "too cold, DR overridden",
+                                               0: "released"}[guard])
+        if row["isolated"] != shown.get("isolated", False):
+            events.append("isolated: no live source, returning to baseline"
+                          if row["isolated"] else "no longer isolated")
+        version = row["plan_version"]
+        if version is not None and version != shown.get("plan_version", -1):
+            events.append(f"plan v{version} applied")
+        for source, alive in row["alive"].items():
+            if alive != shown.get("alive", {}).get(source, True):
+                events.append(f"neighbour {source} {'is back' if alive else 'lost'}")
+        self._shown = {"guard": guard, "isolated": row["isolated"], "plan_version": version,
+                       "alive": dict(row["alive"])}
+        return events
+
+    def _show(self, row: dict[str, Any]) -> None:
+        """Queue the tick for the dashboard; any failure here turns the dashboard off."""
+        assert self.dashboard is not None
+        try:
+            self.dashboard.log(self.snapshot(row))
+        except Exception:  # the dashboard must never stop the control loop
+            self.log.exception("dashboard: logging failed; the dashboard is off for this run")
+            self.dashboard = None
 
     def close(self) -> None:
         self.inbox.wake()

@@ -6,6 +6,11 @@
 ``--mode`` is the estimation mode (as ``leader-console simulate --mode``); the Zenoh session's
 mode is ``--zenoh-mode``.  SIGTERM or SIGINT stops the agent within a second: the record is
 flushed, the liveliness token dropped and the session closed.
+
+Dashboard: ``--rrd FILE`` writes the building's live state of every tick to a Rerun file,
+``--viewer URL`` streams it to a viewer (``rerun+http://127.0.0.1:9876/proxy``; absent, late
+or restarted viewers are fine), both under ``--recording-id`` (the same for every process of
+one campus run, so one viewer or one merged file shows the whole campus).
 """
 
 from __future__ import annotations
@@ -27,10 +32,15 @@ from edge_agent.adapters import Plant, ReplayAdapter, SimulatedPlant
 from edge_agent.agent import AgentSettings, EdgeAgent
 from edge_agent.clock import CampusClock
 from edge_agent.config import DEFAULT_CAMPUS, ConfigError, load_campus
+from edge_agent.dashboard import APPLICATION_ID, DashboardStream
 from edge_agent.modes import DEFAULT_MODE, MODES
 from edge_agent.net import add_zenoh_arguments, close_session, open_session, zenoh_options
 from edge_agent.thermal import AmbientProfile, BuildingParameters, TemperatureSensor
 from leader_console.schedule import SCENARIOS, CommitmentSchedule
+
+# time to flush the dashboard at the end of the run, and its share of the one-second stop on
+# SIGTERM (the file sink flushes in milliseconds; a stuck viewer connection is abandoned)
+DASHBOARD_CLOSE_S, DASHBOARD_CLOSE_ON_STOP_S = 1.5, 0.5
 
 
 def add_clock_arguments(parser: argparse.ArgumentParser) -> None:
@@ -87,6 +97,15 @@ def build_parser() -> argparse.ArgumentParser:
                         help="wait at most F of the period for neighbours' messages of the "
                              "previous tick (default 0.4)")
     parser.add_argument("--log-level", default="info")
+    dash = parser.add_argument_group("dashboard (Rerun)")
+    dash.add_argument("--rrd", type=Path, metavar="FILE.rrd",
+                      help="write this building's live state to a Rerun recording file")
+    dash.add_argument("--viewer", metavar="URL",
+                      help="stream it to a Rerun viewer's gRPC proxy, e.g. "
+                           "rerun+http://127.0.0.1:9876/proxy (reconnects if restarted)")
+    dash.add_argument("--recording-id", default="campus", metavar="ID",
+                      help="Rerun recording id, the same for every process of one campus run "
+                           "(default: campus)")
     add_clock_arguments(parser)
     add_zenoh_arguments(parser)
     return parser
@@ -134,9 +153,15 @@ def main(argv: Sequence[str] | None = None) -> int:
              options.describe(), campus.control.step, clock.time_scale)
     session = None
     agent: EdgeAgent | None = None
+    dashboard: DashboardStream | None = None
     try:
+        if args.rrd is not None or args.viewer is not None:
+            if args.rrd is not None:
+                args.rrd.parent.mkdir(parents=True, exist_ok=True)
+            dashboard = DashboardStream(APPLICATION_ID, args.recording_id, file_path=args.rrd,
+                                        grpc_url=args.viewer)
         session = open_session(options, log)
-        agent = EdgeAgent(campus, args.building, plant, session, settings, log)
+        agent = EdgeAgent(campus, args.building, plant, session, settings, log, dashboard)
         agent.declare()
         started = time.perf_counter()
         cpu = time.process_time()
@@ -159,6 +184,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         if agent is not None:
             agent.close()
+        if dashboard is not None:  # flush what is queued, within a bounded time
+            dashboard.close(timeout=DASHBOARD_CLOSE_ON_STOP_S if stop.is_set()
+                            else DASHBOARD_CLOSE_S)
+            stats = dashboard.stats
+            log.info("dashboard: %d snapshots sent, %d dropped, %d left queued", stats.sent,
+                     stats.dropped, stats.queued)
         if session is not None:
             close_session(session)
         log.info("stopped")
