@@ -164,10 +164,17 @@ class EdgeAgent:
         self._shown: dict[str, Any] = {}  # what the last snapshot showed (events on changes)
 
     # --- zenoh ---------------------------------------------------------------------------
+    def _latest_plausible_s(self) -> float:
+        """No honest sender is ahead of this campus clock by more than two periods (plus one
+        wall second of clock skew between hosts)."""
+        clock = self.settings.clock
+        return clock.campus_time() + 2.0 * self.step_s + clock.time_scale
+
     def _on_state(self, expected: str, key: str) -> Any:
         def callback(sample: zenoh.Sample) -> None:
             message = self.decoder.decode(sample.payload.to_bytes(), BuildingState, key,
-                                          expected_sender=expected)
+                                          expected_sender=expected,
+                                          not_after_s=self._latest_plausible_s())
             if message is not None:
                 # publication → ready for this agent's control update (one host's wall clock,
                 # or NTP-synchronised hosts)
@@ -177,7 +184,8 @@ class EdgeAgent:
 
     def _on_meter(self, sample: zenoh.Sample) -> None:
         message = self.decoder.decode(sample.payload.to_bytes(), CampusMeter,
-                                      str(sample.key_expr), expected_sender="meter")
+                                      str(sample.key_expr), expected_sender="meter",
+                                      not_after_s=self._latest_plausible_s())
         if message is not None:
             self.meter_inbox.put("meter", message)
 

@@ -6,9 +6,11 @@ period index k of campus time t0 + k·h; −1 is the initial state before the fi
 ``campus_time_s`` (seconds after midnight of the campus day) and ``wall_time_s`` (unix time of
 publication, for latency measurements only; control never reads it).
 
-A receiver decodes with :class:`Decoder`: bad JSON, a schema violation, an unknown version, a
-sender that does not match the key it came on, or a replayed sequence number is counted per
-reason, logged (rate-limited) and dropped: ``decode`` returns None and never raises.
+A receiver decodes with :class:`Decoder`: an oversized payload, bad JSON, a schema violation,
+an unknown version, a number outside its physical range, a sender that does not match the key
+it came on, a timestamp from the receiver's future, an older timestamp than the last accepted or
+a replayed sequence number is counted per reason, logged (rate-limited) and dropped: ``decode``
+returns None and never raises.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import json
 import logging
 import threading
 from collections import Counter
-from typing import Annotated, Any, Literal, TypeVar
+from typing import Annotated, Any, ClassVar, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
@@ -25,6 +27,8 @@ from edge_agent.core import SHARED_COLUMNS
 from leader_console.schedule import CommitmentSchedule
 
 SCHEMA_VERSION = 1
+MAX_PAYLOAD_BYTES = 64 * 1024  # a state is ~0.7 kB, a plan of 256 changes ~16 kB
+MAX_INT = 2**53  # seq, tick, counts: exact in every JSON implementation
 SenderId = Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,64}$")]
 
 
@@ -38,8 +42,29 @@ class Envelope(BaseModel):
     campus_time_s: float
     wall_time_s: float
 
+    # physical (or sane) closed ranges of numeric fields, checked after the schema: reason
+    # "range". None values (optional fields) are not checked.
+    RANGES: ClassVar[dict[str, tuple[float, float]]] = {
+        "seq": (0, MAX_INT), "tick": (-1, MAX_INT),
+        "campus_time_s": (-86400.0, 1e9), "wall_time_s": (0.0, 1e11)}
+
     def encode(self) -> bytes:
         return self.model_dump_json().encode()
+
+    def range_violation(self) -> str | None:
+        """The first field outside its range (``RANGES`` of the class and its bases)."""
+        for cls in reversed(type(self).__mro__):
+            ranges = cls.__dict__.get("RANGES")
+            if not ranges:
+                continue
+            for name, (low, high) in ranges.items():
+                value = getattr(self, name)
+                if value is not None and not low <= value <= high:
+                    return f"{name}={value!r} outside [{low:g}, {high:g}]"
+        return self._collection_violation()
+
+    def _collection_violation(self) -> str | None:
+        return None
 
 
 class BuildingState(Envelope):
@@ -67,6 +92,22 @@ class BuildingState(Envelope):
     plan_version: int | None = None
     commitment_kw: float | None = None
 
+    RANGES: ClassVar[dict[str, tuple[float, float]]] = {
+        "comfort_index": (-5.0, 6.0), "measured_comfort_index": (-5.0, 6.0),
+        "comfort_rate": (-1e-2, 1e-2),  # 1/s; |b_i|·P_max is below 2e-4 on Table 1's campus
+        "input_effect": (-1e-3, 1e-3),  # 1/s²; |b_i|·ū_i is below 3e-7
+        "temperature_c": (-50.0, 80.0), "power_kw": (0.0, 1e5),
+        "ramp_kw_per_s": (-1e3, 1e3), "plan_version": (-1, MAX_INT),
+        "commitment_kw": (-1e5, 1e5)}
+
+    def _collection_violation(self) -> str | None:
+        if len(self.stale_neighbours) > 64:
+            return f"{len(self.stale_neighbours)} stale neighbours"
+        if len(self.rejected) > 32 or any(len(k) > 32 or not 0 <= v <= MAX_INT
+                                          for k, v in self.rejected.items()):
+            return "rejected counts"
+        return None
+
     def shared_row(self) -> list[float]:
         return [float(getattr(self, name)) for name in SHARED_COLUMNS]
 
@@ -77,6 +118,8 @@ class PowerReading(Envelope):
     kind: Literal["power"] = "power"
     power_kw: float = Field(ge=0)
 
+    RANGES: ClassVar[dict[str, tuple[float, float]]] = {"power_kw": (0.0, 1e5)}
+
 
 class CampusMeter(Envelope):
     """The campus main meter at the start of ``tick`` (sum of ``buildings`` readings)."""
@@ -86,6 +129,9 @@ class CampusMeter(Envelope):
     buildings: int = Field(ge=0)
     complete: bool  # every building's reading of this tick was included
 
+    RANGES: ClassVar[dict[str, tuple[float, float]]] = {"power_kw": (0.0, 1e8),
+                                                         "buildings": (0, 1e5)}
+
 
 class LeaderPlan(Envelope):
     """The manager's commitment; a higher ``plan_version`` replaces a lower one."""
@@ -94,21 +140,43 @@ class LeaderPlan(Envelope):
     plan_version: int = Field(ge=0)
     schedule: CommitmentSchedule
 
+    RANGES: ClassVar[dict[str, tuple[float, float]]] = {"plan_version": (0, MAX_INT)}
+
+    def _collection_violation(self) -> str | None:
+        changes = self.schedule.changes
+        if len(changes) > 256:
+            return f"{len(changes)} changes"
+        for change in changes:
+            if not (change.time_s <= 10 * 86400.0 and change.level_kw <= 1e5
+                    and change.ramp_s <= 86400.0):
+                return f"change {change!r} outside 0…10 d, 0…1e5 kW, ramp 0…1 d"
+        return None
+
 
 M = TypeVar("M", bound=Envelope)
 
-REJECT_REASONS = ("json", "schema", "version", "sender", "replay")
+REJECT_REASONS = ("size", "json", "schema", "version", "range", "sender", "future", "stale",
+                  "replay")
 
 
 class Decoder:
-    """json bytes → model, validated; failures counted per reason and logged, never raised."""
+    """json bytes → model, validated; failures counted per reason and logged, never raised.
 
-    def __init__(self, logger: logging.Logger | None = None, log_every: int = 100) -> None:
+    Freshness, per (key, sender), against the last message accepted there: an older ``tick``
+    or ``campus_time_s`` is ``stale``; the same tick and campus time with a ``seq`` not newer is
+    a ``replay``.  A newer tick or campus time with a lower ``seq`` is accepted: the sender
+    restarted (its sequence begins again at 0, its clock did not go back).  Messages of the same
+    tick (a console re-publishing its plan) are ordered by ``seq``.
+    """
+
+    def __init__(self, logger: logging.Logger | None = None, log_every: int = 100,
+                 max_payload_bytes: int = MAX_PAYLOAD_BYTES) -> None:
         self.logger = logger or logging.getLogger("edge_agent.wire")
         self.log_every = log_every
+        self.max_payload_bytes = max_payload_bytes
         self.rejected: Counter[str] = Counter()
         self.accepted = 0
-        self._last_seq: dict[tuple[str, str], int] = {}
+        self._last: dict[tuple[str, str], tuple[float, int, int]] = {}
         self._lock = threading.Lock()
 
     def _reject(self, reason: str, key: str, detail: str) -> None:
@@ -120,11 +188,26 @@ class Decoder:
                                 detail[:300])
 
     def decode(self, payload: bytes, model: type[M], key: str,
-               expected_sender: str | None = None) -> M | None:
+               expected_sender: str | None = None,
+               not_after_s: float | None = None) -> M | None:
+        """``not_after_s``: the latest plausible ``campus_time_s`` (the receiver's campus clock
+        plus a margin); a message from later is refused (``future``) before it can make the
+        sender's honest messages look stale."""
+        try:
+            return self._decode(payload, model, key, expected_sender, not_after_s)
+        except Exception as exc:  # the control loop must never see it
+            self._reject("schema", key, f"unexpected {type(exc).__name__}: {exc}")
+            return None
+
+    def _decode(self, payload: bytes, model: type[M], key: str, expected_sender: str | None,
+                not_after_s: float | None) -> M | None:
+        if len(payload) > self.max_payload_bytes:
+            self._reject("size", key, f"{len(payload)} bytes > {self.max_payload_bytes}")
+            return None
         try:
             data: Any = json.loads(payload)
-        except (ValueError, UnicodeDecodeError) as exc:
-            self._reject("json", key, str(exc))
+        except (ValueError, UnicodeDecodeError, RecursionError) as exc:
+            self._reject("json", key, f"{type(exc).__name__}: {exc}")
             return None
         if isinstance(data, dict) and data.get("schema_version", SCHEMA_VERSION) != \
                 SCHEMA_VERSION:
@@ -141,17 +224,31 @@ class Decoder:
             self._reject("sender", key, f"sender {message.sender!r} on the key of "
                                         f"{expected_sender!r}")
             return None
+        if not_after_s is not None and message.campus_time_s > not_after_s:
+            self._reject("future", key, f"campus time {message.campus_time_s:.1f} s after "
+                                        f"{not_after_s:.1f} s")
+            return None
+        reason = None
+        mark = (message.campus_time_s, message.tick, message.seq)
         with self._lock:
-            last = self._last_seq.get((key, message.sender))
-            if last is not None and message.seq <= last:
-                replay = True
-            else:
-                replay = False
-                self._last_seq[(key, message.sender)] = message.seq
-        if replay:
-            self._reject("replay", key, f"seq {message.seq} after {last}")
+            last = self._last.get((key, message.sender))
+            if last is not None:
+                if message.tick < last[1] or message.campus_time_s < last[0]:
+                    reason = "stale"
+                elif message.tick == last[1] and message.campus_time_s == last[0] \
+                        and message.seq <= last[2]:
+                    reason = "replay"
+        if reason is not None:
+            self._reject(reason, key, f"(t, tick, seq) {mark} after {last}")
+            return None
+        problem = message.range_violation()
+        if problem is not None:
+            self._reject("range", key, problem)
             return None
         with self._lock:
+            # only an accepted message moves the sender's freshness mark
+            self._last[(key, message.sender)] = max(mark, self._last.get((key, message.sender),
+                                                                         mark))
             self.accepted += 1
         return message
 
