@@ -28,7 +28,7 @@ from types import FrameType
 
 import numpy as np
 
-from edge_agent.adapters import Plant, ReplayAdapter, SimulatedPlant
+from edge_agent.adapters import Plant, PlantStateError, ReplayAdapter, SimulatedPlant
 from edge_agent.agent import AgentSettings, EdgeAgent
 from edge_agent.clock import CampusClock
 from edge_agent.config import DEFAULT_CAMPUS, ConfigError, load_campus
@@ -89,6 +89,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help="read measurements from a CSV (time,temperature_c,power_kw,"
                              "ambient_c) instead of simulating the building")
     parser.add_argument("--seed", type=int, help="sensor noise seed (default: building index)")
+    parser.add_argument("--plant-state", type=Path, metavar="FILE.json",
+                        help="simulated plant only: checkpoint its physical state (temperature, "
+                             "power) here every tick and restore it on start, so that a "
+                             "restarted agent finds its building as it left it")
     parser.add_argument("--duration", type=float, metavar="S",
                         help="campus seconds to run from --start (default: until stopped)")
     parser.add_argument("--record", type=Path, metavar="FILE.jsonl",
@@ -141,9 +145,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         sensor = TemperatureSensor(campus.sensors.temperature_noise,
                                    campus.sensors.temperature_quantization)
         first = max(clock.tick_at(clock.campus_time(), campus.control.step), 0)
-        plant = SimulatedPlant(params, AmbientProfile.from_config(campus.ambient), sensor,
-                               clock.tick_time(first, campus.control.step),
-                               seed=index if args.seed is None else args.seed)
+        try:
+            simulated = SimulatedPlant(params, AmbientProfile.from_config(campus.ambient),
+                                       sensor, clock.tick_time(first, campus.control.step),
+                                       seed=index if args.seed is None else args.seed,
+                                       state_file=args.plant_state)
+        except PlantStateError as exc:
+            log.error("%s", exc)
+            return 2
+        if simulated.restored_from is not None:
+            log.warning("plant state restored from %s: %s", args.plant_state,
+                        json.dumps(simulated.restored_from))
+        plant = simulated
     options = zenoh_options(args)
     settings = AgentSettings(mode=args.mode, clock=clock, duration_s=args.duration,
                              wait_fraction=args.wait_fraction, record=args.record,
