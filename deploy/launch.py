@@ -7,6 +7,18 @@ Every building runs as its own ``edge-agent`` process over Zenoh (clients of a P
 127.0.0.1); the leader follows the scenario's schedule.  The launcher prints progress from the
 buildings' published states and, at the end, the campus reduction against the commitment.
 Ctrl-C or SIGTERM stops every process it started (by PID), then it exits.
+
+Dashboard (Rerun)::
+
+    python deploy/launch.py --open-viewer --rrd-dir runs/A   # window, else web on loopback
+    python deploy/launch.py --serve-web --rrd-dir runs/A     # web viewer, prints its address
+
+``--rrd-dir DIR``: every agent writes ``DIR/<building>.rrd`` and the console side (campus power
+vs baseline vs commitment, plan versions, the blueprint) ``DIR/console.rrd``; at the end they
+are merged into ``DIR/campus.rrd``.  ``--viewer URL`` streams to a running viewer;
+``--open-viewer`` starts the rerun-sdk wheel's native viewer where a display exists ($DISPLAY)
+and otherwise, like ``--serve-web``, the web viewer on 127.0.0.1 (free ports, address printed).
+The viewer is a child like the others: stopped by PID at the end.
 """
 
 from __future__ import annotations
@@ -22,6 +34,7 @@ import tempfile
 import threading
 import time
 from collections.abc import Sequence
+from contextlib import suppress
 from pathlib import Path
 from types import FrameType
 
@@ -30,13 +43,16 @@ import zenoh
 
 from edge_agent import keys
 from edge_agent.config import DEFAULT_CAMPUS, CampusConfig, load_campus
+from edge_agent.dashboard import APPLICATION_ID, DashboardStream, port_open
 from edge_agent.modes import DEFAULT_MODE, MODES, get_mode
 from edge_agent.net import ZenohOptions, close_session, open_session
 from edge_agent.records import assemble
 from edge_agent.thermal import AmbientProfile, BuildingParameters
 from edge_agent.units import format_clock
 from edge_agent.wire import BuildingState, Decoder
-from leader_console.schedule import SCENARIOS
+from leader_console.live_dashboard import CampusRecorder, has_display, viewer_command
+from leader_console.recording import campus_blueprint, merge_recordings
+from leader_console.schedule import SCENARIOS, CommitmentSchedule
 
 ROUTER = Path(__file__).resolve().parent / "router.py"
 LEAD_S, TAIL_S = 900.0, 1800.0  # as leader_console.simulate's defaults
@@ -109,6 +125,80 @@ class Monitor:
             self.latest[message.sender] = message
 
 
+# --- dashboard ---------------------------------------------------------------------------
+
+def start_viewer(args: argparse.Namespace, viewers: Launcher, timeout_s: float = 20.0
+                 ) -> str | None:
+    """The gRPC url the processes stream to: ``--viewer``'s, or that of a viewer started here
+    (native where a display exists and ``--open-viewer``, else the web viewer); None: none."""
+    if args.viewer:
+        return str(args.viewer)
+    if not (args.open_viewer or args.serve_web):
+        return None
+    kinds = ["native", "web"] if args.open_viewer and has_display() else ["web"]
+    for kind in kinds:
+        plan = viewer_command(kind, free_port(), free_port() if kind == "web" else None)
+        process = viewers.start(f"viewer-{kind}", plan.command)
+        ports = [plan.grpc_port] + ([plan.web_port] if plan.web_port is not None else [])
+        deadline = time.monotonic() + timeout_s
+        while process.poll() is None and time.monotonic() < deadline:
+            if all(port_open("127.0.0.1", port) for port in ports):
+                break
+            time.sleep(0.1)
+        else:
+            print(f"launcher: the {kind} viewer did not start; see "
+                  f"{viewers.log_dir / f'viewer-{kind}.log'}", file=sys.stderr)
+            continue
+        print(f"{kind} viewer (pid {process.pid}) listening on {plan.grpc_url}", flush=True)
+        if plan.web_url is not None:
+            print(f"web viewer: open {plan.web_url}", flush=True)
+        return plan.grpc_url
+    raise RuntimeError("no viewer could be started")
+
+
+def dashboard_arguments(name: str, rrd_dir: Path | None, viewer_url: str | None,
+                        recording_id: str) -> list[str]:
+    """An agent's dashboard flags: its own file, the viewer, the run's recording id."""
+    extra: list[str] = []
+    if rrd_dir is not None:
+        extra += ["--rrd", str(rrd_dir / f"{name}.rrd")]
+    if viewer_url is not None:
+        extra += ["--viewer", viewer_url]
+    return [*extra, "--recording-id", recording_id] if extra else []
+
+
+def start_recorder(campus: CampusConfig, session: zenoh.Session, rrd_dir: Path | None,
+                   viewer_url: str | None, recording_id: str, schedule: CommitmentSchedule,
+                   label: str) -> CampusRecorder | None:
+    """The console side: campus power vs baseline vs commitment, plan versions as text
+    events, and the blueprint (sent once per viewer connection, and into console.rrd)."""
+    if rrd_dir is None and viewer_url is None:
+        return None
+    stream = DashboardStream(APPLICATION_ID, recording_id,
+                             file_path=None if rrd_dir is None else rrd_dir / "console.rrd",
+                             grpc_url=viewer_url, blueprint=campus_blueprint(campus.ids))
+    recorder = CampusRecorder(campus, stream, schedule, label=label)
+    recorder.subscribe(session)
+    return recorder
+
+
+def merge_run(rrd_dir: Path) -> Path | None:
+    """Merge every process's ``.rrd`` of the run into ``DIR/campus.rrd``."""
+    output = rrd_dir / "campus.rrd"
+    inputs = sorted(p for p in rrd_dir.glob("*.rrd") if p != output)
+    if not inputs:
+        print(f"launcher: no recordings in {rrd_dir}", file=sys.stderr)
+        return None
+    try:
+        merge_recordings(inputs, output)
+    except (RuntimeError, OSError, subprocess.TimeoutExpired) as exc:
+        print(f"launcher: merging the recordings failed: {exc}", file=sys.stderr)
+        return None
+    print(f"recording: {output} ({len(inputs)} processes merged; open it with "
+          f"`rerun {output}`)", flush=True)
+    return output
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -123,6 +213,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--record-dir", type=Path, help="keep the agents' records and logs here")
     parser.add_argument("--progress", type=float, default=10.0, metavar="S",
                         help="wall seconds between progress lines")
+    dash = parser.add_argument_group("dashboard (Rerun)")
+    dash.add_argument("--rrd-dir", type=Path, metavar="DIR",
+                      help="every process writes DIR/<name>.rrd; merged into DIR/campus.rrd")
+    viewer = dash.add_mutually_exclusive_group()
+    viewer.add_argument("--viewer", metavar="URL",
+                        help="stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
+    viewer.add_argument("--open-viewer", action="store_true",
+                        help="start a viewer: native where a display exists, else --serve-web")
+    viewer.add_argument("--serve-web", action="store_true",
+                        help="start the web viewer on 127.0.0.1 (free ports) and print its "
+                             "address")
     args = parser.parse_args(argv)
 
     campus = load_campus(args.campus)
@@ -137,6 +238,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"campus {campus.name}: scenario {args.scenario} ({description}), mode {args.mode}, "
           f"{len(campus.ids)} agents, time scale {args.time_scale:g}, router {endpoint}")
     print(f"records and logs in {record_dir}")
+    recording_id = f"{campus.name}-{args.scenario}-{time.strftime('%Y%m%dT%H%M%S')}"
+    if args.rrd_dir is not None:
+        args.rrd_dir.mkdir(parents=True, exist_ok=True)
 
     stop = threading.Event()
 
@@ -146,6 +250,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, handler)
     signal.signal(signal.SIGINT, handler)
     launcher = Launcher(record_dir)
+    viewers = Launcher(record_dir)  # stopped after the processes that stream to them
+    recorder: CampusRecorder | None = None
     session: zenoh.Session | None = None
     agents: dict[str, subprocess.Popen[bytes]] = {}
     interrupted = False
@@ -153,6 +259,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         router = launcher.start("router", [sys.executable, str(ROUTER), "--listen", endpoint],
                                 capture=True)
         wait_ready(router, 20.0)
+        viewer_url = start_viewer(args, viewers)
         epoch = time.time() + args.warmup
         common = ["--campus", str(args.campus), "--time-scale", str(args.time_scale),
                   "--epoch", repr(epoch), "--start", format_clock(start_s),
@@ -161,12 +268,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             launcher.start("meter", [sys.executable, "-m", "edge_agent.meter", *common])
         for building in campus.ids:
             command = [sys.executable, "-m", "edge_agent.cli", *common, "--building", building,
-                       "--mode", args.mode, "--record", str(record_dir / f"{building}.jsonl")]
+                       "--mode", args.mode, "--record", str(record_dir / f"{building}.jsonl"),
+                       *dashboard_arguments(building, args.rrd_dir, viewer_url, recording_id)]
             if building == campus.leader:
                 command += ["--scenario", args.scenario]
             agents[building] = launcher.start(building, command)
         session = open_session(ZenohOptions(mode="client", connect=[endpoint]),
                                logging.getLogger("launcher"))
+        recorder = start_recorder(campus, session, args.rrd_dir, viewer_url, recording_id,
+                                  schedule, label=f"Scenario {args.scenario}: ")
         monitor = Monitor(campus)
         _sub = session.declare_subscriber(keys.all_building_state(campus.name),
                                           monitor.on_state)
@@ -191,9 +301,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"launcher: {exc}", file=sys.stderr)
         return 1
     finally:
+        if recorder is not None:
+            with suppress(Exception):  # never keep the processes running over the dashboard
+                recorder.close()
         if session is not None:
             close_session(session)
         launcher.stop_all()
+        viewers.stop_all()
+        if args.rrd_dir is not None:
+            merge_run(args.rrd_dir)
     if interrupted:
         print("stopped; every process the launcher started has exited")
         return 130

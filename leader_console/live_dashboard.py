@@ -1,0 +1,180 @@
+"""The console's side of the live dashboard: the campus DR series and a viewer to show them.
+
+:class:`CampusRecorder` listens to the buildings' published states (the same messages the
+launcher's progress lines come from) and logs one :class:`~edge_agent.dashboard.CampusSnapshot`
+per campus tick: campus power (the buildings' metered powers of that tick), the campus
+baseline (the buildings' model baselines at the campus ambient, as the agents show theirs), the
+commitment the leader follows, and as text events the plan versions the leader reports and the
+commitment's changes. It logs through a :class:`~edge_agent.dashboard.DashboardStream` that
+carries the campus blueprint, so a viewer gets the layout on every (re)connection and the
+console's ``.rrd`` carries it into the merged recording.
+
+:func:`viewer_command` is the command line of the Rerun viewer shipped in the rerun-sdk wheel:
+native where a display exists, else the web viewer served on loopback.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import threading
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+from urllib.parse import quote
+
+import numpy as np
+import zenoh
+
+from edge_agent import keys
+from edge_agent.config import CampusConfig
+from edge_agent.dashboard import CampusSnapshot, DashboardStream
+from edge_agent.thermal import AmbientProfile, BuildingParameters
+from edge_agent.units import format_clock
+from edge_agent.wire import BuildingState, Decoder
+from leader_console.recording import rerun_executable
+from leader_console.schedule import CommitmentSchedule
+
+LATE_TICKS = 8  # a tick still missing buildings this many ticks later is shown as it is
+
+
+def has_display(environ: Mapping[str, str] | None = None) -> bool:
+    env = os.environ if environ is None else environ
+    return bool(env.get("DISPLAY") or env.get("WAYLAND_DISPLAY"))
+
+
+@dataclass(frozen=True)
+class ViewerPlan:
+    """How to start a viewer: its command line, the SDKs' gRPC url, and the page to open."""
+
+    kind: str  # "native" or "web"
+    command: list[str]
+    grpc_url: str
+    grpc_port: int
+    web_url: str | None = None  # the web viewer's page (web only)
+    web_port: int | None = None
+
+
+def viewer_command(kind: str, grpc_port: int, web_port: int | None = None,
+                   memory_limit: str = "25%") -> ViewerPlan:
+    """The rerun-sdk wheel's viewer on 127.0.0.1: ``native`` (a window; it also listens for
+    SDKs on ``grpc_port``) or ``web`` (``--serve-web``: gRPC proxy + web viewer page)."""
+    grpc_url = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
+    base = [rerun_executable(), "--bind", "127.0.0.1", "--port", str(grpc_port),
+            "--memory-limit", memory_limit]
+    if kind == "native":
+        return ViewerPlan("native", [*base, "--hide-welcome-screen", "--expect-data-soon"],
+                          grpc_url, grpc_port)
+    if kind != "web" or web_port is None:
+        raise ValueError(f"viewer kind {kind!r} (web needs a web port)")
+    page = f"http://127.0.0.1:{web_port}/?url={quote(grpc_url, safe='')}"
+    return ViewerPlan("web", [*base, "--serve-web", "--web-viewer-port", str(web_port)],
+                      grpc_url, grpc_port, page, web_port)
+
+
+class CampusRecorder:
+    """Campus-level DR series from the buildings' states, logged into ``stream``."""
+
+    def __init__(self, campus: CampusConfig, stream: DashboardStream,
+                 schedule: CommitmentSchedule | None = None, label: str = "") -> None:
+        self.campus = campus
+        self.ids = list(campus.ids)
+        self.stream = stream
+        self.schedule = schedule
+        self.label = label
+        self.params = BuildingParameters.from_config(campus.buildings)
+        self.ambient = AmbientProfile.from_config(campus.ambient)
+        self.decoder = Decoder()
+        self._ticks: dict[int, dict[str, BuildingState]] = {}
+        self._latest: dict[str, BuildingState] = {}
+        self._lock = threading.Lock()
+        self._shown_tick = -2  # newest tick logged
+        self._plan_version: int | None = None
+        self._next_change = 0  # index of the schedule's next change to announce
+        self._late: list[str] = []  # buildings missing from the last tick logged
+        self._subs: list[Any] = []
+        self.logged = 0
+
+    def subscribe(self, session: zenoh.Session) -> None:
+        self._subs.append(session.declare_subscriber(keys.all_building_state(self.campus.name),
+                                                     self._on_sample))
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        building = keys.building_of(key)
+        if building not in self.ids:
+            return
+        message = self.decoder.decode(sample.payload.to_bytes(), BuildingState, key,
+                                      expected_sender=building)
+        if message is not None:
+            self.on_state(message)
+
+    def on_state(self, message: BuildingState) -> None:
+        """Collect a state; log every tick that is complete (or late) and newer than the last."""
+        ready: list[tuple[int, dict[str, BuildingState]]] = []
+        with self._lock:
+            if message.tick <= self._shown_tick:
+                return
+            self._ticks.setdefault(message.tick, {})[message.sender] = message
+            newest = max(self._ticks)
+            due = [tick for tick, states in self._ticks.items()
+                   if len(states) == len(self.ids) or tick <= newest - LATE_TICKS]
+            if due:
+                self._shown_tick = max(due)
+                for tick in sorted(t for t in self._ticks if t <= self._shown_tick):
+                    ready.append((tick, self._ticks.pop(tick)))
+            snapshots = [self._snapshot(tick, states) for tick, states in ready]
+        for snapshot in snapshots:
+            if snapshot is not None:
+                self.stream.log(snapshot)
+                self.logged += 1
+
+    def _snapshot(self, tick: int, states: dict[str, BuildingState]) -> CampusSnapshot | None:
+        if not states:
+            return None
+        self._latest.update(states)  # a missing building counts with its newest state
+        t = max(s.campus_time_s for s in states.values())
+        power = sum(s.power_kw for s in self._latest.values())
+        baseline = float(np.sum(self.params.baseline_power(float(self.ambient(t)))))
+        events: list[str] = []
+        leader = self._latest.get(self.campus.leader)
+        commitment = math.nan
+        if leader is not None:
+            if leader.commitment_kw is not None:
+                commitment = leader.commitment_kw
+            version = leader.plan_version
+            if version is not None and version != self._plan_version:
+                if version >= 0:
+                    events.append(f"plan v{version} followed by the leader {leader.sender} "
+                                  f"at {format_clock(t)}")
+                elif self._plan_version is None:
+                    events.append(f"{self.label}leader {leader.sender} follows its local "
+                                  f"schedule" + (f": {self.schedule.describe()}"
+                                                 if self.schedule else ""))
+                self._plan_version = version
+        if self.schedule is not None:
+            changes = self.schedule.changes
+            previous = changes[self._next_change - 1].level_kw if self._next_change else 0.0
+            while self._next_change < len(changes) and changes[self._next_change].time_s <= t:
+                change = changes[self._next_change]
+                verb = ("request" if self._next_change == 0 else
+                        "end of event" if change.level_kw == 0 else "revision")
+                events.append(f"commitment ({verb}) at {format_clock(change.time_s)}: "
+                              f"{previous:g} → {change.level_kw:g} kW over {change.ramp_s:g} s")
+                previous = change.level_kw
+                self._next_change += 1
+        late = sorted(set(self.ids) - set(states))
+        if late != self._late and tick >= 0:
+            events.append(f"late: {', '.join(late)} (counted with their newest state)" if late
+                          else "every building's state on time again")
+        self._late = late
+        return CampusSnapshot(campus_time=t, power=power, baseline=baseline,
+                              commitment=commitment, events=tuple(events))
+
+    def close(self, timeout: float = 1.5) -> None:
+        for sub in self._subs:
+            with contextlib.suppress(Exception):  # closing anyway
+                sub.undeclare()
+        self._subs.clear()
+        self.stream.close(timeout)
