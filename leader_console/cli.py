@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import signal
 import sys
 from collections.abc import Sequence
@@ -73,9 +74,10 @@ def add_schedule_arguments(parser: argparse.ArgumentParser) -> None:
                        help="revise or add a stage, e.g. 16:02=100kW (repeatable)")
 
 
-def schedule_from_args(parser: argparse.ArgumentParser, args: argparse.Namespace
-                       ) -> tuple[str, str, CommitmentSchedule]:
-    """(label, description, schedule) from the commitment arguments."""
+def schedule_from_args(parser: argparse.ArgumentParser, args: argparse.Namespace,
+                       now: float | None = None) -> tuple[str, str, CommitmentSchedule]:
+    """(label, description, schedule) from the commitment arguments; ``now``, if given, is
+    the default start of a custom request (else 16:00)."""
     if args.reduce is not None and args.scenario is not None:
         parser.error("give either --scenario or --reduce, not both")
     if args.reduce is None:
@@ -87,7 +89,8 @@ def schedule_from_args(parser: argparse.ArgumentParser, args: argparse.Namespace
     else:
         if args.reduce <= 0:
             parser.error("--reduce must be positive")
-        start = parse_clock("16:00") if args.start is None else args.start
+        start = args.start if args.start is not None else \
+            (parse_clock("16:00") if now is None else float(math.ceil(now / 60.0) * 60.0))
         schedule = CommitmentSchedule.request(args.reduce, start, args.duration, args.ramp)
         label, description = "custom", f"shed {args.reduce:g} kW from {format_clock(start)} " \
             f"for {args.duration / 3600:g} h"
@@ -160,6 +163,63 @@ def build_parser() -> argparse.ArgumentParser:
                     "(same recording id) into one file.")
     merge.add_argument("inputs", nargs="+", type=Path, metavar="FILE.rrd")
     merge.add_argument("-o", "--output", type=Path, required=True, metavar="FILE.rrd")
+
+    from leader_console.commands import add_console_arguments, add_decision_arguments
+    start = commands.add_parser(
+        "start", help="commit a DR event on the running campus",
+        description="Preview a request, ask for confirmation and publish it to the leader as "
+                    "a new plan version; the leader follows it to its end even if the console "
+                    "exits. Refused above the feasibility ceiling unless --override-ceiling.",
+        epilog="example: leader-console start --reduce 300kW --for 1h --start 16:00 --yes")
+    add_campus_argument(start)
+    add_schedule_arguments(start)
+    add_decision_arguments(start)
+
+    revise = commands.add_parser(
+        "revise", help="change the level of the active event (e.g. 300 → 100 kW)",
+        description="Revise the active plan to a new level from --at (default now).")
+    add_campus_argument(revise)
+    revise.add_argument("--to", type=_typed(revise, parse_power, "--to"), required=True,
+                        metavar="POWER", help="new commitment, e.g. 100kW")
+    extend = commands.add_parser(
+        "extend", help="add a stage to the active event (e.g. 300 → 500 kW)",
+        description="Add a stage from --at (default now): --add POWER on top of the current "
+                    "level, or --to POWER; optionally move the end with --until.")
+    add_campus_argument(extend)
+    level = extend.add_mutually_exclusive_group(required=True)
+    level.add_argument("--add", type=_typed(extend, parse_power, "--add"), metavar="POWER")
+    level.add_argument("--to", type=_typed(extend, parse_power, "--to"), metavar="POWER")
+    extend.add_argument("--until", metavar="HH:MM", help="new end of the event")
+    stop = commands.add_parser("stop", help="end the active event early",
+                               description="Ramp the commitment to 0 from --at (default now).")
+    add_campus_argument(stop)
+    for sub_parser in (revise, extend, stop):
+        sub_parser.add_argument("--at", metavar="HH:MM|now", default=None,
+                                help="campus time of the change (default now)")
+        sub_parser.add_argument("--ramp", type=_typed(sub_parser, parse_duration, "--ramp"),
+                                default=300.0, metavar="DURATION",
+                                help="ramp of the change (default 5min)")
+        add_decision_arguments(sub_parser)
+
+    status = commands.add_parser(
+        "status", help="live view of the campus from the buildings' published states",
+        description="Each building's power, reduction, temperature, comfort index, liveness "
+                    "and rejected messages; campus total against baseline and commitment; the "
+                    "active plan.")
+    add_campus_argument(status)
+    status.add_argument("--watch", action="store_true", help="refresh in place until Ctrl-C")
+    status.add_argument("--interval", type=float, default=1.0, metavar="S")
+    status.add_argument("--json", action="store_true", help="print one snapshot as JSON")
+    add_console_arguments(status)
+    from edge_agent.net import add_zenoh_arguments
+    add_zenoh_arguments(status)
+
+    hist = commands.add_parser("history", help="print the decision log",
+                               description="Every decision: who, when, what, which version, "
+                                           "and whether the leader confirmed it.")
+    add_campus_argument(hist)
+    hist.add_argument("--json", action="store_true")
+    add_console_arguments(hist)
 
     cert = commands.add_parser(
         "certify", help="check the paper's assumptions and print the Theorem 1 bounds",
@@ -315,6 +375,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "simulate":
             return run_simulate(parser, args)
+        if args.command in ("start", "revise", "extend", "stop", "status", "history"):
+            from leader_console import commands as online
+            config = load_campus(args.campus)
+            if args.command == "status":
+                return online.status(args, config)
+            if args.command == "history":
+                return online.history(args, config)
+            if args.command == "start":
+                return online.decide("start", args, config,
+                                     lambda now: schedule_from_args(parser, args, now)[2])
+            return online.decide(args.command, args, config)
         if args.command == "merge":
             from leader_console.recording import merge_recordings
             missing = [str(p) for p in args.inputs if not p.exists()]

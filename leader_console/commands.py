@@ -1,0 +1,245 @@
+"""The manager's decisions against a running campus: start, revise, extend, stop, status, history.
+
+Every decision follows the same path:
+
+1. read the campus clock from the leader's published state and the active plan from the
+   durable decision log (so a restarted console knows it);
+2. build the new schedule, preview it with the in-process simulator and check the ceiling
+   (an infeasible plan is refused, ``--yes`` or not, unless ``--override-ceiling``);
+3. ask for confirmation unless ``--yes``;
+4. append the decision to the log (fsync) *before* publishing, publish it as the next plan
+   version until the leader reports following it, then log the acknowledgment.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from edge_agent.config import CampusConfig
+from edge_agent.net import zenoh_options
+from edge_agent.units import format_clock, parse_clock
+from leader_console.eventlog import Action, Decision, EventLog, default_log_path, operator_name
+from leader_console.online import CampusLink, snapshot
+from leader_console.preview import preview, render
+from leader_console.schedule import CommitmentSchedule
+from leader_console.simulate import Campus
+
+EXIT_INFEASIBLE, EXIT_REFUSED, EXIT_NO_CAMPUS, EXIT_NO_ACK = 3, 4, 5, 6
+
+
+def event_log(args: argparse.Namespace, campus: CampusConfig) -> EventLog:
+    return EventLog(args.log or default_log_path(campus.name))
+
+
+def _time(text: str | None, now: float, what: str) -> float:
+    if text is None or text == "now":
+        return now
+    when = parse_clock(text)
+    if when < now:
+        raise SystemExit(f"leader-console: {what} {text} is already past (campus time is "
+                         f"{format_clock(now)})")
+    return when
+
+
+def _confirm(args: argparse.Namespace, question: str) -> bool:
+    if args.yes:
+        return True
+    if not sys.stdin.isatty():
+        print("leader-console: not a terminal and no --yes: refusing to commit without "
+              "confirmation", file=sys.stderr)
+        return False
+    return input(f"{question} [y/N] ").strip().lower() in ("y", "yes")
+
+
+Request = Callable[[float], CommitmentSchedule]  # campus time now → the requested schedule
+
+
+def new_schedule(action: Action, args: argparse.Namespace, active: Decision | None,
+                 now: float, requested: Request | None) -> CommitmentSchedule:
+    if action == "start":
+        if active is not None:
+            raise SystemExit(f"leader-console: plan v{active.plan_version} is active until "
+                             f"{format_clock(active.schedule.end_s)}; use revise, extend or "
+                             "stop")
+        assert requested is not None
+        schedule = requested(now)
+        if schedule.start_s < now:
+            raise SystemExit(f"leader-console: the event would start at "
+                             f"{format_clock(schedule.start_s)}, already past (campus time "
+                             f"{format_clock(now)})")
+        return schedule
+    if active is None:
+        raise SystemExit("leader-console: no active plan to change (see `leader-console "
+                         "history`); use start")
+    schedule = active.schedule
+    at = _time(args.at, now, "--at")
+    if action == "revise":
+        return schedule.with_change(at, args.to, args.ramp)
+    if action == "extend":
+        level = float(schedule.level_at(at)) + args.add if args.add is not None else args.to
+        if level is None:
+            raise SystemExit("leader-console: extend needs --add or --to")
+        ending = [c for c in schedule.changes if c.level_kw == 0 and c.time_s > at]
+        end = parse_clock(args.until) if args.until else (ending[0].time_s if ending else None)
+        extended = CommitmentSchedule(changes=tuple(
+            c for c in schedule.with_change(at, level, args.ramp).changes
+            if not (c.level_kw == 0 and c.time_s > at)))
+        if end is not None:
+            if end <= at:
+                raise SystemExit("leader-console: --until must be after --at")
+            extended = extended.with_change(end, 0.0, args.ramp)
+        return extended
+    return schedule.with_change(at, 0.0, args.ramp)  # stop
+
+
+def decide(action: Action, args: argparse.Namespace, config: CampusConfig,
+           requested: Request | None = None) -> int:
+    log = event_log(args, config)
+    link = CampusLink(config, zenoh_options(args))
+    try:
+        if not link.wait_for_states(args.wait):
+            print(f"leader-console: no state from the leader {config.leader} within "
+                  f"{args.wait:g} s: is the campus running and reachable?", file=sys.stderr)
+            return EXIT_NO_CAMPUS
+        now = link.view.leader_time_s or 0.0
+        active = log.active(config.name, now)
+        schedule = new_schedule(action, args, active, now, requested)
+        campus = Campus.from_config(config)
+        result = preview(campus, schedule)
+        print(f"campus {config.name} at {format_clock(now)} — {action}")
+        print(render(result))
+        if not result.feasible:
+            if not args.override_ceiling:
+                print(f"leader-console: refused: {schedule.peak_kw:g} kW exceeds the ceiling of "
+                      f"{result.ceiling_kw:.1f} kW ({result.binding_building} binds: "
+                      f"{result.binding_limit}); --yes does not override this, "
+                      "--override-ceiling does", file=sys.stderr)
+                return EXIT_INFEASIBLE
+            print("WARNING: committing above the ceiling (--override-ceiling)", file=sys.stderr)
+        if not _confirm(args, f"commit this as plan v{log.next_version(config.name)}?"):
+            return EXIT_REFUSED
+        decision = Decision(
+            campus=config.name, operator=args.operator or operator_name(), action=action,
+            plan_version=log.next_version(config.name), wall_time_s=time.time(),
+            campus_time_s=now, schedule=schedule, request=" ".join(sys.argv[1:]),
+            preview=result.summary(), override_ceiling=bool(args.override_ceiling))
+        log.append(decision)
+        acknowledged = link.commit(decision.plan_version, schedule, now, args.ack_timeout)
+        log.append(decision.model_copy(update={"acknowledged": acknowledged}))
+        if not acknowledged:
+            print(f"leader-console: plan v{decision.plan_version} published but the leader "
+                  f"did not confirm it within {args.ack_timeout:g} s", file=sys.stderr)
+            return EXIT_NO_ACK
+        print(f"plan v{decision.plan_version} accepted by {config.leader}: "
+              f"{schedule.describe()}")
+        return 0
+    finally:
+        link.close()
+
+
+def _fmt(value: float | None, spec: str) -> str:
+    return "—" if value is None else format(value, spec)
+
+
+def render_status(status: dict[str, Any], active: Decision | None) -> str:
+    t = status["campus_time_s"]
+    lines = [f"campus {status['campus']}  {format_clock(t) if t is not None else '—'}  "
+             f"plan v{status['plan_version']}" + (f"  {active.schedule.describe()}"
+                                                  if active else "  (no active plan)")]
+    lines.append(f"{'building':<9}{'alive':>6}{'age s':>7}{'P kW':>9}{'base kW':>9}"
+                 f"{'red kW':>8}{'θ °C':>8}{'ε':>8}{'rej':>6}  notes")
+    for row in status["buildings"]:
+        power, base = row["power_kw"], row["baseline_kw"]
+        notes = []
+        if row["guard"]:
+            notes.append("COMFORT GUARD")
+        if row["isolated"]:
+            notes.append("isolated: back to baseline")
+        if row["stale_neighbours"]:
+            notes.append("stale: " + ",".join(row["stale_neighbours"]))
+        lines.append(f"{row['building']:<9}{'yes' if row['alive'] else 'NO':>6}"
+                     f"{_fmt(row['age_s'], '.1f'):>7}{_fmt(power, '.1f'):>9}{base:>9.1f}"
+                     f"{_fmt(None if power is None else base - power, '.1f'):>8}"
+                     f"{_fmt(row['temperature_c'], '.2f'):>8}"
+                     f"{_fmt(row['comfort_index'], '.4f'):>8}{row['rejected']:>6}  "
+                     + "; ".join(notes))
+    total, base = status["campus_power_kw"], status["campus_baseline_kw"]
+    lines.append(f"campus {total:.1f} kW ({status['campus_power_source']}) against model "
+                 f"baseline {base:.1f} kW: reduction {base - total:.1f} kW, commitment "
+                 f"{_fmt(status['commitment_kw'], '.1f')} kW")
+    return "\n".join(lines)
+
+
+def status(args: argparse.Namespace, config: CampusConfig) -> int:
+    log = event_log(args, config)
+    link = CampusLink(config, zenoh_options(args))
+    try:
+        if not link.wait_for_states(args.wait, config.ids if not args.watch else None) \
+                and not link.view.states:
+            print(f"leader-console: no building state within {args.wait:g} s: is the "
+                  "campus running and reachable?", file=sys.stderr)
+            return EXIT_NO_CAMPUS
+        while True:
+            current = snapshot(config, link.view)
+            active = log.active(config.name, current["campus_time_s"] or 0.0)
+            current["active_plan"] = None if active is None else {
+                "plan_version": active.plan_version, "schedule": active.schedule.describe(),
+                "operator": active.operator, "acknowledged": active.acknowledged}
+            if args.json:
+                print(json.dumps(current, indent=2))
+                return 0
+            text = render_status(current, active)
+            if not args.watch:
+                print(text)
+                return 0
+            sys.stdout.write("\x1b[H\x1b[2J" + text + "\n(Ctrl-C to stop watching)\n")
+            sys.stdout.flush()
+            time.sleep(args.interval)
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        link.close()
+
+
+def history(args: argparse.Namespace, config: CampusConfig) -> int:
+    decisions, problems = event_log(args, config).read()
+    for problem in problems:
+        print(f"leader-console: {problem}", file=sys.stderr)
+    if args.json:
+        print(json.dumps([d.model_dump() for d in decisions], indent=2))
+        return 0
+    if not decisions:
+        print(f"no decisions in {event_log(args, config).path}")
+    for d in decisions:
+        ack = {None: "sent", True: "accepted", False: "NOT CONFIRMED"}[d.acknowledged]
+        when = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(d.wall_time_s))
+        print(f"{when}  campus {format_clock(d.campus_time_s)}  v{d.plan_version:<3} "
+              f"{d.action:<7} {ack:<13} by {d.operator}: {d.schedule.describe()}"
+              + ("  [above the ceiling]" if d.override_ceiling else ""))
+    return 0
+
+
+def add_decision_arguments(parser: argparse.ArgumentParser) -> None:
+    from edge_agent.net import add_zenoh_arguments
+    parser.add_argument("--yes", action="store_true", help="commit without asking")
+    parser.add_argument("--override-ceiling", action="store_true",
+                        help="commit even above the feasibility ceiling (--yes alone does not)")
+    add_console_arguments(parser)
+    parser.add_argument("--ack-timeout", type=float, default=10.0, metavar="S",
+                        help="how long to wait for the leader to confirm (default 10 s)")
+    parser.add_argument("--operator", help="who decides (default: $USER)")
+    add_zenoh_arguments(parser)
+
+
+def add_console_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--log", type=Path, default=None, metavar="FILE",
+                        help="decision log (default: ~/.local/state/campus-dr/"
+                             "<campus>-decisions.jsonl, or $CAMPUS_DR_STATE)")
+    parser.add_argument("--wait", type=float, default=5.0, metavar="S",
+                        help="how long to wait for the buildings' states (default 5 s)")

@@ -1,0 +1,148 @@
+"""The facility manager drives the local multi-process campus with the console commands.
+
+Router, campus meter and six edge agents run as separate processes on loopback with an
+accelerated clock and no plan; every event is committed, revised and extended with
+``leader-console`` processes, exactly as a manager would type them:
+
+  Scenario C  start 300 kW 16:00 for 2 h, then extend --add 200kW --at 17:00
+  Scenario A  start 300 kW 18:30 for 1 h
+  Scenario B  start 300 kW 19:45 for 1 h, then revise --to 100kW --at 19:47
+
+The campus file is the embedded one with the ambient held at 30 °C all evening, so that the
+three events fit in one run (with the real evening's cooling, a 300 kW event at 19:45 is above
+the ceiling and is refused, as it should be).
+
+Also: an infeasible request is refused with the ceiling and the binding building named, even
+with --yes; killing a console mid-event does not stop the event, and a new console shows the
+active plan. The delivered reduction is checked against each accepted plan.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from agent_support import PY, free_port, processes, start_router
+
+from edge_agent.clock import CampusClock
+from edge_agent.config import DEFAULT_CAMPUS, load_campus
+from edge_agent.modes import DEFAULT_MODE
+from edge_agent.records import assemble
+from edge_agent.units import format_clock, parse_clock
+from leader_console.eventlog import EventLog
+from leader_console.kpi import commitment_tracking, day_of_baseline
+
+SCALE = 200.0
+START, END = parse_clock("15:15"), parse_clock("21:00")
+
+
+def hot_evening(tmp_path: Path) -> Path:
+    text = DEFAULT_CAMPUS.read_text()
+    head, tail = text.split("profile = [", 1)
+    path = tmp_path / "campus.toml"
+    path.write_text(head + 'profile = [{ time = "00:00", temperature = "30.0 degC" }]'
+                    + tail.split("]", 1)[1])
+    return path
+
+
+def test_console_drives_scenarios_a_b_c(tmp_path: Path) -> None:
+    campus_file = hot_evening(tmp_path)
+    campus_config = load_campus(campus_file)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    log_path = tmp_path / "decisions.jsonl"
+    clock = CampusClock(epoch=time.time() + 6.0, start_s=START, time_scale=SCALE)
+    common = ["--time-scale", repr(SCALE), "--epoch", repr(clock.epoch),
+              "--start", format_clock(START), "--duration", repr(END - START),
+              "--campus", str(campus_file)]
+    zenoh = ["--zenoh-mode", "client", "--connect", endpoint]
+
+    def console(*args: str, timeout: float = 60.0, online: bool = True
+                ) -> subprocess.CompletedProcess[str]:
+        return subprocess.run([PY, "-m", "leader_console.cli", *args, "--log", str(log_path),
+                               "--campus", str(campus_file), *(zenoh if online else [])],
+                              capture_output=True, text=True, timeout=timeout,
+                              stdin=subprocess.DEVNULL)
+
+    def until(clock_text: str) -> None:
+        clock.sleep_until(parse_clock(clock_text))
+
+    with processes(tmp_path) as procs:
+        start_router(procs, [endpoint])
+        procs.start("meter", [PY, "-m", "edge_agent.meter", *common, *zenoh])
+        for building in campus_config.ids:
+            procs.start(building, [PY, "-m", "edge_agent.cli", *common, "--building", building,
+                                   "--mode", DEFAULT_MODE, *zenoh,
+                                   "--record", str(tmp_path / f"{building}.jsonl")])
+        until("15:16")
+
+        refused = console("start", "--reduce", "700kW", "--start", "16:00", "--for", "1h",
+                          "--yes")
+        assert refused.returncode == 3, refused
+        assert "ceiling" in refused.stderr and "B1" in refused.stderr
+        assert "--override-ceiling" in refused.stderr
+        assert not log_path.exists()  # nothing decided, nothing published
+
+        ran = console("start", "--reduce", "300kW", "--start", "16:00", "--for", "2h", "--yes")
+        assert ran.returncode == 0, ran.stdout + ran.stderr
+        assert "plan v1 accepted" in ran.stdout
+        ran = console("extend", "--add", "200kW", "--at", "17:00", "--yes")
+        assert ran.returncode == 0, ran.stdout + ran.stderr
+        assert "plan v2 accepted" in ran.stdout
+
+        # a console watching the event is killed mid-event; the event goes on
+        until("16:30")
+        watcher = procs.start("watch", [PY, "-m", "leader_console.cli", "status", "--watch",
+                                        "--log", str(log_path), "--campus", str(campus_file),
+                                        *zenoh])
+        time.sleep(2.0)
+        watcher.send_signal(signal.SIGKILL)
+        watcher.wait(5)
+        until("17:30")
+        status = console("status", "--json")
+        assert status.returncode == 0, status.stderr
+        view: dict[str, Any] = json.loads(status.stdout)
+        assert view["plan_version"] == 2 and view["active_plan"]["plan_version"] == 2
+        assert abs(view["commitment_kw"] - 500.0) < 1e-6
+        assert all(b["alive"] for b in view["buildings"])
+
+        until("18:10")
+        ran = console("start", "--reduce", "300kW", "--start", "18:30", "--for", "1h", "--yes")
+        assert ran.returncode == 0, ran.stdout + ran.stderr
+        until("19:35")
+        ran = console("start", "--reduce", "300kW", "--start", "19:45", "--for", "1h", "--yes")
+        assert ran.returncode == 0, ran.stdout + ran.stderr
+        ran = console("revise", "--to", "100kW", "--at", "19:47", "--yes")
+        assert ran.returncode == 0, ran.stdout + ran.stderr
+        assert "plan v5 accepted" in ran.stdout
+
+        for building in campus_config.ids:
+            assert procs.children[building].wait(120) == 0, procs.log(building)[-2000:]
+        history = console("history", "--json", online=False)
+        assert history.returncode == 0, history.stderr
+    decisions = json.loads(history.stdout)
+    assert [d["plan_version"] for d in decisions if d["acknowledged"]] == [1, 2, 3, 4, 5]
+    assert {d["action"] for d in decisions} == {"start", "extend", "revise"}
+
+    record = assemble({b: tmp_path / f"{b}.jsonl" for b in campus_config.ids})
+    accepted = {d.plan_version: d.schedule for d in EventLog(log_path).read()[0]}
+    t = record.time
+    for version, window in ((2, ("15:15", "18:20")), (3, ("18:20", "19:40")),
+                            (5, ("19:40", "21:00"))):
+        schedule = accepted[version]
+        inside = (t >= parse_clock(window[0])) & (t < parse_clock(window[1]))
+        baseline = day_of_baseline(t, record.power, record.counterfactual, schedule.start_s)
+        reduction = (baseline - record.power).sum(axis=1)
+        kpis = commitment_tracking(t[inside], reduction[inside], schedule)
+        print(version, schedule.describe(), kpis)
+        assert kpis.rms_error_pct < 2.0, (version, kpis)
+        if version == 2:  # the second stage of Scenario C adds its 200 kW
+            stage = (t >= parse_clock("17:15")) & (t < parse_clock("18:00"))
+            assert np.abs(reduction[stage] - 500.0).max() < 10.0
+        if version == 5:  # the revision of Scenario B takes effect
+            stage = (t >= parse_clock("20:00")) & (t < parse_clock("20:45"))
+            assert np.abs(reduction[stage] - 100.0).max() < 5.0
