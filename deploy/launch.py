@@ -50,6 +50,7 @@ from edge_agent.records import assemble
 from edge_agent.thermal import AmbientProfile, BuildingParameters
 from edge_agent.units import format_clock
 from edge_agent.wire import BuildingState, Decoder
+from leader_console.eventlog import EventLog
 from leader_console.live_dashboard import CampusRecorder, has_display, viewer_command
 from leader_console.recording import campus_blueprint, merge_recordings
 from leader_console.schedule import SCENARIOS, CommitmentSchedule
@@ -199,6 +200,20 @@ def merge_run(rrd_dir: Path) -> Path | None:
     return output
 
 
+def commit_via_console(args: argparse.Namespace, campus_args: list[str], endpoint: str,
+                       log: Path, epoch: float, stop: threading.Event) -> None:
+    """Once the campus clock runs, commit the scenario with `leader-console start`."""
+    if stop.wait(max(0.0, epoch - time.time()) + 0.5):
+        return
+    command = [sys.executable, "-m", "leader_console.cli", "start", "--scenario", args.scenario,
+               "--yes", "--operator", "launcher", "--log", str(log), *campus_args,
+               "--zenoh-mode", "client", "--connect", endpoint]
+    print("$ leader-console start --scenario " + args.scenario + " --yes", flush=True)
+    result = subprocess.run(command, stdin=subprocess.DEVNULL, timeout=120, check=False)
+    if result.returncode != 0:
+        print(f"launcher: leader-console exited with {result.returncode}", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -207,6 +222,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--mode", choices=list(MODES), default=DEFAULT_MODE,
                         help="estimation mode of every agent")
     parser.add_argument("--time-scale", type=float, default=60.0, metavar="K")
+    parser.add_argument("--plan-via", choices=["console", "agent"], default="console",
+                        help="console (default): commit the scenario with `leader-console "
+                             "start` once the campus runs, as a manager would; agent: give it "
+                             "to the leader at start-up")
     parser.add_argument("--port", type=int, help="router port on 127.0.0.1 (default: a free one)")
     parser.add_argument("--warmup", type=float, default=5.0, metavar="S",
                         help="wall seconds between starting the processes and the epoch")
@@ -270,9 +289,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             command = [sys.executable, "-m", "edge_agent.cli", *common, "--building", building,
                        "--mode", args.mode, "--record", str(record_dir / f"{building}.jsonl"),
                        *dashboard_arguments(building, args.rrd_dir, viewer_url, recording_id)]
-            if building == campus.leader:
+            if building == campus.leader and args.plan_via == "agent":
                 command += ["--scenario", args.scenario]
             agents[building] = launcher.start(building, command)
+        decisions = record_dir / "decisions.jsonl"
+        if args.plan_via == "console":
+            commit_via_console(args, campus_args=["--campus", str(args.campus)],
+                               endpoint=endpoint, log=decisions, epoch=epoch, stop=stop)
         session = open_session(ZenohOptions(mode="client", connect=[endpoint]),
                                logging.getLogger("launcher"))
         recorder = start_recorder(campus, session, args.rrd_dir, viewer_url, recording_id,
@@ -318,6 +341,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"agents failed: {failed}; see the logs in {record_dir}")
         return 1
     record = assemble({b: record_dir / f"{b}.jsonl" for b in campus.ids})
+    if args.plan_via == "console":
+        accepted = [d for d in EventLog(record_dir / "decisions.jsonl").read()[0]
+                    if d.acknowledged]
+        if not accepted:
+            print("nothing was committed: see the console's output above")
+            return 1
+        schedule = accepted[-1].schedule
+        for d in accepted:
+            print(f"committed: plan v{d.plan_version} ({d.action}, by {d.operator}, accepted "
+                  f"by {campus.leader}): {d.schedule.describe()}")
     kpi = record.kpis(schedule)
     stale = int(record.stale.sum())
     print(json.dumps({"scenario": args.scenario, "mode": args.mode, "ticks": len(record.time),
