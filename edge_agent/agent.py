@@ -191,7 +191,7 @@ class EdgeAgent:
 
     def _on_plan(self, sample: zenoh.Sample) -> None:
         message = self.decoder.decode(sample.payload.to_bytes(), LeaderPlan,
-                                      str(sample.key_expr))
+                                      str(sample.key_expr), expected_sender="console")
         if message is None:
             return
         with self._plan_lock:

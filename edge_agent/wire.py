@@ -35,7 +35,7 @@ SenderId = Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,64}$")]
 class Envelope(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
-    schema_version: Literal[1] = 1
+    schema_version: Annotated[int, Field(ge=1, le=1)] = 1  # an int (strict: not true)
     sender: SenderId
     seq: int = Field(ge=0)
     tick: int = Field(ge=-1)
@@ -84,7 +84,8 @@ class BuildingState(Envelope):
     power_kw: float  # metered, at the start of the tick
     ramp_kw_per_s: float  # commanded u_i for the coming period
     measured_comfort_index: float  # ε of the measured temperature
-    guard: Literal[-1, 0, 1] = 0  # the comfort guard overrides DR (+1 too warm, −1 too cold)
+    # the comfort guard overrides DR (+1 too warm, −1 too cold)
+    guard: Annotated[int, Field(ge=-1, le=1)] = 0
     isolated: bool = False  # no live source: returning to baseline
     stale_neighbours: list[SenderId] = Field(default_factory=list)
     rejected: dict[str, int] = Field(default_factory=dict)  # messages refused, per reason
@@ -214,7 +215,8 @@ class Decoder:
             self._reject("version", key, f"schema_version {data.get('schema_version')!r}")
             return None
         try:
-            message = model.model_validate(data)
+            # strict: a number must be a JSON number ("3" is not a plan version)
+            message = model.model_validate_json(payload, strict=True)
         except ValidationError as exc:
             self._reject("schema", key, "; ".join(
                 f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}"

@@ -66,6 +66,11 @@ def test_hostile_payloads_never_raise() -> None:
     rejected_as(state(stale_neighbours=["B2"] * 65), "range")
     rejected_as(state(rejected={f"r{i}": 1 for i in range(40)}), "range")
     rejected_as(state(sender="B1/../B2"), "schema")
+    rejected_as(state(seq="4"), "schema")  # strict: numbers are JSON numbers
+    rejected_as(state(comfort_index="0.5"), "schema")
+    rejected_as(state(following=True), "schema")
+    rejected_as(state(guard=True), "schema")
+    rejected_as(state(schema_version=True), "schema")
     assert set(Decoder().counts()) == set(REJECT_REASONS)
 
 
