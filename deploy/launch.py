@@ -292,14 +292,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             if building == campus.leader and args.plan_via == "agent":
                 command += ["--scenario", args.scenario]
             agents[building] = launcher.start(building, command)
-        decisions = record_dir / "decisions.jsonl"
-        if args.plan_via == "console":
-            commit_via_console(args, campus_args=["--campus", str(args.campus)],
-                               endpoint=endpoint, log=decisions, epoch=epoch, stop=stop)
+        # the dashboard's campus side from the first tick on, before the console commits
         session = open_session(ZenohOptions(mode="client", connect=[endpoint]),
                                logging.getLogger("launcher"))
         recorder = start_recorder(campus, session, args.rrd_dir, viewer_url, recording_id,
                                   schedule, label=f"Scenario {args.scenario}: ")
+        decisions = record_dir / "decisions.jsonl"
+        if args.plan_via == "console":
+            commit_via_console(args, campus_args=["--campus", str(args.campus)],
+                               endpoint=endpoint, log=decisions, epoch=epoch, stop=stop)
         monitor = Monitor(campus)
         _sub = session.declare_subscriber(keys.all_building_state(campus.name),
                                           monitor.on_state)

@@ -1,9 +1,11 @@
 """The console's side of the live dashboard: the campus DR series and a viewer to show them.
 
 :class:`CampusRecorder` listens to the buildings' published states (the same messages the
-launcher's progress lines come from) and logs one :class:`~edge_agent.dashboard.CampusSnapshot`
-per campus tick: campus power (the buildings' metered powers of that tick), the campus
-baseline (the buildings' model baselines at the campus ambient, as the agents show theirs), the
+launcher's progress lines come from) and the campus meter, and logs one
+:class:`~edge_agent.dashboard.CampusSnapshot` per campus tick: campus power (the sum of every
+building's metered power of that tick, else the campus meter's complete reading of that tick,
+else NaN: a gap, never a guess, when messages were lost on the way), the campus baseline
+(the buildings' model baselines at the campus ambient, as the agents show theirs), the
 commitment the leader follows, and as text events the plan versions the leader reports and the
 commitment's changes. It logs through a :class:`~edge_agent.dashboard.DashboardStream` that
 carries the campus blueprint, so a viewer gets the layout on every (re)connection and the
@@ -32,11 +34,12 @@ from edge_agent.config import CampusConfig
 from edge_agent.dashboard import CampusSnapshot, DashboardStream
 from edge_agent.thermal import AmbientProfile, BuildingParameters
 from edge_agent.units import format_clock
-from edge_agent.wire import BuildingState, Decoder
+from edge_agent.wire import BuildingState, CampusMeter, Decoder
 from leader_console.recording import rerun_executable
 from leader_console.schedule import CommitmentSchedule
 
 LATE_TICKS = 8  # a tick still missing buildings this many ticks later is shown as it is
+LATE_REPORT_S = 300.0  # campus s between text events about lost or late states
 
 
 def has_display(environ: Mapping[str, str] | None = None) -> bool:
@@ -87,18 +90,34 @@ class CampusRecorder:
         self.ambient = AmbientProfile.from_config(campus.ambient)
         self.decoder = Decoder()
         self._ticks: dict[int, dict[str, BuildingState]] = {}
+        self._meter: dict[int, CampusMeter] = {}  # complete readings of ticks not yet logged
         self._latest: dict[str, BuildingState] = {}
         self._lock = threading.Lock()
         self._shown_tick = -2  # newest tick logged
         self._plan_version: int | None = None
+        self._started = False  # the first snapshot carries the run's description
         self._next_change = 0  # index of the schedule's next change to announce
-        self._late: list[str] = []  # buildings missing from the last tick logged
+        self._late_ticks = 0  # ticks with missing states since the last such event
+        self._late_reported_s = -math.inf
         self._subs: list[Any] = []
         self.logged = 0
 
     def subscribe(self, session: zenoh.Session) -> None:
         self._subs.append(session.declare_subscriber(keys.all_building_state(self.campus.name),
                                                      self._on_sample))
+        self._subs.append(session.declare_subscriber(keys.campus_meter(self.campus.name),
+                                                     self._on_meter))
+
+    def _on_meter(self, sample: zenoh.Sample) -> None:
+        message = self.decoder.decode(sample.payload.to_bytes(), CampusMeter,
+                                      str(sample.key_expr), expected_sender="meter")
+        if message is not None:
+            self.on_meter(message)
+
+    def on_meter(self, message: CampusMeter) -> None:
+        with self._lock:
+            if message.complete and message.tick > self._shown_tick:
+                self._meter[message.tick] = message
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
@@ -124,6 +143,8 @@ class CampusRecorder:
                 self._shown_tick = max(due)
                 for tick in sorted(t for t in self._ticks if t <= self._shown_tick):
                     ready.append((tick, self._ticks.pop(tick)))
+                for tick in [t for t in self._meter if t < ready[0][0]]:
+                    del self._meter[tick]
             snapshots = [self._snapshot(tick, states) for tick, states in ready]
         for snapshot in snapshots:
             if snapshot is not None:
@@ -133,9 +154,15 @@ class CampusRecorder:
     def _snapshot(self, tick: int, states: dict[str, BuildingState]) -> CampusSnapshot | None:
         if not states:
             return None
-        self._latest.update(states)  # a missing building counts with its newest state
+        self._latest.update(states)
         t = max(s.campus_time_s for s in states.values())
-        power = sum(s.power_kw for s in self._latest.values())
+        meter = self._meter.pop(tick, None)
+        if len(states) == len(self.ids):
+            power = sum(s.power_kw for s in states.values())
+        elif meter is not None and meter.buildings == len(self.ids):
+            power = meter.power_kw
+        else:
+            power = math.nan
         baseline = float(np.sum(self.params.baseline_power(float(self.ambient(t)))))
         events: list[str] = []
         leader = self._latest.get(self.campus.leader)
@@ -149,10 +176,13 @@ class CampusRecorder:
                     events.append(f"plan v{version} followed by the leader {leader.sender} "
                                   f"at {format_clock(t)}")
                 elif self._plan_version is None:
-                    events.append(f"{self.label}leader {leader.sender} follows its local "
-                                  f"schedule" + (f": {self.schedule.describe()}"
-                                                 if self.schedule else ""))
+                    events.append(f"leader {leader.sender} follows its local schedule "
+                                  f"(no console plan yet)")
                 self._plan_version = version
+        if not self._started:
+            self._started = True
+            events.insert(0, f"{self.label}{len(self.ids)} buildings" + (
+                f"; scenario plan {self.schedule.describe()}" if self.schedule else ""))
         if self.schedule is not None:
             changes = self.schedule.changes
             previous = changes[self._next_change - 1].level_kw if self._next_change else 0.0
@@ -165,10 +195,13 @@ class CampusRecorder:
                 previous = change.level_kw
                 self._next_change += 1
         late = sorted(set(self.ids) - set(states))
-        if late != self._late and tick >= 0:
-            events.append(f"late: {', '.join(late)} (counted with their newest state)" if late
-                          else "every building's state on time again")
-        self._late = late
+        if late and tick >= 0:
+            self._late_ticks += 1
+            if t - self._late_reported_s >= LATE_REPORT_S:  # at most one such event per 5 min
+                events.append(f"{self._late_ticks} tick(s) with lost or late states (latest: "
+                              f"{', '.join(late)}); campus power from the campus meter, else a "
+                              f"gap")
+                self._late_reported_s, self._late_ticks = t, 0
         return CampusSnapshot(campus_time=t, power=power, baseline=baseline,
                               commitment=commitment, events=tuple(events))
 
