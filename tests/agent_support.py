@@ -110,8 +110,10 @@ def run_campus(procs: Processes, campus: CampusConfig, record_dir: Path, mode: s
                time_scale: float, connect_for: Callable[[str], str],
                prefix_for: Callable[[str], list[str] | None] = lambda _: None,
                scenario: str = "A", warmup_s: float = 6.0, timeout_s: float = 150.0,
-               campus_file: Path | None = None) -> CampusRun:
-    """Meter (if the mode needs it) and one agent process per building; waits for the end."""
+               campus_file: Path | None = None,
+               agent_args: Callable[[str], list[str]] = lambda _: []) -> CampusRun:
+    """Meter (if the mode needs it) and one agent process per building (with
+    ``agent_args(building)`` appended to its command line); waits for the end."""
     from edge_agent.modes import get_mode
 
     schedule = SCENARIOS[scenario][1]
@@ -128,7 +130,7 @@ def run_campus(procs: Processes, campus: CampusConfig, record_dir: Path, mode: s
     for building in campus.ids:
         command = [PY, "-m", "edge_agent.cli", *common, "--building", building, "--mode", mode,
                    "--zenoh-mode", "client", "--connect", connect_for(building),
-                   "--record", str(record_dir / f"{building}.jsonl")]
+                   "--record", str(record_dir / f"{building}.jsonl"), *agent_args(building)]
         if building == campus.leader:
             command += ["--scenario", scenario]
         procs.start(building, command, prefix_for(building))
