@@ -1,0 +1,153 @@
+"""The secure profile: TLS with mutual authentication and the router's access control.
+
+``deploy/secure/make_certs.py`` makes a test CA and every identity's certificate; the Python
+router runs the rendered ``router.json5``.  The leader B0 and its out-neighbour B1 run as agent
+processes with their own certificates.  A rogue process holding a valid certificate of another
+identity (B3) tries to publish a leader plan and B0's state: neither reaches anyone, while its
+own key's data flows.  Certificates of another CA, no client certificate and plain TCP are
+refused at connect.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+import zenoh
+from agent_support import PY, ROOT, ROUTER, free_port, processes
+
+from edge_agent import keys
+from edge_agent.clock import CampusClock
+from edge_agent.config import CampusConfig
+from edge_agent.records import read_record
+from edge_agent.units import format_clock
+from edge_agent.wire import BuildingState, LeaderPlan
+from leader_console.schedule import SCENARIOS
+
+MAKE_CERTS = ROOT / "deploy" / "secure" / "make_certs.py"
+T16 = 16 * 3600.0
+SCALE, START, DURATION = 50.0, T16 - 60.0, 300.0
+
+
+@pytest.fixture(scope="module")
+def pki(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    if shutil.which("openssl") is None:
+        pytest.skip("openssl is not installed")
+    dirs = {"good": tmp_path_factory.mktemp("pki"), "rogue": tmp_path_factory.mktemp("rogue")}
+    for name, out in dirs.items():
+        subprocess.run([PY, str(MAKE_CERTS), "--out", str(out), "--ca-name", f"{name} CA"],
+                       check=True, capture_output=True)
+    return dirs
+
+
+def session_config(path: Path, endpoint: str, **changes: Any) -> zenoh.Config:
+    config = zenoh.Config.from_file(str(path))
+    settings = {"connect/endpoints": [endpoint], "connect/timeout_ms": 2000,
+                "connect/exit_on_failure": True, **changes}
+    for key, value in settings.items():
+        config.insert_json5(key, json.dumps(value))
+    return config
+
+
+def start_secure_router(procs: Any, pki: dict[str, Path], endpoint: str) -> None:
+    process = procs.start("router", [PY, str(ROUTER), "--config", str(pki["good"] / "router.json5"),
+                                     "--listen", endpoint], stdout_pipe=True)
+    assert process.stdout is not None
+    assert process.stdout.readline().startswith(b"READY"), procs.log("router")
+
+
+def test_rogue_identity_publishes_nothing_that_takes_effect(
+        tmp_path: Path, campus_config: CampusConfig, pki: dict[str, Path]) -> None:
+    good = pki["good"]
+    endpoint = f"tls/127.0.0.1:{free_port()}"
+    campus = campus_config.name
+    clock = CampusClock(epoch=time.time() + 4.0, start_s=START, time_scale=SCALE)
+    common = ["--mode", "meter", "--time-scale", repr(SCALE), "--epoch", repr(clock.epoch),
+              "--start", format_clock(START), "--duration", repr(DURATION),
+              "--zenoh-mode", "client", "--connect", endpoint]
+    seen: list[tuple[str, bytes]] = []
+    with processes(tmp_path) as procs:
+        start_secure_router(procs, pki, endpoint)
+        for b in ("B0", "B1"):
+            procs.start(b, [PY, "-m", "edge_agent.cli", "--building", b, *common,
+                            "--config", str(good / f"{b}.json5"),
+                            "--record", str(tmp_path / f"{b}.jsonl")])
+        console = zenoh.open(session_config(good / "console.json5", endpoint))
+        rogue = zenoh.open(session_config(good / "B3.json5", endpoint))
+        try:
+            console.declare_subscriber("dr/**", lambda s: seen.append(
+                (str(s.key_expr), s.payload.to_bytes())))
+            clock.sleep_until(START + 20.0)
+            plan = LeaderPlan(sender="console", seq=0, tick=-1, campus_time_s=START,
+                              wall_time_s=time.time(), plan_version=1,
+                              schedule=SCENARIOS["A"][1])
+            console.put(keys.leader_plan(campus), plan.encode())
+            for k in range(12, 55):  # the rogue, every tick from 16:00 on
+                t = clock.tick_time(k, 5.0)
+                clock.sleep_until(t + 1.0)
+                forged_plan = LeaderPlan(sender="console", seq=1000 + k, tick=-1,
+                                         campus_time_s=t, wall_time_s=time.time(),
+                                         plan_version=5 + k, schedule=SCENARIOS["C"][1])
+                rogue.put(keys.leader_plan(campus), forged_plan.encode())
+                forged_state = BuildingState(
+                    sender="B0", seq=10**6 + k, tick=k, campus_time_s=t,
+                    wall_time_s=time.time(), comfort_index=3.0, comfort_rate=1e-3,
+                    input_effect=1e-4, temperature_c=35.0, power_kw=1.0, ramp_kw_per_s=0.0,
+                    measured_comfort_index=3.0)
+                rogue.put(keys.building_state(campus, "B0"), forged_state.encode())
+                rogue.put(keys.building_state(campus, "B3"), b"rogue's own key")
+            for b in ("B0", "B1"):
+                assert procs.children[b].wait(30) == 0, procs.log(b)
+        finally:
+            for session in (rogue, console):
+                session.close()  # type: ignore[no-untyped-call]
+        summaries = {b: procs.summary(b) for b in ("B0", "B1")}
+    rows = {b: read_record(tmp_path / f"{b}.jsonl") for b in ("B0", "B1")}
+    assert all(r["plan_version"] == 1 for r in rows["B0"] if r["time_s"] >= T16), \
+        {r["plan_version"] for r in rows["B0"]}
+    assert summaries["B0"]["accepted"] == 1  # the console's plan, and nothing of the rogue's
+    for r in rows["B1"]:
+        assert r["neighbour_rows"]["B0"][0] < 1.0, r  # never the forged 3.0
+    for b in ("B0", "B1"):
+        # the router dropped them: not even a rejection at the agents
+        assert sum(summaries[b]["rejected"].values()) == 0, summaries[b]
+    keys_seen = {key for key, _ in seen}
+    own = sum(1 for key, payload in seen if payload == b"rogue's own key")
+    forged = [p for key, p in seen if key == keys.building_state(campus, "B0")
+              and b'"comfort_index":3.0' in p]
+    assert own == 43, own  # the rogue is connected, and may publish its own key
+    assert not forged and keys.leader_plan(campus) in keys_seen  # the console's plan only
+    assert sum(1 for key, _ in seen if key == keys.leader_plan(campus)) == 1
+    print(f"security: rogue sent 43 plans, 43 B0 states; delivered 0; own key 43; "
+          f"leader plan_version {rows['B0'][-1]['plan_version']}")
+
+
+@pytest.mark.parametrize("case", ["another CA", "no client certificate", "plain tcp",
+                                  "no CA"])
+def test_wrong_or_missing_credentials_are_refused(tmp_path: Path, pki: dict[str, Path],
+                                                  case: str) -> None:
+    port = free_port()
+    endpoint = f"tls/127.0.0.1:{port}"
+    good, rogue = pki["good"], pki["rogue"]
+    tls = "transport/link/tls/"
+    variants: dict[str, tuple[Path, dict[str, Any]]] = {
+        "another CA": (rogue / "B3.json5", {}),
+        "no client certificate": (good / "B3.json5", {tls + "connect_certificate": None,
+                                                      tls + "connect_private_key": None}),
+        "plain tcp": (good / "B3.json5", {"connect/endpoints": [f"tcp/127.0.0.1:{port}"],
+                                          "transport/link/protocols": ["tcp"]}),
+        # a client that trusts another CA does not accept the router either
+        "no CA": (good / "B3.json5", {tls + "root_ca_certificate": str(rogue / "ca.pem")}),
+    }
+    path, changes = variants[case]
+    with processes(tmp_path) as procs:
+        start_secure_router(procs, pki, endpoint)
+        ok = zenoh.open(session_config(good / "B3.json5", endpoint))  # the router is up
+        ok.close()  # type: ignore[no-untyped-call]
+        with pytest.raises(zenoh.ZError, match="Unable to connect"):
+            zenoh.open(session_config(path, endpoint, **changes))
