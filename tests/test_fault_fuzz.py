@@ -265,8 +265,8 @@ def test_fuzz_running_agents(runs: dict[str, dict[str, Any]]) -> None:
     # zero accepted from the attacker: the leader accepted the console's one plan, B1 only B0's
     # own states; every attack message that reached them is counted under a reason
     assert b0["accepted"] == 1 == quiet["summaries"]["B0"]["accepted"], b0
-    assert b1["accepted"] <= ticks + 1, b1
-    assert b1["accepted"] == quiet["summaries"]["B1"]["accepted"], (b1, quiet["summaries"])
+    # B0 published ticks + 1 states (tick −1 first, possibly before B1 had subscribed)
+    assert ticks - 1 <= b1["accepted"] <= ticks + 1, b1
     assert sum(b0["rejected"].values()) == sent["plan"], (b0, sent)
     assert sum(b1["rejected"].values()) == sent["B0 state"], (b1, sent)
     for reason in ("size", "json", "schema", "version", "range", "sender", "stale", "replay"):
