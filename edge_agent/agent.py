@@ -23,6 +23,7 @@ import contextlib
 import json
 import logging
 import math
+import os
 import threading
 import time
 from collections import deque
@@ -108,6 +109,10 @@ class AgentSettings:
     schedule: CommitmentSchedule | None = None  # the leader's plan until one arrives
     progress_every_s: float = 600.0  # campus seconds between progress log lines
     stale_after_s: float = 1.0  # wall s without a neighbour's message before it is dropped
+    # meter modes: the own-meter observer's bias ŵ, checkpointed every tick and restored on a
+    # restart (a slowly varying model offset; assuming the building settled, as a first start
+    # does, would be wrong mid-event by the building's comfort rate)
+    observer_state: Path | None = None
 
 
 class EdgeAgent:
@@ -304,6 +309,7 @@ class EdgeAgent:
             comfort = float(self.model.comfort_index(np.array([reading.temperature_c]))[0])
             initial = initial_row(comfort)
             self._publish_state(k, t, initial, reading.temperature_c, reading.power_kw, 0.0)
+            self._restore_observer(comfort, reading.power_kw)
             k += 1
             next_progress = clock.tick_time(k, h)
             while not stop.is_set() and (last_tick is None or k <= last_tick):
@@ -372,6 +378,7 @@ class EdgeAgent:
         self.plant.command_ramp(ramp, t, self.step_s)
         shared = [float(v) for v in result.shared[0]]
         self._last_result = result
+        self._save_observer()
         self._stale = [s for e, s in enumerate(self.neighbours) if not alive[e]]
         self._publish_state(k, t, shared, reading.temperature_c, reading.power_kw, ramp,
                             plan.commitment_kw if self.is_leader else None)
@@ -442,6 +449,37 @@ class EdgeAgent:
         except Exception:  # the dashboard must never stop the control loop
             self.log.exception("dashboard: logging failed; the dashboard is off for this run")
             self.dashboard = None
+
+    def _save_observer(self) -> None:
+        path = self.settings.observer_state
+        if path is None or self.mode.estimator != "meter":
+            return
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(json.dumps({"bias": float(self.core.bias[0]),
+                                   "samples": int(self.core.samples)}))
+        os.replace(tmp, path)
+
+    def _restore_observer(self, comfort: float, power_kw: float) -> None:
+        path = self.settings.observer_state
+        if path is None or self.mode.estimator != "meter" or not path.exists():
+            return
+        try:
+            data = json.loads(path.read_text())
+            bias, samples = float(data["bias"]), int(data["samples"])
+            if not math.isfinite(bias) or abs(bias) > 1e-2 or samples < 0:
+                raise ValueError(f"bias {bias!r}, samples {samples!r}")
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            self.log.warning("observer state %s not used (%s): assuming a settled building",
+                             path, exc)
+            return
+        core = self.core
+        core.comfort_estimate = np.array([comfort])
+        core.bias = np.array([bias])
+        core.samples = samples
+        core.previous_power = np.array([power_kw])
+        core.started = True
+        self.log.warning("observer state restored from %s: bias %.3e after %d samples", path,
+                         bias, samples)
 
     def close(self) -> None:
         self.inbox.wake()

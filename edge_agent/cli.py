@@ -90,9 +90,10 @@ def build_parser() -> argparse.ArgumentParser:
                              "ambient_c) instead of simulating the building")
     parser.add_argument("--seed", type=int, help="sensor noise seed (default: building index)")
     parser.add_argument("--plant-state", type=Path, metavar="FILE.json",
-                        help="simulated plant only: checkpoint its physical state (temperature, "
-                             "power) here every tick and restore it on start, so that a "
-                             "restarted agent finds its building as it left it")
+                        help="checkpoint the simulated plant's physical state (temperature, "
+                             "power) here every tick, the meter observer's bias in "
+                             "FILE.observer, and restore both on start: a restarted agent "
+                             "finds its building as it left it")
     parser.add_argument("--duration", type=float, metavar="S",
                         help="campus seconds to run from --start (default: until stopped)")
     parser.add_argument("--record", type=Path, metavar="FILE.jsonl",
@@ -160,7 +161,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     options = zenoh_options(args)
     settings = AgentSettings(mode=args.mode, clock=clock, duration_s=args.duration,
                              wait_fraction=args.wait_fraction, record=args.record,
-                             schedule=schedule)
+                             schedule=schedule,
+                             observer_state=None if args.plant_state is None else
+                             args.plant_state.with_name(args.plant_state.name + ".observer"))
     log.info("%s%s, mode %s, %s, step %g s, time scale %g", args.building,
              " (leader)" if args.building == campus.leader else "", args.mode,
              options.describe(), campus.control.step, clock.time_scale)
