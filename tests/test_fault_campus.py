@@ -194,7 +194,8 @@ def test_event_runs_to_its_end_without_console_or_router(tmp_path: Path,
     baseline = day_of_baseline(record.time, record.power, record.counterfactual, T16)
     after = record.time >= schedule.end_s + 900.0
     offset = np.abs(record.power[after] - baseline[after]).max(axis=0)
-    during = (record.time > kill_s + 900.0) & (record.time < schedule.end_s)
+    # after the kill, up to the last change (not its ramp down, which would bias the mean)
+    during = (record.time > kill_s + 900.0) & (record.time < schedule.changes[-1].time_s)
     reduction = (baseline - record.power)[during].sum(axis=1)
     isolated = {b: any(r["isolated"] for r in rows_of(tmp_path / f"{b}.jsonl").values())
                 for b in campus_config.ids}
@@ -205,8 +206,8 @@ def test_event_runs_to_its_end_without_console_or_router(tmp_path: Path,
     ramp = np.abs(np.diff(record.power, axis=0)) / np.diff(record.time)[:, None]
     limits = np.array([campus_config.building(b).ramp_limit for b in campus_config.ids])
     assert (ramp <= limits * (1 + 1e-9)).all()
-    if victim == "console":  # nothing else changed: the campus still delivers (within 10 %)
-        assert abs(reduction.mean() - 300.0) < 30.0, reduction.mean()
+    if victim == "console":  # nothing else changed: the campus still delivers (within 2 %)
+        assert abs(reduction.mean() - 300.0) < 6.0, reduction.mean()
     else:  # every follower alone: back to its baseline, the leader alone on its plan
         assert all(isolated[b] for b in campus_config.ids if b != campus_config.leader)
         assert not isolated[campus_config.leader]
