@@ -46,6 +46,7 @@ from edge_agent.config import DEFAULT_CAMPUS, CampusConfig, load_campus
 from edge_agent.dashboard import APPLICATION_ID, DashboardStream, port_open
 from edge_agent.modes import DEFAULT_MODE, MODES, get_mode
 from edge_agent.net import ZenohOptions, close_session, open_session
+from edge_agent.processes import stop_by_pid
 from edge_agent.records import assemble
 from edge_agent.thermal import AmbientProfile, BuildingParameters
 from edge_agent.units import format_clock
@@ -80,18 +81,8 @@ class Launcher:
 
     def stop_all(self, grace_s: float = 3.0) -> None:
         """SIGTERM each child by its PID, then SIGKILL what is left after ``grace_s``."""
-        for _, process in reversed(self.children):
-            if process.poll() is None:
-                process.send_signal(signal.SIGTERM)
-        deadline = time.monotonic() + grace_s
-        for name, process in self.children:
-            try:
-                process.wait(max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                print(f"launcher: {name} (pid {process.pid}) did not stop, killing it",
-                      file=sys.stderr)
-                process.kill()
-                process.wait()
+        stop_by_pid(self.children, grace_s, on_kill=lambda name, pid: print(
+            f"launcher: {name} (pid {pid}) did not stop, killing it", file=sys.stderr))
 
 
 def wait_ready(process: subprocess.Popen[bytes], timeout_s: float) -> None:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import signal
 import socket
 import subprocess
 import sys
@@ -18,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from edge_agent.config import CampusConfig
+from edge_agent.processes import stop_by_pid
 from edge_agent.records import CampusRecord, assemble
 from edge_agent.units import format_clock
 from leader_console.kpi import commitment_tracking, day_of_baseline
@@ -62,16 +62,7 @@ class Processes:
         raise AssertionError(f"{name} printed no summary:\n{self.log(name)[-3000:]}")
 
     def stop_all(self, grace_s: float = 3.0) -> None:
-        for process in self.children.values():
-            if process.poll() is None:
-                process.send_signal(signal.SIGTERM)
-        deadline = time.monotonic() + grace_s
-        for process in self.children.values():
-            try:
-                process.wait(max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait()
+        stop_by_pid(list(self.children.items()), grace_s)
 
 
 @contextmanager

@@ -23,7 +23,6 @@ import argparse
 import json
 import os
 import re
-import signal
 import socket
 import subprocess
 import sys
@@ -35,6 +34,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from edge_agent.processes import stop_by_pid
 
 ROOT = Path(__file__).resolve().parents[2]
 PY = sys.executable
@@ -95,16 +96,7 @@ class Run:
         return process
 
     def stop(self) -> None:
-        for process in self.children.values():
-            if process.poll() is None:
-                process.send_signal(signal.SIGTERM)
-        deadline = time.monotonic() + 5.0
-        for process in self.children.values():
-            try:
-                process.wait(max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait()
+        stop_by_pid(list(self.children.items()), grace_s=5.0)
 
     def summary(self, name: str) -> dict[str, Any] | None:
         for line in (self.directory / f"{name}.log").read_text(errors="replace").splitlines():
