@@ -214,6 +214,16 @@ def build_parser() -> argparse.ArgumentParser:
     from edge_agent.net import add_zenoh_arguments
     add_zenoh_arguments(status)
 
+    again = commands.add_parser(
+        "resend", help="publish the active plan again (after a leader restart)",
+        description="Publish the active plan of the decision log again, same version, until "
+                    "the leader confirms it: a leader restarted mid-event holds no plan until "
+                    "it hears one.")
+    add_campus_argument(again)
+    add_console_arguments(again)
+    again.add_argument("--ack-timeout", type=float, default=10.0, metavar="S")
+    add_zenoh_arguments(again)
+
     hist = commands.add_parser("history", help="print the decision log",
                                description="Every decision: who, when, what, which version, "
                                            "and whether the leader confirmed it.")
@@ -375,13 +385,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "simulate":
             return run_simulate(parser, args)
-        if args.command in ("start", "revise", "extend", "stop", "status", "history"):
+        if args.command in ("start", "revise", "extend", "stop", "status", "history", "resend"):
             from leader_console import commands as online
             config = load_campus(args.campus)
             if args.command == "status":
                 return online.status(args, config)
             if args.command == "history":
                 return online.history(args, config)
+            if args.command == "resend":
+                return online.resend(args, config)
             if args.command == "start":
                 return online.decide("start", args, config,
                                      lambda now: schedule_from_args(parser, args, now)[2])

@@ -143,6 +143,32 @@ def decide(action: Action, args: argparse.Namespace, config: CampusConfig,
         link.close()
 
 
+def resend(args: argparse.Namespace, config: CampusConfig) -> int:
+    """Publish the active plan again, same version: for a leader that restarted mid-event
+    (it holds no plan until it hears one; one it already follows is ignored)."""
+    log = event_log(args, config)
+    link = CampusLink(config, zenoh_options(args))
+    try:
+        if not link.wait_for_states(args.wait):
+            print(f"leader-console: no state from the leader {config.leader} within "
+                  f"{args.wait:g} s", file=sys.stderr)
+            return EXIT_NO_CAMPUS
+        now = link.view.leader_time_s or 0.0
+        active = log.active(config.name, now)
+        if active is None:
+            print("leader-console: no active plan to resend", file=sys.stderr)
+            return EXIT_REFUSED
+        if not link.commit(active.plan_version, active.schedule, now, args.ack_timeout):
+            print(f"leader-console: the leader did not confirm plan v{active.plan_version}",
+                  file=sys.stderr)
+            return EXIT_NO_ACK
+        print(f"plan v{active.plan_version} followed by {config.leader}: "
+              f"{active.schedule.describe()}")
+        return 0
+    finally:
+        link.close()
+
+
 def _fmt(value: float | None, spec: str) -> str:
     return "—" if value is None else format(value, spec)
 

@@ -93,6 +93,8 @@ def test_console_drives_scenarios_a_b_c(tmp_path: Path) -> None:
         ran = console("extend", "--add", "200kW", "--at", "17:00", "--yes")
         assert ran.returncode == 0, ran.stdout + ran.stderr
         assert "plan v2 accepted" in ran.stdout
+        ran = console("resend")  # what a restarted leader would need; this one already has it
+        assert ran.returncode == 0 and "plan v2 followed" in ran.stdout, ran.stderr
 
         # a console watching the event is killed mid-event; the event goes on
         until("16:30")
