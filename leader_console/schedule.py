@@ -41,67 +41,36 @@ class CommitmentSchedule(BaseModel):
         return self
 
     # evaluation -------------------------------------------------------------------------
-    def _start_values(self) -> list[float]:
-        values: list[float] = []
-        for k, change in enumerate(self.changes):
-            values.append(0.0 if k == 0 else float(self._segment(k - 1, values[k - 1],
-                                                                 np.array(change.time_s))))
-        return values
-
-    def _segment(self, k: int, start_value: float, t: FloatArray) -> FloatArray:
-        change = self.changes[k]
-        if change.ramp_s == 0:
-            return np.full_like(t, change.level_kw, dtype=np.float64)
-        progress = np.clip((t - change.time_s) / change.ramp_s, 0.0, 1.0)
-        return start_value + (change.level_kw - start_value) * progress
-
-    def level(self, t: FloatArray | float) -> FloatArray:
-        """R*(t) [kW]."""
-        times = np.asarray(t, dtype=np.float64)
-        starts = self._start_values()
-        k = np.searchsorted([c.time_s for c in self.changes], times, side="right") - 1
-        out = np.zeros_like(times)
-        for j in range(len(self.changes)):
-            mask = k == j
-            if np.any(mask):
-                out[mask] = self._segment(j, starts[j], times[mask])
-        return out
-
-    def rate(self, t: FloatArray | float) -> FloatArray:
-        """dR*/dt [kW/s]."""
-        times = np.asarray(t, dtype=np.float64)
-        starts = self._start_values()
-        k = np.searchsorted([c.time_s for c in self.changes], times, side="right") - 1
-        out = np.zeros_like(times)
-        for j, change in enumerate(self.changes):
-            if change.ramp_s == 0:
-                continue
-            mask = (k == j) & (times < change.time_s + change.ramp_s)
-            out[mask] = (change.level_kw - starts[j]) / change.ramp_s
-        return out
-
-    # scalar evaluation, once per control step in the leader's loop --------------------
     @cached_property
     def _times(self) -> list[float]:
         return [c.time_s for c in self.changes]
 
     @cached_property
     def _starts(self) -> list[float]:
-        return self._start_values()
+        """R* at each change's instant: where its ramp starts from."""
+        starts = [0.0]
+        for previous, change in itertools.pairwise(self.changes):
+            starts.append(_ramped(previous, starts[-1], change.time_s))
+        return starts
+
+    def level(self, t: FloatArray | float) -> FloatArray:
+        """R*(t) [kW] at each of ``t``."""
+        times = np.asarray(t, dtype=np.float64)
+        return np.array([self.level_at(float(x)) for x in times.ravel()]).reshape(times.shape)
+
+    def rate(self, t: FloatArray | float) -> FloatArray:
+        """dR*/dt [kW/s] at each of ``t``."""
+        times = np.asarray(t, dtype=np.float64)
+        return np.array([self.rate_at(float(x)) for x in times.ravel()]).reshape(times.shape)
 
     def change_index(self, t: float) -> int:
         """Index of the change in force at t, −1 before the first."""
         return bisect_right(self._times, t) - 1
 
     def level_at(self, t: float) -> float:
-        """R*(t) for one instant (same as :meth:`level`, without numpy)."""
+        """R*(t) for one instant, without numpy (the leader's loop calls it every step)."""
         k = self.change_index(t)
-        if k < 0:
-            return 0.0
-        change, start = self.changes[k], self._starts[k]
-        if change.ramp_s == 0 or t >= change.time_s + change.ramp_s:
-            return change.level_kw
-        return start + (change.level_kw - start) * (t - change.time_s) / change.ramp_s
+        return 0.0 if k < 0 else _ramped(self.changes[k], self._starts[k], t)
 
     def rate_at(self, t: float) -> float:
         k = self.change_index(t)
@@ -152,6 +121,13 @@ class CommitmentSchedule(BaseModel):
                 ramp_s: float = 300.0) -> CommitmentSchedule:
         return cls(changes=(Change(time_s=start_s, level_kw=reduce_kw, ramp_s=ramp_s),
                             Change(time_s=start_s + duration_s, level_kw=0.0, ramp_s=ramp_s)))
+
+
+def _ramped(change: Change, start_kw: float, t: float) -> float:
+    """The commitment at t ≥ change.time_s: from ``start_kw`` linearly to the new level."""
+    if change.ramp_s == 0 or t >= change.time_s + change.ramp_s:
+        return change.level_kw
+    return start_kw + (change.level_kw - start_kw) * (t - change.time_s) / change.ramp_s
 
 
 SCENARIOS: dict[str, tuple[str, CommitmentSchedule]] = {
