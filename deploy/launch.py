@@ -27,7 +27,6 @@ import argparse
 import json
 import logging
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -45,7 +44,7 @@ from edge_agent import keys
 from edge_agent.config import DEFAULT_CAMPUS, CampusConfig, load_campus
 from edge_agent.dashboard import APPLICATION_ID, DashboardStream, port_open
 from edge_agent.modes import DEFAULT_MODE, MODES, get_mode
-from edge_agent.net import ZenohOptions, close_session, open_session
+from edge_agent.net import ZenohOptions, close_session, free_port, open_session
 from edge_agent.processes import stop_by_pid
 from edge_agent.records import assemble
 from edge_agent.thermal import AmbientProfile, BuildingParameters
@@ -59,11 +58,6 @@ from leader_console.schedule import SCENARIOS, CommitmentSchedule
 ROUTER = Path(__file__).resolve().parent / "router.py"
 LEAD_S, TAIL_S = 900.0, 1800.0  # as leader_console.simulate's defaults
 
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 class Launcher:

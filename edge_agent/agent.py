@@ -49,6 +49,7 @@ from edge_agent.dashboard import BuildingSnapshot, DashboardStream
 from edge_agent.graph import CommunicationGraph
 from edge_agent.modes import get_mode
 from edge_agent.thermal import BuildingParameters
+from edge_agent.units import format_clock
 from edge_agent.wire import BuildingState, CampusMeter, Decoder, LeaderPlan, PowerReading
 from leader_console.planner import TrajectoryGenerator
 from leader_console.schedule import Change, CommitmentSchedule
@@ -324,7 +325,7 @@ class EdgeAgent:
                 self.ticks_done += 1
                 if t >= next_progress:
                     self.log.info("t=%s P=%.1f kW u=%+.3f kW/s stale=%d rejected=%s",
-                                  _clock(t), row["power_kw"], row["ramp_kw_per_s"],
+                                  format_clock(t), row["power_kw"], row["ramp_kw_per_s"],
                                   self.stale_inputs, self.decoder.counts())
                     next_progress = t + self.settings.progress_every_s
                 k += 1
@@ -487,8 +488,3 @@ class EdgeAgent:
             with contextlib.suppress(Exception):  # closing anyway
                 entity.undeclare()
         self._declared.clear()
-
-
-def _clock(t: float) -> str:
-    total = round(t)
-    return f"{total // 3600:02d}:{total % 3600 // 60:02d}:{total % 60:02d}"

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import socket
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -72,6 +73,13 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser, default_mode: ZenohMode
 def zenoh_options(args: argparse.Namespace) -> ZenohOptions:
     return ZenohOptions(mode=args.zenoh_mode, connect=args.connect, listen=args.listen,
                         config_file=args.config)
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port nothing listens on right now (for local campuses and tests)."""
+    with socket.socket() as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])
 
 
 def close_session(session: zenoh.Session) -> None:

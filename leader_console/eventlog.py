@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import time
 from pathlib import Path
 from typing import Any, Literal
 
@@ -90,6 +89,3 @@ def default_log_path(campus: str) -> Path:
 def operator_name() -> str:
     return os.environ.get("USER") or os.environ.get("LOGNAME") or f"uid{os.getuid()}"
 
-
-def now() -> float:
-    return time.time()

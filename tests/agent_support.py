@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import socket
 import subprocess
 import sys
 import threading
@@ -29,11 +28,6 @@ ROUTER = ROOT / "deploy" / "router.py"
 PY = sys.executable
 LEAD_S, TAIL_S = 900.0, 1800.0
 
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 class Processes:

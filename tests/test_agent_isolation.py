@@ -13,13 +13,13 @@ import time
 from pathlib import Path
 
 import zenoh
-from agent_support import PY, free_port, processes, start_router
+from agent_support import PY, processes, start_router
 
 from edge_agent import keys
 from edge_agent.clock import CampusClock
 from edge_agent.config import CampusConfig
 from edge_agent.graph import CommunicationGraph
-from edge_agent.net import ZenohOptions, close_session
+from edge_agent.net import ZenohOptions, close_session, free_port
 from edge_agent.units import format_clock
 from edge_agent.wire import BuildingState
 

@@ -10,11 +10,11 @@ from pathlib import Path
 
 import pytest
 import zenoh
-from agent_support import PY, free_port, processes, start_router
+from agent_support import PY, processes, start_router
 
 from edge_agent import keys
 from edge_agent.config import CampusConfig
-from edge_agent.net import ZenohOptions, close_session
+from edge_agent.net import ZenohOptions, close_session, free_port
 from edge_agent.wire import LeaderPlan
 from leader_console.schedule import SCENARIOS
 

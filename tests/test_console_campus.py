@@ -27,11 +27,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from agent_support import PY, free_port, processes, start_router
+from agent_support import PY, processes, start_router
 
 from edge_agent.clock import CampusClock
 from edge_agent.config import DEFAULT_CAMPUS, load_campus
 from edge_agent.modes import DEFAULT_MODE
+from edge_agent.net import free_port
 from edge_agent.records import assemble
 from edge_agent.units import format_clock, parse_clock
 from leader_console.eventlog import EventLog

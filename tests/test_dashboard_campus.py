@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from agent_support import ROOT, free_port, processes, run_campus, start_router
+from agent_support import ROOT, processes, run_campus, start_router
 from numpy.testing import assert_allclose
 from rerun.chunk import RrdReader
 
@@ -33,6 +33,7 @@ from edge_agent import dashboard as d
 from edge_agent.config import CampusConfig
 from edge_agent.dashboard import DashboardStream
 from edge_agent.modes import DEFAULT_MODE
+from edge_agent.net import free_port
 from edge_agent.thermal import AmbientProfile, BuildingParameters
 from edge_agent.wire import BuildingState, CampusMeter
 from leader_console.live_dashboard import CampusRecorder

@@ -19,11 +19,12 @@ from typing import Any
 
 import numpy as np
 import pytest
-from agent_support import PY, Processes, free_port, processes, start_router
+from agent_support import PY, Processes, processes, start_router
 
 from edge_agent.clock import CampusClock
 from edge_agent.config import CampusConfig
 from edge_agent.modes import DEFAULT_MODE
+from edge_agent.net import free_port
 from edge_agent.records import CampusRecord, assemble, read_record
 from edge_agent.units import format_clock
 from leader_console.kpi import day_of_baseline

@@ -24,12 +24,12 @@ from typing import Any
 
 import pytest
 import zenoh
-from agent_support import PY, Processes, free_port, processes, start_router
+from agent_support import PY, Processes, processes, start_router
 
 from edge_agent import keys
 from edge_agent.clock import CampusClock
 from edge_agent.config import CampusConfig
-from edge_agent.net import ZenohOptions, close_session
+from edge_agent.net import ZenohOptions, close_session, free_port
 from edge_agent.records import read_record
 from edge_agent.units import format_clock
 from edge_agent.wire import MAX_PAYLOAD_BYTES, BuildingState, Decoder, LeaderPlan

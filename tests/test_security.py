@@ -19,11 +19,12 @@ from typing import Any
 
 import pytest
 import zenoh
-from agent_support import PY, ROOT, ROUTER, free_port, processes
+from agent_support import PY, ROOT, ROUTER, processes
 
 from edge_agent import keys
 from edge_agent.clock import CampusClock
 from edge_agent.config import CampusConfig
+from edge_agent.net import free_port
 from edge_agent.records import read_record
 from edge_agent.units import format_clock
 from edge_agent.wire import BuildingState, LeaderPlan

@@ -26,7 +26,6 @@ import json
 import os
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -36,6 +35,7 @@ from typing import Any
 
 from edge_agent.config import load_campus
 from edge_agent.dashboard import port_open
+from edge_agent.net import free_port
 from leader_console.recording import rerun_executable, write_simulation_rrd
 from leader_console.schedule import SCENARIOS
 from leader_console.simulate import Campus, SimulationOptions, simulate
@@ -44,11 +44,6 @@ ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_OUT = ROOT / "docs" / "dashboard-scenario-b.png"
 WIDTH, HEIGHT = 1600, 1000
 
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 class DevTools:
