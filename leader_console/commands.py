@@ -17,7 +17,8 @@ import argparse
 import json
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -98,16 +99,30 @@ def new_schedule(action: Action, args: argparse.Namespace, active: Decision | No
     return schedule.with_change(at, 0.0, args.ramp)  # stop
 
 
-def decide(action: Action, args: argparse.Namespace, config: CampusConfig,
-           requested: Request | None = None) -> int:
-    log = event_log(args, config)
+@contextmanager
+def leader_link(args: argparse.Namespace, config: CampusConfig
+                ) -> Iterator[tuple[CampusLink, float] | None]:
+    """A console session and the campus time the leader last published; None (after saying
+    so) if no leader state arrives within ``--wait``."""
     link = CampusLink(config, zenoh_options(args))
     try:
         if not link.wait_for_states(args.wait):
             print(f"leader-console: no state from the leader {config.leader} within "
                   f"{args.wait:g} s: is the campus running and reachable?", file=sys.stderr)
+            yield None
+        else:
+            yield link, link.view.leader_time_s or 0.0
+    finally:
+        link.close()
+
+
+def decide(action: Action, args: argparse.Namespace, config: CampusConfig,
+           requested: Request | None = None) -> int:
+    log = event_log(args, config)
+    with leader_link(args, config) as connected:
+        if connected is None:
             return EXIT_NO_CAMPUS
-        now = link.view.leader_time_s or 0.0
+        link, now = connected
         active = log.active(config.name, now)
         schedule = new_schedule(action, args, active, now, requested)
         campus = Campus.from_config(config)
@@ -139,21 +154,16 @@ def decide(action: Action, args: argparse.Namespace, config: CampusConfig,
         print(f"plan v{decision.plan_version} accepted by {config.leader}: "
               f"{schedule.describe()}")
         return 0
-    finally:
-        link.close()
 
 
 def resend(args: argparse.Namespace, config: CampusConfig) -> int:
     """Publish the active plan again, same version: for a leader that restarted mid-event
     (it holds no plan until it hears one; one it already follows is ignored)."""
     log = event_log(args, config)
-    link = CampusLink(config, zenoh_options(args))
-    try:
-        if not link.wait_for_states(args.wait):
-            print(f"leader-console: no state from the leader {config.leader} within "
-                  f"{args.wait:g} s", file=sys.stderr)
+    with leader_link(args, config) as connected:
+        if connected is None:
             return EXIT_NO_CAMPUS
-        now = link.view.leader_time_s or 0.0
+        link, now = connected
         active = log.active(config.name, now)
         if active is None:
             print("leader-console: no active plan to resend", file=sys.stderr)
@@ -165,8 +175,6 @@ def resend(args: argparse.Namespace, config: CampusConfig) -> int:
         print(f"plan v{active.plan_version} followed by {config.leader}: "
               f"{active.schedule.describe()}")
         return 0
-    finally:
-        link.close()
 
 
 def _fmt(value: float | None, spec: str) -> str:
