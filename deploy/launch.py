@@ -103,10 +103,8 @@ class Monitor:
         self.latest: dict[str, BuildingState] = {}
 
     def on_state(self, sample: zenoh.Sample) -> None:
-        key = str(sample.key_expr)
-        building = keys.building_of(key)
-        message = self.decoder.decode(sample.payload.to_bytes(), BuildingState, key,
-                                      expected_sender=building)
+        message = self.decoder.decode_building(sample.payload.to_bytes(), BuildingState,
+                                               str(sample.key_expr), self.ids)
         if message is not None:
             self.latest[message.sender] = message
 

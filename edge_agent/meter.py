@@ -43,14 +43,11 @@ class CampusMeterProcess:
         self.incomplete = 0
 
     def on_power(self, sample: zenoh.Sample) -> None:
-        key = str(sample.key_expr)
-        building = keys.building_of(key)
-        if building not in self.ids:
-            return
-        message = self.decoder.decode(sample.payload.to_bytes(), PowerReading, key,
-                                      expected_sender=building)
+        message = self.decoder.decode_building(sample.payload.to_bytes(), PowerReading,
+                                               str(sample.key_expr), self.ids)
         if message is None:
             return
+        building = message.sender
         with self.cond:
             self.readings.setdefault(message.tick, {})[building] = message.power_kw
             self.latest[building] = message.power_kw

@@ -19,10 +19,12 @@ import json
 import logging
 import threading
 from collections import Counter
+from collections.abc import Collection
 from typing import Annotated, Any, ClassVar, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from edge_agent import keys
 from edge_agent.core import SHARED_COLUMNS
 from leader_console.schedule import CommitmentSchedule
 
@@ -187,6 +189,15 @@ class Decoder:
         if count == 1 or count % self.log_every == 0:
             self.logger.warning("rejected message on %s (%s, %d so far): %s", key, reason, count,
                                 detail[:300])
+
+    def decode_building(self, payload: bytes, model: type[M], key: str,
+                        buildings: Collection[str]) -> M | None:
+        """A message on a ``dr/<campus>/building/<id>/...`` key read through a wildcard: the
+        key must name one of ``buildings`` (else ignored) and the sender must be that one."""
+        building = keys.building_of(key)
+        if building not in buildings:
+            return None
+        return self.decode(payload, model, key, expected_sender=building)
 
     def decode(self, payload: bytes, model: type[M], key: str,
                expected_sender: str | None = None,

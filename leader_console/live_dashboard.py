@@ -120,12 +120,8 @@ class CampusRecorder:
                 self._meter[message.tick] = message
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
-        key = str(sample.key_expr)
-        building = keys.building_of(key)
-        if building not in self.ids:
-            return
-        message = self.decoder.decode(sample.payload.to_bytes(), BuildingState, key,
-                                      expected_sender=building)
+        message = self.decoder.decode_building(sample.payload.to_bytes(), BuildingState,
+                                               str(sample.key_expr), self.ids)
         if message is not None:
             self.on_state(message)
 

@@ -67,16 +67,12 @@ class CampusLink:
         self._publisher = self.session.declare_publisher(keys.leader_plan(name))
 
     def _on_state(self, sample: zenoh.Sample) -> None:
-        key = str(sample.key_expr)
-        building = keys.building_of(key)
-        if building not in self.campus.ids:
-            return
-        message = self.decoder.decode(sample.payload.to_bytes(), BuildingState, key,
-                                      expected_sender=building)
+        message = self.decoder.decode_building(sample.payload.to_bytes(), BuildingState,
+                                               str(sample.key_expr), self.campus.ids)
         if message is not None:
             with self.view.lock:
-                self.view.states[building] = message
-                self.view.arrived[building] = time.time()
+                self.view.states[message.sender] = message
+                self.view.arrived[message.sender] = time.time()
 
     def _on_meter(self, sample: zenoh.Sample) -> None:
         message = self.decoder.decode(sample.payload.to_bytes(), CampusMeter,

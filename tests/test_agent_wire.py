@@ -129,3 +129,18 @@ def test_replay_adapter(tmp_path: Path) -> None:
     (tmp_path / "bad.csv").write_text("time,temperature_c\n1,2\n")
     with pytest.raises(ValueError, match="missing column"):
         ReplayAdapter(tmp_path / "bad.csv")
+
+
+def test_decode_building_reads_a_wildcard_key_for_known_buildings_only() -> None:
+    decoder = Decoder()
+    key = "dr/ucr-campus/building/B1/state"
+    message = make_state()
+    assert decoder.decode_building(message.encode(), BuildingState, key, ["B0", "B1"]) == message
+    # a key of no campus building is not ours to judge: ignored, not counted
+    stranger = "dr/ucr-campus/building/B9/state"
+    assert decoder.decode_building(message.encode(), BuildingState, stranger, ["B1"]) is None
+    assert sum(decoder.counts().values()) == 0
+    # a building's key carrying another sender is refused and counted
+    assert decoder.decode_building(make_state(sender="B2", seq=5).encode(), BuildingState, key,
+                                   ["B1", "B2"]) is None
+    assert decoder.counts()["sender"] == 1
