@@ -4,6 +4,7 @@
     dr/<campus>/building/<id>/power    PowerReading, once per tick, right after the meter read
     dr/<campus>/building/<id>/alive    liveliness token, held while the agent runs
     dr/<campus>/leader/plan            LeaderPlan, the manager's commitment (console → leader)
+    dr/<campus>/leader/accepted        queryable of the leader: AcceptedPlan, the plan it follows
     dr/<campus>/meter/campus           CampusMeter, the campus main meter, once per tick
 
 An agent subscribes to the ``state`` key of each of its in-neighbours, one exact key per
@@ -53,6 +54,11 @@ def all_building_state(campus: str) -> str:
 
 def leader_plan(campus: str) -> str:
     return f"{PREFIX}/{_check('campus', campus)}/leader/plan"
+
+
+def leader_accepted(campus: str) -> str:
+    """The leader's queryable: the plan it has accepted (asked by consoles)."""
+    return f"{PREFIX}/{_check('campus', campus)}/leader/accepted"
 
 
 def campus_meter(campus: str) -> str:

@@ -78,6 +78,7 @@ class LeaderReference:
         if not self._resumed:
             self._resume(t)
         self._apply_newest_plan()
+        self.link.set_accepted(self.plan_version, self.generator.schedule, k, t)
         meter_kw: float | None = None
         meter_lag: int | None = None
         stale = 0

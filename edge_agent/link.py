@@ -21,9 +21,17 @@ import zenoh
 from edge_agent import keys
 from edge_agent.consensus import StepResult
 from edge_agent.inbox import TickInbox
-from edge_agent.plan_channel import declare_plan_subscriber
+from edge_agent.plan_channel import declare_accepted_queryable, declare_plan_subscriber
 from edge_agent.plant import Measurement
-from edge_agent.wire import BuildingState, CampusMeter, Decoder, LeaderPlan, PowerReading
+from edge_agent.schedule import CommitmentSchedule
+from edge_agent.wire import (
+    AcceptedPlan,
+    BuildingState,
+    CampusMeter,
+    Decoder,
+    LeaderPlan,
+    PowerReading,
+)
 
 
 class AgentLink:
@@ -50,7 +58,9 @@ class AgentLink:
         self._pending_plan: LeaderPlan | None = None
         self._taken_version = -1
         self._plan_lock = threading.Lock()
-        self._seq = {"state": 0, "power": 0}
+        self._seq = {"state": 0, "power": 0, "accepted": 0}
+        # the leader: (version, schedule, tick, campus time) it follows, for its queryable
+        self._accepted: tuple[int, CommitmentSchedule, int, float] | None = None
         self._declared: list[Any] = []
         self._tokens: dict[str, bool] = {s: True for s in self.neighbours}
 
@@ -93,6 +103,23 @@ class AgentLink:
             self._tokens[source] = alive
         return callback
 
+    def _answer_accepted(self) -> bytes | None:
+        accepted = self._accepted  # one reference, replaced whole by the control thread
+        if accepted is None:
+            return None
+        version, schedule, tick, t = accepted
+        with self._plan_lock:
+            seq = self._seq["accepted"]
+            self._seq["accepted"] += 1
+        return AcceptedPlan(sender=self.building, seq=seq, tick=tick, campus_time_s=t,
+                            wall_time_s=time.time(), plan_version=version, schedule=schedule,
+                            campus_digest=self.digest).encode()
+
+    def set_accepted(self, version: int, schedule: CommitmentSchedule, tick: int,
+                     t: float) -> None:
+        """The plan the leader follows from tick ``tick`` on (what its queryable answers)."""
+        self._accepted = (version, schedule, tick, t)
+
     # --- reading -------------------------------------------------------------------------
     def take_plan(self) -> LeaderPlan | None:
         """The newest plan received since the last call (newer than any taken), if any."""
@@ -133,12 +160,15 @@ class AgentLink:
             # (re)starts later, and a missed one is recovered (edge_agent/plan_channel.py)
             self._declared.append(declare_plan_subscriber(session, keys.leader_plan(campus),
                                                           self._on_plan))
+            # a console started later asks for the accepted plan (edge_agent/plan_channel.py)
+            self._declared.append(declare_accepted_queryable(
+                session, keys.leader_accepted(campus), self._answer_accepted))
             if self.campus_loop:
                 self._declared.append(session.declare_subscriber(keys.campus_meter(campus),
                                                                  self._on_meter))
         self.log.info("subscribed to %s%s", ", ".join(
             keys.building_state(campus, s) for s in sources) or "nothing",
-            " + plan" + (" + campus meter" if self.campus_loop else "")
+            " + plan (answering leader/accepted)" + (" + campus meter" if self.campus_loop else "")
             if self.leader else "")
 
     def publish_state(self, tick: int, t: float, shared: Sequence[float], reading: Measurement,

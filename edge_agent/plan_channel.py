@@ -14,6 +14,14 @@ Both sessions need ``timestamping/enabled`` (the cache orders samples by their t
 :class:`edge_agent.net.ZenohOptions` sets it on every session.  The access control of the
 secure profile lets only ``console`` publish, cache and announce on the plan's keys
 (``deploy/secure/make_certs.py``).
+
+The other way, the leader answers queries on ``dr/<campus>/leader/accepted`` with the plan it
+follows (:class:`edge_agent.wire.AcceptedPlan`): a console started later, on another host or
+with an empty decision log, asks it for the active plan and the version to continue from
+(``leader_console/adopt_plan.py``).  A queryable rather than a second cache: the answer is
+what the leader follows at the moment of asking, nothing flows while no console asks, and
+"no answer within the timeout" is a definite outcome.  Only the leader may declare it and
+reply, only ``console`` may ask.
 """
 
 from __future__ import annotations
@@ -35,6 +43,17 @@ def declare_plan_publisher(session: zenoh.Session, key: str) -> Any:
         sample_miss_detection=zext.MissDetectionConfig(heartbeat=HEARTBEAT_S,
                                                        sporadic_heartbeat=None),
         publisher_detection=True)
+
+
+def declare_accepted_queryable(session: zenoh.Session, key: str,
+                               answer: Callable[[], bytes | None]) -> Any:
+    """The leader's queryable on ``key``: replies ``answer()`` (nothing before its first tick,
+    when ``answer`` returns None)."""
+    def on_query(query: zenoh.Query) -> None:
+        payload = answer()
+        if payload is not None:
+            query.reply(key, payload)
+    return session.declare_queryable(key, on_query)
 
 
 def declare_plan_subscriber(session: zenoh.Session, key: str,

@@ -154,14 +154,37 @@ class LeaderPlan(Envelope):
     RANGES: ClassVar[dict[str, tuple[float, float]]] = {"plan_version": (0, MAX_INT)}
 
     def _collection_violation(self) -> str | None:
-        changes = self.schedule.changes
-        if len(changes) > 256:
-            return f"{len(changes)} changes"
-        for change in changes:
-            if not (change.time_s <= 10 * 86400.0 and change.level_kw <= 1e5
-                    and change.ramp_s <= 86400.0):
-                return f"change {change!r} outside 0…10 d, 0…1e5 kW, ramp 0…1 d"
-        return None
+        return schedule_violation(self.schedule)
+
+
+class AcceptedPlan(Envelope):
+    """The leader's answer to ``dr/<campus>/leader/accepted``: the plan it follows now.
+
+    ``plan_version`` −1: no console plan (it follows ``--scenario``/``--schedule``, or no
+    event); ``tick``/``campus_time_s``: the leader's last tick.  A console started later adopts
+    it when it is newer than its decision log's (``leader_console/adopt_plan.py``).
+    """
+
+    kind: Literal["accepted"] = "accepted"
+    plan_version: int = Field(ge=-1)
+    schedule: CommitmentSchedule
+
+    RANGES: ClassVar[dict[str, tuple[float, float]]] = {"plan_version": (-1, MAX_INT)}
+
+    def _collection_violation(self) -> str | None:
+        return schedule_violation(self.schedule)
+
+
+def schedule_violation(schedule: CommitmentSchedule) -> str | None:
+    """A plan's schedule beyond what any campus commits (a bound on the work it causes)."""
+    changes = schedule.changes
+    if len(changes) > 256:
+        return f"{len(changes)} changes"
+    for change in changes:
+        if not (change.time_s <= 10 * 86400.0 and change.level_kw <= 1e5
+                and change.ramp_s <= 86400.0):
+            return f"change {change!r} outside 0…10 d, 0…1e5 kW, ramp 0…1 d"
+    return None
 
 
 M = TypeVar("M", bound=Envelope)

@@ -2,7 +2,10 @@
 
 One JSON object per line, appended and fsync'ed before a decision is published, so that it
 survives a crash of the console (a torn last line from a crash mid-write is skipped on read,
-and reported). A restarted console reads the log to know the active plan.
+and reported). A restarted console reads the log to know the active plan; a console started
+later on another host (an empty or stale log) first asks the leader for the plan it follows and
+records it here as ``adopt`` (``leader_console/adopt_plan.py``), so that the log's newest entry
+is the active plan and the next version continues the leader's.
 """
 
 from __future__ import annotations
@@ -17,6 +20,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from edge_agent.schedule import CommitmentSchedule
 
 Action = Literal["start", "revise", "extend", "stop"]
+# what the log holds: the manager's actions, and a plan adopted from the leader
+Logged = Literal["start", "revise", "extend", "stop", "adopt"]
 
 
 class Decision(BaseModel):
@@ -24,7 +29,7 @@ class Decision(BaseModel):
     schema_version: Literal[1] = 1
     campus: str
     operator: str
-    action: Action
+    action: Logged
     plan_version: int = Field(ge=1)
     wall_time_s: float
     campus_time_s: float
@@ -34,6 +39,7 @@ class Decision(BaseModel):
     override_ceiling: bool = False
     acknowledged: bool | None = None  # did the leader confirm it follows this version
     event_id: str | None = None  # the OpenADR event this decision answers, if any
+    adopted_from: str | None = None  # action "adopt": the leader whose accepted plan this is
 
 
 class DecisionLog:

@@ -3,7 +3,9 @@
 Every decision follows the same path:
 
 1. read the campus clock from the leader's published state and the active plan from the
-   durable decision log (so a restarted console knows it);
+   durable decision log (so a restarted console knows it), after adopting into the log the
+   leader's accepted plan if it is newer (so a console started later on another host knows
+   it too: ``leader_console/adopt_plan.py``);
 2. build the new schedule, preview it with the in-process simulator and check the ceiling
    (an infeasible plan is refused, ``--yes`` or not, unless ``--override-ceiling``);
 3. ask for confirmation unless ``--yes``;
@@ -25,6 +27,7 @@ from edge_agent.config import CampusConfig
 from edge_agent.net import zenoh_options
 from edge_agent.schedule import CommitmentSchedule
 from edge_agent.units import format_clock, parse_clock
+from leader_console.adopt_plan import adopt_leader_plan
 from leader_console.console_session import console_session
 from leader_console.decision_log import (
     Action,
@@ -112,14 +115,17 @@ def new_schedule(action: Action, args: argparse.Namespace, active: Decision | No
 def leader_link(args: argparse.Namespace, config: CampusConfig
                 ) -> Iterator[tuple[PlanPublisher, float] | None]:
     """A console session's plan publisher and the campus time the leader last published; None
-    (after saying so) if no leader state arrives within ``--wait``."""
+    (after saying so) if no leader state arrives within ``--wait``.  The leader's accepted
+    plan, if newer than the log's, is adopted into the log first."""
     with console_session(zenoh_options(args), config) as link:
         if not link.wait_for_states(args.wait):
             print(f"leader-console: no state from the leader {config.leader} within "
                   f"{args.wait:g} s: is the campus running and reachable?", file=sys.stderr)
             yield None
         else:
-            yield PlanPublisher(link.session, link), link.view.leader_time_s or 0.0
+            now = link.view.leader_time_s or 0.0
+            adopt_leader_plan(link.session, config, link.decoder, event_log(args, config), now)
+            yield PlanPublisher(link.session, link), now
 
 
 ChooseAction = Callable[[Decision | None, float], Action]  # by what runs now (OpenADR)
@@ -200,9 +206,10 @@ def history(args: argparse.Namespace, config: CampusConfig) -> int:
         print(f"no decisions in {event_log(args, config).path}")
     for d in decisions:
         ack = {None: "sent", True: "accepted", False: "NOT CONFIRMED"}[d.acknowledged]
+        who = f"from the leader {d.adopted_from}" if d.action == "adopt" else f"by {d.operator}"
         when = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(d.wall_time_s))
         print(f"{when}  campus {format_clock(d.campus_time_s)}  v{d.plan_version:<3} "
-              f"{d.action:<7} {ack:<13} by {d.operator}: {d.schedule.describe()}"
+              f"{d.action:<7} {ack:<13} {who}: {d.schedule.describe()}"
               + ("  [above the ceiling]" if d.override_ceiling else ""))
     return 0
 

@@ -17,6 +17,7 @@ from edge_agent.config import CampusConfig
 from edge_agent.net import zenoh_options
 from edge_agent.units import format_clock
 from edge_agent.wire import Decoder
+from leader_console.adopt_plan import adopt_leader_plan
 from leader_console.campus_baseline import CampusBaseline
 from leader_console.campus_link import CampusView
 from leader_console.console_session import console_session
@@ -162,6 +163,9 @@ def status(args: argparse.Namespace, config: CampusConfig) -> int:
                 print(f"leader-console: no building state within {args.wait:g} s: is the "
                       "campus running and reachable?", file=sys.stderr)
                 return EXIT_NO_CAMPUS
+            # a console started later learns the active plan from the leader (adopt_plan.py)
+            adopt_leader_plan(link.session, config, link.decoder, log,
+                              link.view.leader_time_s or 0.0)
             while True:
                 current = campus_status(config, link.view, baseline, link.decoder)
                 active = log.active(config.name, current["campus_time_s"] or 0.0)

@@ -27,7 +27,9 @@ client configuration lists both routers, so a client whose router dies reconnect
 
 The router trusts only certificates of ``ca.pem``; its access control tells identities by their
 certificate's common name: only ``console`` may put ``dr/*/leader/plan``, only ``meter``
-``dr/*/meter/campus``, only building X ``dr/*/building/X/**`` (and its liveliness token).
+``dr/*/meter/campus``, only building X ``dr/*/building/X/**`` (and its liveliness token); only
+the campus's leader may answer on ``dr/*/leader/accepted`` (its accepted plan) and only
+``console`` may ask it.
 """
 
 from __future__ import annotations
@@ -105,14 +107,17 @@ def tls_block(out: Path, name: str, listen: bool) -> dict[str, object]:
 
 
 PLAN = "dr/*/leader/plan"
+ACCEPTED = "dr/*/leader/accepted"  # the leader's queryable: the plan it follows
 RELAYED = ["put", "delete", "declare_subscriber", "query", "declare_queryable", "reply",
            "liveliness_token", "declare_liveliness_subscriber", "liveliness_query"]
 
 
-def access_control(buildings: list[str], routers: list[str] | None = None
-                   ) -> dict[str, object]:
+def access_control(buildings: list[str], routers: list[str] | None = None,
+                   leader: str | None = None) -> dict[str, object]:
     """Default deny; every authenticated identity may subscribe and receive; each may put only
-    its own keys."""
+    its own keys; ``leader`` (default the first building) answers on ``ACCEPTED``, ``console``
+    asks there."""
+    leader = leader or buildings[0]
     everything = ["dr/**"]
     # zenoh.ext's advanced publisher/subscriber of the plan (cache, history, publisher
     # detection) talk on <key>/@adv/**: a verbatim '@' chunk that no '**' matches
@@ -132,6 +137,11 @@ def access_control(buildings: list[str], routers: list[str] | None = None
          "key_exprs": plan_history},
         {"id": "meter", "permission": "allow", "flows": ["ingress"], "messages": ["put"],
          "key_exprs": ["dr/*/meter/campus"]},
+        # a console started later asks the leader for its accepted plan (plan_channel.py)
+        {"id": "ask accepted", "permission": "allow", "flows": ["ingress"],
+         "messages": ["query"], "key_exprs": [ACCEPTED]},
+        {"id": "answer accepted", "permission": "allow", "flows": ["ingress"],
+         "messages": ["declare_queryable", "reply"], "key_exprs": [ACCEPTED]},
     ]
     if routers:  # meshed routers relay what the other admitted; a router may do anything
         rules.append({"id": "relay", "permission": "allow", "flows": ["ingress", "egress"],
@@ -144,7 +154,9 @@ def access_control(buildings: list[str], routers: list[str] | None = None
     policies: list[dict[str, object]] = [
         {"id": "everyone listens", "rules": ["subscribe", "deliver", "history"],
          "subjects": ["anyone"]},
-        {"id": "console plans", "rules": ["plan"], "subjects": ["console"]},
+        {"id": "console plans", "rules": ["plan", "ask accepted"], "subjects": ["console"]},
+        {"id": "the leader answers", "rules": ["answer accepted"],
+         "subjects": [f"building {leader}"]},
         {"id": "meter meters", "rules": ["meter"], "subjects": ["meter"]},
     ]
     if routers:
@@ -162,8 +174,8 @@ def access_control(buildings: list[str], routers: list[str] | None = None
 
 
 def router_config(out: Path, buildings: list[str], listen: list[str], name: str = "router",
-                  connect: list[str] | None = None, routers: list[str] | None = None
-                  ) -> dict[str, object]:
+                  connect: list[str] | None = None, routers: list[str] | None = None,
+                  leader: str | None = None) -> dict[str, object]:
     """``connect``: the other routers of a mesh (``routers``: all their names)."""
     return {
         "mode": "router",
@@ -171,7 +183,7 @@ def router_config(out: Path, buildings: list[str], listen: list[str], name: str 
         "connect": {"endpoints": connect or []},
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": True}},
         "transport": {"link": {"protocols": ["tls"], "tls": tls_block(out, name, True)}},
-        "access_control": access_control(buildings, routers),
+        "access_control": access_control(buildings, routers, leader),
     }
 
 
@@ -204,7 +216,8 @@ def write_json(path: Path, data: dict[str, object]) -> None:
 
 
 def write_mesh(out: Path, campus_ids: list[str], identities: list[str], routers: list[str],
-               extra_hosts: list[str], listen: list[str] | None) -> list[str]:
+               extra_hosts: list[str], listen: list[str] | None, leader: str | None = None
+               ) -> list[str]:
     """``router-1`` … ``router-N`` meshed (each connects to the others, all listen), every
     client listing every router; returns the router names."""
     addresses = [parse_router(r) for r in routers]
@@ -215,7 +228,7 @@ def write_mesh(out: Path, campus_ids: list[str], identities: list[str], routers:
     for i, (name, (_, port)) in enumerate(zip(names, addresses, strict=True)):
         others = [e for j, e in enumerate(endpoints) if j != i]
         write_json(out / f"{name}.json5", router_config(
-            out, campus_ids, listen or [f"tls/0.0.0.0:{port}"], name, others, names))
+            out, campus_ids, listen or [f"tls/0.0.0.0:{port}"], name, others, names, leader))
     for i, name in enumerate(identities):
         # every client lists every router, starting with a different one (identity i with
         # router i mod N), so the load spreads and the mesh carries traffic all the time
@@ -263,13 +276,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         make_leaf(out, name, None)
     if args.router:
         names = write_mesh(out, list(campus.ids), identities, args.router, args.host,
-                           args.listen)
+                           args.listen, campus.leader)
         print(f"CA, {', '.join(names)} (meshed), {', '.join(identities)} in {out}")
         return 0
     make_leaf(out, "router", ["localhost", "127.0.0.1", *args.host])
     listen = args.listen or ["tls/0.0.0.0:7447"]
     connect = args.connect or [f"tls/{(args.host or ['127.0.0.1'])[0]}:7447"]
-    write_json(out / "router.json5", router_config(out, list(campus.ids), listen))
+    write_json(out / "router.json5", router_config(out, list(campus.ids), listen,
+                                                   leader=campus.leader))
     for name in identities:
         write_json(out / f"{name}.json5", client_config(out, name, connect))
     print(f"CA, router, {', '.join(identities)} in {out}")
