@@ -1,10 +1,15 @@
-"""A leader that restarts mid-event needs nobody to resend its plan.
+"""A leader that restarts mid-event needs nobody to resend its plan; a console started later
+learns the active plan from the leader.
 
-(a) The manager commits Scenario A with ``leader-console start`` (the console exits once the
-leader confirms).  The leader is SIGKILLed at 16:15 and started again at once with the same
-command line (no ``--scenario``, no ``resend``): it resumes its accepted plan and trajectory
-state from ``--plant-state``'s ``.leader`` checkpoint, and the campus delivers the commitment
-within 2 % over the event.
+(a) The manager commits Scenario A with ``leader-console start`` (log L1; the console exits
+once the leader confirms).  The leader is SIGKILLed at 16:07 and started again at once with the
+same command line (no ``--scenario``, no ``resend``): it resumes its accepted plan and
+trajectory state from ``--plant-state``'s ``.leader`` checkpoint, and the campus delivers the
+commitment within 2 % over the plateau until the revision below.
+(c) In the same campus run, a second console with a fresh log L2 (another host's) runs
+``status``: it adopts the leader's accepted plan v1 (``dr/<campus>/leader/accepted``) and shows
+it; ``revise --to 100kW`` is accepted as v2, the leader follows it; L2's ``history`` shows the
+adopted plan, then the revision.
 (b) A leader that starts after the console published its plan gets it from the console's
 ``zenoh.ext`` cache (history, late-joiner detection), published once.
 Numbers are printed (``pytest -s``) and reported in docs/failsafe.md.
@@ -26,6 +31,7 @@ from edge_agent.config import CampusConfig
 from edge_agent.net import free_port
 from edge_agent.schedule import SCENARIOS
 from edge_agent.units import format_clock
+from leader_console.decision_log import DecisionLog
 from leader_console.records import assemble, read_record
 
 pytestmark = pytest.mark.integration
@@ -36,6 +42,11 @@ SCENARIO_A = SCENARIOS["A"][1]
 # VM: 3-7 s; under systemd RestartSec=2 s more), which the campus clock multiplies: at 20× a
 # 5 s restart is 100 campus s without a leader, its followers isolated meanwhile
 SCALE = 20.0
+# the campus window (CI budget): the clock starts 2 min before the event, the leader is killed
+# 2 min into the plateau, the late console asks at 16:18 (its revision ramps over the
+# default 5 min) and the run ends at 16:26
+START_S, KILL_S, LATE_CONSOLE_S, END_S = T16 - 120.0, T16 + 420.0, T16 + 1080.0, T16 + 1560.0
+PLATEAU_S = T16 + 300.0  # Scenario A's ramp has ended
 
 
 def merged_leader(tmp: Path, before: str, after: str) -> Path:
@@ -51,11 +62,12 @@ def merged_leader(tmp: Path, before: str, after: str) -> Path:
     return path
 
 
-def plateau_delivery(paths: dict[str, Path]) -> dict[str, float]:
+def plateau_delivery(paths: dict[str, Path], until_s: float) -> dict[str, float]:
+    """Scenario A's plateau from the end of its ramp to ``until_s`` (the revision)."""
     record = assemble(paths)
     reduction = record.reduction(SCENARIO_A.start_s)
     commitment = np.array([SCENARIO_A.level_at(float(t)) for t in record.time])
-    plateau = (record.time >= T16 + 300.0) & (record.time < T16 + 3600.0)
+    plateau = (record.time >= PLATEAU_S) & (record.time < until_s)
     error = reduction[plateau] - commitment[plateau]
     return {"ticks": float(plateau.sum()),
             "mean_delivered_kw": float(reduction[plateau].mean()),
@@ -63,41 +75,94 @@ def plateau_delivery(paths: dict[str, Path]) -> dict[str, float]:
             "rms_error_pct": 100.0 * float(np.sqrt(np.mean(error**2))) / SCENARIO_A.peak_kw}
 
 
-def test_leader_killed_and_restarted_without_resend(tmp_path: Path,
-                                                    campus_config: CampusConfig) -> None:
+def console(endpoint: str | None, log: Path, *args: str) -> subprocess.CompletedProcess[str]:
+    """``leader-console`` with decision log ``log`` (on the campus's router, if ``endpoint``)."""
+    connect = [] if endpoint is None else ["--connect", endpoint]
+    return subprocess.run([PY, "-m", "leader_console.cli", *args, "--log", str(log), *connect],
+                          capture_output=True, text=True, timeout=60, cwd=ROOT, check=False)
+
+
+def late_console(endpoint: str, log: Path) -> dict[str, Any]:
+    """(c): status, revise and history of a console whose log L2 starts empty."""
+    status = console(endpoint, log, "status", "--json")
+    assert status.returncode == 0, status.stdout + status.stderr
+    revise = console(endpoint, log, "revise", "--to", "100kW", "--yes", "--operator", "late")
+    assert revise.returncode == 0, revise.stdout + revise.stderr
+    history = console(None, log, "history")
+    assert history.returncode == 0, history.stderr
+    return {"status": json.loads(status.stdout), "status_note": status.stderr,
+            "revise": revise.stdout + revise.stderr, "history": history.stdout}
+
+
+def check_late_console(late: dict[str, Any], l1: Path, l2: Path, after: list[dict[str, Any]]
+                       ) -> float:
+    """The late console adopted v1, revised it as v2, the leader follows v2; returns the
+    campus time of the revision."""
+    committed = DecisionLog(l1).read()[0][-1]  # v1 as the first console committed it
+    active = late["status"]["active_plan"]
+    assert active is not None and active["plan_version"] == 1, late["status"]
+    assert active["schedule"] == committed.schedule.describe(), active
+    assert late["status"]["plan_version"] == 1  # the leader's state: it follows v1
+    assert f"adopted plan v1 from the leader B0: {committed.schedule.describe()}" \
+        in late["status_note"], late["status_note"]
+    assert "adopted" not in late["revise"]  # L2 has v1 now: nothing more to adopt
+    assert "plan v2 accepted by B0" in late["revise"], late["revise"]
+    decisions, problems = DecisionLog(l2).read()
+    assert not problems
+    assert [(d.action, d.plan_version, d.acknowledged) for d in decisions] == \
+        [("adopt", 1, True), ("revise", 2, None), ("revise", 2, True)], decisions
+    adopted, revised = decisions[0], decisions[-1]
+    assert adopted.adopted_from == "B0" and adopted.schedule == committed.schedule
+    lines = late["history"].splitlines()
+    assert len(lines) == 3 and " v1 " in lines[0] and "adopt " in lines[0] \
+        and "from the leader B0" in lines[0], late["history"]
+    assert " v2 " in lines[2] and "revise" in lines[2] and "by late" in lines[2], lines
+    change = next(c for c in revised.schedule.changes if c.level_kw == 100.0)
+    # the leader follows v2 (its published state, recorded): 100 kW once the ramp is done
+    following = [r for r in after if r["time_s"] >= change.time_s + change.ramp_s]
+    assert following and all(r["plan_version"] == 2 and r["commitment_kw"] == 100.0
+                             for r in following), following[:3]
+    assert all(r["plan_version"] == 1 for r in after if r["time_s"] < revised.campus_time_s)
+    return change.time_s
+
+
+def test_leader_restarted_without_resend_and_a_late_console_adopts_its_plan(
+        tmp_path: Path, campus_config: CampusConfig) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     ids = list(campus_config.ids)
-    kill_s, start_s, end_s = T16 + 900.0, T16 - 300.0, T16 + 3720.0
+    l1, l2 = tmp_path / "decisions-L1.jsonl", tmp_path / "decisions-L2.jsonl"
     with processes(tmp_path) as procs:
         start_router(procs, [endpoint])
-        campus = RunningCampus(procs, campus_config, tmp_path, SCALE, start_s, end_s - start_s,
-                               lambda _: ["--connect", endpoint])
-        campus.clock.sleep_until(start_s + 30.0)
-        console = subprocess.run(
-            [PY, "-m", "leader_console.cli", "start", "--scenario", "A", "--yes",
-             "--operator", "test", "--log", str(tmp_path / "decisions.jsonl"),
-             "--connect", endpoint], capture_output=True, text=True, timeout=60, cwd=ROOT,
-            check=False)
-        assert console.returncode == 0, console.stdout + console.stderr
-        campus.clock.sleep_until(kill_s)
+        campus = RunningCampus(procs, campus_config, tmp_path, SCALE, START_S, END_S - START_S,
+                               lambda _: ["--connect", endpoint], warmup_s=10.0)
+        campus.clock.sleep_until(START_S + 5.0)
+        first = console(endpoint, l1, "start", "--scenario", "A", "--yes", "--operator", "test")
+        assert first.returncode == 0, first.stdout + first.stderr
+        campus.clock.sleep_until(KILL_S)
         procs.children["B0"].kill()
         procs.children["B0"].wait()
         campus.start("B0", "B0-restarted")
         restarted_at = campus.clock.campus_time()
-        campus.wait([*ids[1:], "B0-restarted", "meter"], timeout_s=300.0)
+        campus.clock.sleep_until(LATE_CONSOLE_S)
+        late = late_console(endpoint, l2)
+        campus.wait([*ids[1:], "B0-restarted", "meter"], timeout_s=120.0)
         log = procs.log("B0-restarted")
     after = read_record(tmp_path / "B0-restarted.jsonl")
     assert "leader state resumed: plan v1" in log, log[-3000:]
-    assert all(r["plan_version"] == 1 and r["commitment_kw"] == SCENARIO_A.level_at(r["time_s"])
-               for r in after), "the restarted leader does not follow plan v1"
+    resumed = [r for r in after if r["plan_version"] == 1]
+    assert resumed and after[0]["plan_version"] == 1 and all(
+        r["commitment_kw"] == SCENARIO_A.level_at(r["time_s"]) for r in resumed), \
+        "the restarted leader does not follow plan v1"
+    revised_s = check_late_console(late, l1, l2, after)
     paths = {b: tmp_path / f"{b}.jsonl" for b in ids} | {
         "B0": merged_leader(tmp_path, "B0", "B0-restarted")}
-    result = plateau_delivery(paths)
+    result = plateau_delivery(paths, revised_s)
     gap_s = after[0]["time_s"] - read_record(tmp_path / "B0.jsonl")[-1]["time_s"]
     print(f"leader restart: down {gap_s:.0f} campus s (restarted at "
-          f"{format_clock(restarted_at)}), first reference ε {after[0]['reference'][0]:.4f}",
+          f"{format_clock(restarted_at)}, {gap_s / SCALE:.1f} s of wall time), first reference ε "
+          f"{after[0]['reference'][0]:.4f}; late console revised at {format_clock(revised_s)}",
           result)
-    # the energy delivered over the event: within 2 % of the commitment (the outage's
+    # the energy delivered over the plateau: within 2 % of the commitment (the outage's
     # transient shows in the RMS, printed)
     assert result["mean_gap_pct"] < 2.0, result
 

@@ -4,7 +4,9 @@
 router runs the rendered ``router.json5``.  The leader B0 and its out-neighbour B1 run as agent
 processes with their own certificates.  A rogue process holding a valid certificate of another
 identity (B3) tries to publish a leader plan and B0's state: neither reaches anyone, while its
-own key's data flows.  Certificates of another CA, no client certificate and plain TCP are
+own key's data flows.  On ``dr/<campus>/leader/accepted`` only the leader answers (the rogue's
+forged answer reaches no one) and only the console may ask (the rogue's query goes
+unanswered).  Certificates of another CA, no client certificate and plain TCP are
 refused at connect.
 """
 
@@ -27,7 +29,7 @@ from edge_agent.config import CampusConfig
 from edge_agent.net import free_port
 from edge_agent.schedule import SCENARIOS
 from edge_agent.units import format_clock
-from edge_agent.wire import BuildingState, LeaderPlan
+from edge_agent.wire import AcceptedPlan, BuildingState, LeaderPlan
 from leader_console.records import read_record
 
 pytestmark = pytest.mark.integration
@@ -64,6 +66,24 @@ def start_secure_router(procs: Any, pki: dict[str, Path], endpoint: str) -> None
     assert process.stdout.readline().startswith(b"READY"), procs.log("router")
 
 
+def accepted_replies(session: zenoh.Session, key: str, timeout_s: float) -> list[AcceptedPlan]:
+    """Every answer to a query on ``key`` (none consolidated away)."""
+    return [AcceptedPlan.model_validate_json(reply.ok.payload.to_bytes())
+            for reply in session.get(key, target=zenoh.QueryTarget.ALL,
+                                     consolidation=zenoh.ConsolidationMode.NONE,
+                                     timeout=timeout_s)
+            if reply.ok is not None]
+
+
+def forge_accepted(key: str) -> Any:
+    """The rogue's answer on the leader's key: a plan v99 'from B0'."""
+    def on_query(query: zenoh.Query) -> None:
+        query.reply(key, AcceptedPlan(sender="B0", seq=0, tick=0, campus_time_s=START,
+                                      wall_time_s=time.time(), plan_version=99,
+                                      schedule=SCENARIOS["C"][1]).encode())
+    return on_query
+
+
 def test_rogue_identity_publishes_nothing_that_takes_effect(
         tmp_path: Path, campus_config: CampusConfig, pki: dict[str, Path]) -> None:
     good = pki["good"]
@@ -74,6 +94,7 @@ def test_rogue_identity_publishes_nothing_that_takes_effect(
               "--start", format_clock(START), "--duration", repr(DURATION),
               "--zenoh-mode", "client", "--connect", endpoint]
     seen: list[tuple[str, bytes]] = []
+    accepted: dict[str, list[AcceptedPlan]] = {}
     with processes(tmp_path) as procs:
         start_secure_router(procs, pki, endpoint)
         for b in ("B0", "B1"):
@@ -85,6 +106,8 @@ def test_rogue_identity_publishes_nothing_that_takes_effect(
         try:
             console.declare_subscriber("dr/**", lambda s: seen.append(
                 (str(s.key_expr), s.payload.to_bytes())))
+            accepted_key = keys.leader_accepted(campus)
+            rogue.declare_queryable(accepted_key, forge_accepted(accepted_key))
             clock.sleep_until(START + 20.0)
             plan = LeaderPlan(sender="console", seq=0, tick=-1, campus_time_s=START,
                               wall_time_s=time.time(), plan_version=1,
@@ -104,6 +127,9 @@ def test_rogue_identity_publishes_nothing_that_takes_effect(
                     measured_comfort_index=3.0)
                 rogue.put(keys.building_state(campus, "B0"), forged_state.encode())
                 rogue.put(keys.building_state(campus, "B3"), b"rogue's own key")
+                if k == 20:  # the leader follows v1 by now
+                    accepted["console"] = accepted_replies(console, accepted_key, 2.0)
+                    accepted["rogue"] = accepted_replies(rogue, accepted_key, 1.0)
             for b in ("B0", "B1"):
                 assert procs.children[b].wait(30) == 0, procs.log(b)
         finally:
@@ -126,8 +152,14 @@ def test_rogue_identity_publishes_nothing_that_takes_effect(
     assert own == 43, own  # the rogue is connected, and may publish its own key
     assert not forged and keys.leader_plan(campus) in keys_seen  # the console's plan only
     assert sum(1 for key, _ in seen if key == keys.leader_plan(campus)) == 1
+    # only the leader answers the console, with the plan it follows; the rogue may not ask
+    assert [(a.sender, a.plan_version, a.schedule) for a in accepted["console"]] == \
+        [("B0", 1, SCENARIOS["A"][1])], accepted["console"]
+    assert accepted["rogue"] == []
     print(f"security: rogue sent 43 plans, 43 B0 states; delivered 0; own key 43; "
-          f"leader plan_version {rows['B0'][-1]['plan_version']}")
+          f"leader plan_version {rows['B0'][-1]['plan_version']}; leader/accepted: the console "
+          f"got {len(accepted['console'])} answer (B0's), the rogue "
+          f"{len(accepted['rogue'])}")
 
 
 @pytest.mark.parametrize("case", ["another CA", "no client certificate", "plain tcp",
