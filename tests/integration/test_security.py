@@ -5,8 +5,8 @@ router runs the rendered ``router.json5``.  The leader B0 and its out-neighbour 
 processes with their own certificates.  A rogue process holding a valid certificate of another
 identity (B3) tries to publish a leader plan and B0's state: neither reaches anyone, while its
 own key's data flows.  On ``dr/<campus>/leader/accepted`` only the leader answers (the rogue's
-forged answer reaches no one) and only the console may ask (the rogue's query goes
-unanswered).  Certificates of another CA, no client certificate and plain TCP are
+forged answer reaches no one) and only the console may ask (the leader's answer never
+reaches the rogue).  Certificates of another CA, no client certificate and plain TCP are
 refused at connect.
 """
 
@@ -107,7 +107,7 @@ def test_rogue_identity_publishes_nothing_that_takes_effect(
             console.declare_subscriber("dr/**", lambda s: seen.append(
                 (str(s.key_expr), s.payload.to_bytes())))
             accepted_key = keys.leader_accepted(campus)
-            rogue.declare_queryable(accepted_key, forge_accepted(accepted_key))
+            forged_queryable = rogue.declare_queryable(accepted_key, forge_accepted(accepted_key))
             clock.sleep_until(START + 20.0)
             plan = LeaderPlan(sender="console", seq=0, tick=-1, campus_time_s=START,
                               wall_time_s=time.time(), plan_version=1,
@@ -132,6 +132,7 @@ def test_rogue_identity_publishes_nothing_that_takes_effect(
                     accepted["rogue"] = accepted_replies(rogue, accepted_key, 1.0)
             for b in ("B0", "B1"):
                 assert procs.children[b].wait(30) == 0, procs.log(b)
+            forged_queryable.undeclare()
         finally:
             for session in (rogue, console):
                 session.close()  # type: ignore[no-untyped-call]
@@ -155,11 +156,13 @@ def test_rogue_identity_publishes_nothing_that_takes_effect(
     # only the leader answers the console, with the plan it follows; the rogue may not ask
     assert [(a.sender, a.plan_version, a.schedule) for a in accepted["console"]] == \
         [("B0", 1, SCENARIOS["A"][1])], accepted["console"]
-    assert accepted["rogue"] == []
+    # the router drops the rogue's query: the leader's answer never reaches it (it hears only
+    # its own queryable, inside its own session)
+    assert all(a.plan_version == 99 for a in accepted["rogue"]), accepted["rogue"]
     print(f"security: rogue sent 43 plans, 43 B0 states; delivered 0; own key 43; "
           f"leader plan_version {rows['B0'][-1]['plan_version']}; leader/accepted: the console "
           f"got {len(accepted['console'])} answer (B0's), the rogue "
-          f"{len(accepted['rogue'])}")
+          f"{sum(a.plan_version != 99 for a in accepted['rogue'])} from the leader")
 
 
 @pytest.mark.parametrize("case", ["another CA", "no client certificate", "plain tcp",
