@@ -1,10 +1,12 @@
-"""Shared fixtures: the embedded campus, loaded once."""
+"""Shared fixtures: the embedded campus, loaded once; integration tests share the machine."""
 
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
 
 import pytest
+from machine_share import machine_share
 
 from edge_agent.config import CampusConfig, load_campus
 from leader_console.simulate import Campus
@@ -21,3 +23,38 @@ def campus_config() -> CampusConfig:
 @pytest.fixture(scope="session")
 def campus(campus_config: CampusConfig) -> Campus:
     return Campus.from_config(campus_config)
+
+
+@pytest.fixture(autouse=True)
+def _share_the_machine(request: pytest.FixtureRequest) -> Iterator[None]:
+    """Under pytest-xdist: an ``exclusive`` test runs alone (tests/machine_share.py)."""
+    if request.node.get_closest_marker("integration") is None:
+        yield
+        return
+    with machine_share(request.node.get_closest_marker("exclusive") is not None):
+        yield
+
+
+# Wall seconds of the longest integration test files, measured on the 2-core CI machine: under
+# pytest-xdist (``-n 2 --maxschedchunk 1``, one test at a time to the next free worker) the
+# longest start first, so that the two workers end together (longest-processing-time first).
+LONG_FILES_S = {
+    "test_bms_campus.py": 300, "test_openadr.py": 190, "test_hosts_leader_restart.py": 120,
+    "test_console_campus.py": 113, "test_fault_campus.py": 140, "test_agent_campus.py": 81,
+    "test_hosts_router_failover.py": 80, "test_hosts_try_multihost.py": 80,
+    "test_dashboard_campus.py": 79, "test_hosts_campus_and_clock.py": 56,
+    "test_fault_fuzz.py": 40, "test_wheel_install.py": 30,
+}
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Exclusive tests first (they run one at a time anyway), then integration tests by their
+    file's measured duration, longest first, then the unit tests."""
+    def order(item: pytest.Item) -> tuple[int, float]:
+        if item.get_closest_marker("integration") is None:
+            return 2, 0.0
+        if item.get_closest_marker("exclusive") is not None:
+            return 0, 0.0
+        return 1, -LONG_FILES_S.get(item.path.name, 0)
+
+    items.sort(key=order)

@@ -5,12 +5,12 @@ accelerated clock and no plan; every event is committed, revised and extended wi
 ``leader-console`` processes, exactly as a manager would type them:
 
   Scenario C  start 300 kW 16:00 for 2 h, then extend --add 200kW --at 17:00
-  Scenario A  start 300 kW 18:30 for 1 h
-  Scenario B  start 300 kW 19:45 for 1 h, then revise --to 100kW --at 19:47
+  Scenario B  start 300 kW 18:30 for 1 h, then revise --to 100kW --at 18:32
 
-The campus file is the embedded one with the ambient held at 30 °C all evening, so that the
-three events fit in one run (with the real evening's cooling, a 300 kW event at 19:45 is above
-the ceiling and is refused, as it should be).
+(Scenario A, a plain start, is what Scenario C begins with.)  The campus file is the embedded
+one with the ambient held at 30 °C all evening, so that the events fit in one run (with the
+real evening's cooling, a late 300 kW event can be above the ceiling and is refused, as it
+should be).
 
 Also: an infeasible request is refused with the ceiling and the binding building named, even
 with --yes; killing a console mid-event does not stop the event, and a new console shows the
@@ -42,7 +42,7 @@ from leader_console.records import assemble
 pytestmark = pytest.mark.integration
 
 SCALE = 200.0
-START, END = parse_clock("15:15"), parse_clock("21:00")
+START, END = parse_clock("15:15"), parse_clock("19:45")
 
 
 def test_console_drives_scenarios_a_b_c(tmp_path: Path) -> None:
@@ -113,27 +113,22 @@ def test_console_drives_scenarios_a_b_c(tmp_path: Path) -> None:
         ran = console("start", "--no-recovery", "--reduce", "300kW", "--start", "18:30",
                       "--for", "1h", "--yes")
         assert ran.returncode == 0, ran.stdout + ran.stderr
-        until("19:35")
-        ran = console("start", "--no-recovery", "--reduce", "300kW", "--start", "19:45",
-                      "--for", "1h", "--yes")
+        ran = console("revise", "--to", "100kW", "--at", "18:32", "--yes")
         assert ran.returncode == 0, ran.stdout + ran.stderr
-        ran = console("revise", "--to", "100kW", "--at", "19:47", "--yes")
-        assert ran.returncode == 0, ran.stdout + ran.stderr
-        assert "plan v5 accepted" in ran.stdout
+        assert "plan v4 accepted" in ran.stdout
 
         for building in campus_config.ids:
             assert procs.children[building].wait(120) == 0, procs.log(building)[-2000:]
         history = console("history", "--json", online=False)
         assert history.returncode == 0, history.stderr
     decisions = json.loads(history.stdout)
-    assert [d["plan_version"] for d in decisions if d["acknowledged"]] == [1, 2, 3, 4, 5]
+    assert [d["plan_version"] for d in decisions if d["acknowledged"]] == [1, 2, 3, 4]
     assert {d["action"] for d in decisions} == {"start", "extend", "revise"}
 
     record = assemble({b: tmp_path / f"{b}.jsonl" for b in campus_config.ids})
     accepted = {d.plan_version: d.schedule for d in DecisionLog(log_path).read()[0]}
     t = record.time
-    for version, window in ((2, ("15:15", "18:20")), (3, ("18:20", "19:40")),
-                            (5, ("19:40", "21:00"))):
+    for version, window in ((2, ("15:15", "18:20")), (4, ("18:20", "19:45"))):
         schedule = accepted[version]
         inside = (t >= parse_clock(window[0])) & (t < parse_clock(window[1]))
         baseline = day_of_baseline(t, record.power, record.counterfactual, schedule.start_s)
@@ -144,6 +139,6 @@ def test_console_drives_scenarios_a_b_c(tmp_path: Path) -> None:
         if version == 2:  # the second stage of Scenario C adds its 200 kW
             stage = (t >= parse_clock("17:15")) & (t < parse_clock("18:00"))
             assert np.abs(reduction[stage] - 500.0).max() < 10.0
-        if version == 5:  # the revision of Scenario B takes effect
-            stage = (t >= parse_clock("20:00")) & (t < parse_clock("20:45"))
+        if version == 4:  # the revision of Scenario B takes effect
+            stage = (t >= parse_clock("18:45")) & (t < parse_clock("19:30"))
             assert np.abs(reduction[stage] - 100.0).max() < 5.0

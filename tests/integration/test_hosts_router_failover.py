@@ -4,7 +4,8 @@ Every process lists both routers; half the buildings (and the meter) start on ro
 router-1, so the mesh carries the campus's traffic all the time.  Router-1 is SIGKILLed at 16:20
 of Scenario A: its clients reconnect to router-2, their liveliness tokens come back, and every
 building follows again within the session lease (10 s of wall time).  The campus delivers the
-commitment within 2 % over the event.  Numbers are printed (``pytest -s``) and reported in
+commitment within 2 % over the event's plateau (16:05-16:55; the campus runs 15:50-16:55 at
+60x, about a minute).  Numbers are printed (``pytest -s``) and reported in
 docs/failsafe.md.
 """
 
@@ -29,6 +30,8 @@ pytestmark = pytest.mark.integration
 T16 = 16 * 3600.0
 SCENARIO_A = SCENARIOS["A"][1]
 LEASE_S = 10.0  # zenoh's default transport lease
+SCALE = 60.0
+KILL_S, END_S = T16 + 1200.0, T16 + 3300.0  # the kill at 16:20; the plateau checked to 16:55
 
 
 def delivery(record_dir: Path, ids: list[str]) -> dict[str, float]:
@@ -36,7 +39,7 @@ def delivery(record_dir: Path, ids: list[str]) -> dict[str, float]:
     record = assemble({b: record_dir / f"{b}.jsonl" for b in ids})
     reduction = record.reduction(SCENARIO_A.start_s)
     commitment = np.array([SCENARIO_A.level_at(float(t)) for t in record.time])
-    plateau = (record.time >= T16 + 300.0) & (record.time < T16 + 3600.0)
+    plateau = (record.time >= T16 + 300.0) & (record.time < END_S)
     error = reduction[plateau] - commitment[plateau]
     return {"mean_delivered_kw": float(reduction[plateau].mean()),
             "mean_gap_pct": 100.0 * abs(float(error.mean())) / SCENARIO_A.peak_kw,
@@ -77,14 +80,13 @@ def test_router_killed_mid_event(tmp_path: Path, campus_config: CampusConfig) ->
         ordered = endpoints[first[name]:] + endpoints[:first[name]]
         return [arg for e in ordered for arg in ("--connect", e)]
 
-    kill_s, end_s = T16 + 1200.0, T16 + 3900.0
     with processes(tmp_path) as procs:
         zids = start_routers(procs, endpoints)
-        campus = RunningCampus(procs, campus_config, tmp_path, 50.0, T16 - 600.0,
-                               end_s - (T16 - 600.0), connect_args,
+        campus = RunningCampus(procs, campus_config, tmp_path, SCALE, T16 - 600.0,
+                               END_S - (T16 - 600.0), connect_args,
                                agent_args=lambda b: ["--scenario", "A"]
                                if b == campus_config.leader else [])
-        campus.clock.sleep_until(kill_s)
+        campus.clock.sleep_until(KILL_S)
         procs.children["router-1"].kill()
         kill_wall = time.time()
         procs.children["router-1"].wait()

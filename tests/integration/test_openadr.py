@@ -2,19 +2,20 @@
 in this process, the VEN (`leader-console ven`) and the campus (router, meter, six agents) as
 processes, the manager's `leader-console respond` as processes.
 
-One campus run (hot evening, 100× real time) serves every check, in campus time:
+One campus run (hot evening, 100× real time, about three minutes) serves every check, in
+campus time:
 
   15:16  a malformed event (LOAD_DISPATCH delta +200 kW: consume more): refused, answered
          optOut, nothing started
-  15:16  E1 asks 350 kW 16:00-18:00; the manager commits 300 kW (below the request)  → start
-  16:05  E2 asks 200 kW 17:00-18:00 while E1 runs (Scenario C)                      → extend
-  16:30  the VTN stops; 16:50 it restarts: the plan is unaffected, reports resume
-  18:00  E3 asks 300 kW 18:30-19:30 (Scenario A)                                      → start
-  19:00  E4 asks 300 kW 19:45-20:45;                                                   → extend
-  19:48  E4 modified: 100 kW from 20:15 (Scenario B); the manager confirms           → revise
-  20:25  E5 asks 200 kW 21:00-21:30; opted in; 21:10 the utility cancels it           → stop
-  21:12  E6 asks 700 kW: opt-in refused above the ceiling; the manager opts out
-  21:20  E7 asks 200 kW 22:00-22:30; nobody answers: the policy opts in at the deadline
+  15:16  E1 asks 350 kW 16:00-17:00; the manager commits 300 kW (below the request)  → start
+  16:05  E2 asks 200 kW 16:30-17:00 while E1 runs (Scenario C)                      → extend
+  16:08  the VTN stops; 16:30 it restarts (13 s of wall time):
+         the plan is unaffected, reports resume
+  17:20  E3 asks 300 kW 17:45-18:45                                                   → start
+  17:48  E3 modified: 100 kW from 18:15 (Scenario B); the manager confirms           → revise
+  18:25  E4 asks 200 kW 19:00-19:30; opted in; 19:10 the utility cancels it           → stop
+  19:12  E5 asks 700 kW: opt-in refused above the ceiling; the manager opts out
+  19:20  E6 asks 200 kW 20:00-20:30; nobody answers: the policy opts in at the deadline
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ from leader_console.ven_store import VenStore
 pytestmark = pytest.mark.integration
 
 SCALE = 100.0  # 1 campus minute is 0.6 s: room for a respond process on a busy host
-START, END = parse_clock("15:15"), parse_clock("22:45")
+START, END = parse_clock("15:15"), parse_clock("20:15")
 POLICY = """
 [policy]
 answer = "at-deadline"
@@ -162,61 +163,59 @@ def run_events(utility: Utility, vtn: TestVtn, console: Any, respond: Any, pendi
                ) -> dict[str, Any]:
     checks: dict[str, Any] = {}
     vtn.add_event("M", "LOAD_DISPATCH", "delta", utility.pieces(("16:00", "17:00", 200.0)))
-    utility.dispatch("E1", ("16:00", "18:00", 350.0))
+    utility.dispatch("E1", ("16:00", "17:00", 350.0))
     assert vtn.answer_to("M") == "optOut"
     respond("E1", "--opt-in", "--commit", "300kW")
     assert vtn.answer_to("E1") == "optIn"
 
     utility.until("16:05")
-    utility.dispatch("E2", ("17:00", "18:00", 200.0))
+    utility.dispatch("E2", ("16:30", "17:00", 200.0))
     ran = respond("E2", "--opt-in")
     assert "extend" in ran.stdout, ran.stdout
     assert vtn.answer_to("E2") == "optIn"
 
-    utility.until("16:30")
+    utility.until("16:08")
     vtn.stop()
     checks["vtn_down_wall"] = time.time()
     status = console("status", "--json")
     assert status.returncode == 0, status.stderr
     assert json.loads(status.stdout)["commitment_kw"] == pytest.approx(300.0)
-    utility.until("16:50")
+    utility.until("16:30")
     vtn.start()
     checks["vtn_up_wall"] = time.time()
 
-    utility.until("18:00")
-    utility.dispatch("E3", ("18:30", "19:30", 300.0))
+    utility.until("17:20")
+    utility.dispatch("E3", ("17:45", "18:45", 300.0))
     respond("E3", "--opt-in")
-    utility.until("19:00")
-    utility.dispatch("E4", ("19:45", "20:45", 300.0))
-    respond("E4", "--opt-in")
-    utility.until("19:48")
-    vtn.modify_event("E4", utility.pieces(("19:45", "20:15", -300.0),
-                                          ("20:15", "20:45", -100.0)))
-    ran = respond("E4", "--opt-in", mod=1)
+    utility.until("17:48")
+    vtn.modify_event("E3", utility.pieces(("17:45", "18:15", -300.0),
+                                          ("18:15", "18:45", -100.0)))
+    ran = respond("E3", "--opt-in", mod=1)
     assert "revise" in ran.stdout, ran.stdout
-    assert vtn.answer_to("E4", mod="1") == "optIn"
+    assert vtn.answer_to("E3", mod="1") == "optIn"
 
-    utility.until("20:25")
-    utility.dispatch("E5", ("21:00", "21:30", 200.0))
-    respond("E5", "--opt-in")
-    utility.until("21:10")
-    vtn.cancel_event("E5")
-    assert vtn.answer_to("E5", mod="1") == "optIn"  # the cancellation acknowledged
+    utility.until("18:25")
+    utility.dispatch("E4", ("19:00", "19:30", 200.0))
+    respond("E4", "--opt-in")
+    utility.until("19:10")
+    vtn.cancel_event("E4")
+    assert vtn.answer_to("E4", mod="1") == "optIn"  # the cancellation acknowledged
 
-    utility.until("21:12")
-    utility.dispatch("E6", ("21:50", "22:20", 700.0))
-    refused = respond("E6", "--opt-in", code=3)
+    utility.until("19:12")
+    utility.dispatch("E5", ("19:50", "20:20", 700.0))
+    refused = respond("E5", "--opt-in", code=3)
     assert "ceiling" in refused.stderr and "--override-ceiling" in refused.stderr
-    respond("E6", "--opt-out")
-    assert vtn.answer_to("E6") == "optOut"
+    respond("E5", "--opt-out")
+    assert vtn.answer_to("E5") == "optOut"
     status = console("status")
-    assert "E6 mod 0  opted-out" in status.stdout, status.stdout
-    utility.dispatch("E7", ("22:00", "22:30", 200.0))
-    wait_for(lambda: pending("E7"), 30.0, "E7 pending")
+    assert "E5 mod 0  opted-out" in status.stdout, status.stdout
+    utility.until("19:20")
+    utility.dispatch("E6", ("20:00", "20:30", 200.0))
+    wait_for(lambda: pending("E6"), 30.0, "E6 pending")
     status = console("status")
-    assert "E7 mod 0  pending" in status.stdout, status.stdout
-    assert vtn.answer_to("E7", timeout_s=30.0) == "optIn"
-    checks["e7_answered_campus"] = utility.clock.campus_time()
+    assert "E6 mod 0  pending" in status.stdout, status.stdout
+    assert vtn.answer_to("E6", timeout_s=30.0) == "optIn"
+    checks["e6_answered_campus"] = utility.clock.campus_time()
     return checks
 
 
@@ -229,8 +228,7 @@ def check_delivery(tmp_path: Path, ids: list[str], log_path: Path) -> None:
         when = parse_clock(clock_text)
         return [d for d in decisions if d.campus_time_s <= when][-1].schedule
 
-    for plan_time, window in (("18:00", ("15:15", "18:20")), ("19:20", ("18:20", "19:40")),
-                              ("20:40", ("19:40", "20:55"))):
+    for plan_time, window in (("17:00", ("15:15", "17:20")), ("18:40", ("17:20", "18:55"))):
         schedule = plan_at(plan_time)
         inside = (t >= parse_clock(window[0])) & (t < parse_clock(window[1]))
         baseline = day_of_baseline(t, record.power, record.counterfactual, schedule.start_s)
@@ -239,18 +237,18 @@ def check_delivery(tmp_path: Path, ids: list[str], log_path: Path) -> None:
         print(window, schedule.describe(), kpis)
         assert kpis.rms_error_pct < 2.0, (window, kpis)
         if window[0] == "15:15":  # 300 kW committed of E1's 350, plus E2's 200 (Scenario C)
-            stage = (t >= parse_clock("16:15")) & (t < parse_clock("17:00"))
+            stage = (t >= parse_clock("16:15")) & (t < parse_clock("16:30"))
             assert np.abs(reduction[stage] - 300.0).max() < 10.0
-            stage = (t >= parse_clock("17:15")) & (t < parse_clock("18:00"))
+            stage = (t >= parse_clock("16:45")) & (t < parse_clock("17:00"))
             assert np.abs(reduction[stage] - 500.0).max() < 10.0
-        if window[0] == "19:40":  # the modification of E4 took effect (Scenario B)
-            stage = (t >= parse_clock("20:25")) & (t < parse_clock("20:45"))
+        if window[0] == "17:20":  # the modification of E3 took effect (Scenario B)
+            stage = (t >= parse_clock("18:25")) & (t < parse_clock("18:45"))
             assert np.abs(reduction[stage] - 100.0).max() < 5.0
-    cancelled = plan_at("21:25")  # cancelled at 21:10: stopped at once (ramped to 0)
+    cancelled = plan_at("19:25")  # cancelled at 19:10: stopped at once (ramped to 0)
     print("after the cancellation", cancelled.describe())
     assert cancelled.changes[-1].level_kw == 0.0
-    assert parse_clock("21:10") <= cancelled.changes[-1].time_s < parse_clock("21:20")
-    late = (t >= cancelled.end_s + 60.0) & (t < parse_clock("21:45"))
+    assert parse_clock("19:10") <= cancelled.changes[-1].time_s < parse_clock("19:20")
+    late = (t >= cancelled.end_s + 60.0) & (t < parse_clock("19:45"))
     baseline = day_of_baseline(t, record.power, record.counterfactual, cancelled.start_s)
     after = (baseline - record.power).sum(axis=1)[late]
     print(f"reduction after the cancellation: {after.min():.1f} to {after.max():.1f} kW")
@@ -263,17 +261,17 @@ def check_store_and_log(store_path: Path, log_path: Path, vtn: TestVtn,
     by_event = {(d.event_id, d.action, d.operator) for d in decisions if d.acknowledged}
     assert all(d.event_id != "M" for d in decisions)  # the malformed event started nothing
     assert {(e, a) for e, a, _ in by_event} >= {
-        ("E1", "start"), ("E2", "extend"), ("E3", "start"), ("E4", "extend"), ("E4", "revise"),
-        ("E5", "stop"), ("E7", "start")}, by_event
-    assert ("E7", "start", "policy") in by_event
-    assert not any(d.event_id == "E6" for d in decisions)  # refused, then opted out
+        ("E1", "start"), ("E2", "extend"), ("E3", "start"), ("E3", "revise"), ("E4", "stop"),
+        ("E6", "start")}, by_event
+    assert ("E6", "start", "policy") in by_event
+    assert not any(d.event_id == "E5" for d in decisions)  # refused, then opted out
     store = VenStore(store_path)
     try:
         rows = {r.event_id: r for r in store.events()}
         assert rows["M"].status == "refused" and "more load" in (rows["M"].refused_reason or "")
-        assert rows["E5"].status == "cancelled" and rows["E6"].status == "opted-out"
-        e7 = store.response("E7", 0)
-        assert e7 is not None and e7.who == "policy" and e7.automatic and e7.sent_s
+        assert rows["E4"].status == "cancelled" and rows["E5"].status == "opted-out"
+        e6 = store.response("E6", 0)
+        assert e6 is not None and e6.who == "policy" and e6.automatic and e6.sent_s
         e1 = store.response("E1", 0)
         assert e1 is not None and e1.commit_kw == 300.0 and not e1.automatic
         assert all(r.sent_s is not None for r in store.responses())
