@@ -7,7 +7,10 @@
 Subscribes to ``dr/<campus>/building/*/power`` (the meter reads every building; it is not a
 building and feeds no observer) and publishes ``dr/<campus>/meter/campus`` for tick k as soon
 as every building's reading of tick k is in, or at the deadline with the missing buildings'
-newest readings (``complete = false``).  On a real campus the main meter replaces it.
+newest readings (``complete = false``), with the buildings whose reading says they do not
+follow and their power (``not_following``: the leader's trajectory counts on the others).
+On a real campus the main meter replaces it (and the agents' power readings still say who
+follows).
 With ``--history FILE`` it also appends one row per completed minute to the campus's meter
 history (``edge_agent/meter_history.py``, committed row by row).
 """
@@ -48,8 +51,9 @@ class CampusMeterProcess:
         self.digest = campus_digest
         self.on_tick = on_tick  # after every published tick: the systemd watchdog
         self.decoder = Decoder(log, campus_digest=campus_digest)
-        self.readings: dict[int, dict[str, float]] = {}
-        self.latest: dict[str, float] = {}
+        # per tick, per building: (power kW, following)
+        self.readings: dict[int, dict[str, tuple[float, bool]]] = {}
+        self.latest: dict[str, tuple[float, bool]] = {}
         self.cond = threading.Condition()
         self.seq = 0
         self.published = 0
@@ -61,10 +65,10 @@ class CampusMeterProcess:
                                                str(sample.key_expr), self.ids)
         if message is None:
             return
-        building = message.sender
+        building, reading = message.sender, (message.power_kw, message.following)
         with self.cond:
-            self.readings.setdefault(message.tick, {})[building] = message.power_kw
-            self.latest[building] = message.power_kw
+            self.readings.setdefault(message.tick, {})[building] = reading
+            self.latest[building] = reading
             self.cond.notify_all()
 
     def run(self, stop: threading.Event, duration_s: float | None) -> None:
@@ -96,8 +100,11 @@ class CampusMeterProcess:
             if not complete:
                 self.incomplete += 1
             message = CampusMeter(sender="meter", seq=self.seq, tick=k, campus_time_s=t,
-                                  wall_time_s=time.time(), power_kw=float(sum(present)),
+                                  wall_time_s=time.time(),
+                                  power_kw=float(sum(p for p, _ in present)),
                                   buildings=len(present), complete=complete,
+                                  not_following={b: v[0] for b, v in values.items()
+                                                 if v is not None and not v[1]},
                                   campus_digest=self.digest)
             publisher.put(message.encode())
             if self.history is not None:

@@ -3,7 +3,8 @@
 The leader (B0) runs the :class:`~edge_agent.trajectory.TrajectoryGenerator` itself, so the
 plan is followed to its end whatever happens to the console.  A newer plan from the console
 takes over from the current state; in campus-loop modes the campus meter of the same tick
-closes the slow loop.
+closes the slow loop, and its list of buildings that do not follow lets the others carry their
+share at once (``edge_agent/non_following.py``).
 """
 
 from __future__ import annotations
@@ -47,6 +48,8 @@ class LeaderReference:
         self.plan_version = -1
         self.checkpoint = checkpoint
         self._resumed = checkpoint is None
+        self._index = {b: i for i, b in enumerate(generator.model_ids)}
+        self._outside: frozenset[str] = frozenset()  # left out of the trajectory's sums
 
     def _resume(self, t: float) -> None:
         self._resumed = True
@@ -73,6 +76,16 @@ class LeaderReference:
             self.log.info("plan v%d from %s: %s", plan.plan_version, plan.sender,
                           plan.schedule.describe())
 
+    def _log_outside(self, t: float) -> None:
+        ids = self.generator.model_ids
+        outside = frozenset(ids[j] for j in self.generator.outside.reductions)
+        if outside != self._outside:
+            self.log.warning("%s: the trajectory counts on %s; not following, counted by "
+                             "their meter: %s",
+                             format_clock(t), ", ".join(b for b in ids if b not in outside),
+                             ", ".join(sorted(outside)) or "none")
+            self._outside = outside
+
     def inputs(self, k: int, t: float, ambient: float, deadline: float, stop: threading.Event
                ) -> LeaderInputs:
         if not self._resumed:
@@ -80,16 +93,21 @@ class LeaderReference:
         self._apply_newest_plan()
         meter_kw: float | None = None
         meter_lag: int | None = None
+        not_following: dict[int, float] | None = None
         stale = 0
         if self.campus_loop:
             meter = self.link.meter_inbox.collect(k, deadline, stop)["meter"]
             if meter is not None:
                 meter_kw, meter_lag = meter.power_kw, k - meter.tick
+                not_following = {self._index[b]: p for b, p in meter.not_following.items()
+                                 if b in self._index}
                 if meter_lag != 0 or not meter.complete:
                     stale += 1
             else:
                 stale += 1
-        plan = self.generator.reference(t, campus_meter_kw=meter_kw, ambient=ambient)
+        plan = self.generator.reference(t, campus_meter_kw=meter_kw, ambient=ambient,
+                                        not_following=not_following)
+        self._log_outside(t)
         if self.checkpoint is not None:
             self.checkpoint.save(capture(self.generator, self.plan_version, t,
                                          self.checkpoint.digest))

@@ -159,10 +159,11 @@ class AgentLink:
         self._seq["state"] += 1
         self._state_pub.put(message.encode())
 
-    def publish_power(self, tick: int, t: float, power: float) -> None:
+    def publish_power(self, tick: int, t: float, power: float, following: bool = True) -> None:
+        """``following``: false while the building's own control has the actuator."""
         message = PowerReading(sender=self.building, seq=self._seq["power"], tick=tick,
                                campus_time_s=t, wall_time_s=time.time(), power_kw=max(power, 0.0),
-                               campus_digest=self.digest)
+                               following=following, campus_digest=self.digest)
         self._seq["power"] += 1
         self._power_pub.put(message.encode())
 

@@ -13,19 +13,22 @@ The trajectory generator runs inside the leader (in the simulator or in B0's edg
 plan is followed to its end whatever happens to the console.  With ``campus_loop`` it also closes
 a slow integral loop on the campus main meter (beyond the paper): R_eff = R* + c,
 ċ = (R* − R̂_delivered)/T, frozen while the commitment ramps and shortly after, clamped to
-± authority·R*, and released to 0 outside events.
+± authority·R*, and released to 0 outside events.  Given the campus meter's list of buildings
+that do not follow (an operator override, bad readings), the others carry their share at once
+(``edge_agent/non_following.py``, beyond the paper).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from edge_agent.consensus import PlanReference
+from edge_agent.non_following import NonFollowing
 from edge_agent.recovery import Aggregate, RecoveryLeg
 from edge_agent.schedule import CommitmentSchedule
 from edge_agent.thermal import BuildingParameters
@@ -85,7 +88,8 @@ class TrajectoryGenerator:
         self._model, self._leader, self._following_for = model, leader, following_for
         if following is None and following_for is not None:
             following = following_for(schedule)
-        self.aggregate = CampusAggregate.from_model(model, leader, following)
+        self.outside = NonFollowing(model, following, step)
+        self.aggregate = CampusAggregate.from_model(model, leader, self.outside.mask)
         self.sensitivity_kw_per_degc = float(np.sum(
             model.tcl_count / (model.cop * model.resistance)))
         self.step_s = step
@@ -96,6 +100,8 @@ class TrajectoryGenerator:
         self.comfort_index = 0.5
         self.loop = CampusLoopState()
         self._previous_effective: float | None = None
+        self._previous_outside_kw = 0.0
+        self._rate = 0.0  # ξ_ref of the last reference
         self.recovery = self._recovery_leg(schedule)
 
     def _recovery_leg(self, schedule: CommitmentSchedule) -> RecoveryLeg:
@@ -111,9 +117,16 @@ class TrajectoryGenerator:
         self.schedule = schedule
         following = None if self._following_for is None else self._following_for(schedule)
         if following is not None:
-            self.aggregate = CampusAggregate.from_model(self._model, self._leader, following)
+            self.outside.base = following
+            self._sum_followers()
         if not same_end or (following is not None and self.recovery.cap_kw is None):
             self.recovery = self._recovery_leg(schedule)
+
+    def _sum_followers(self) -> None:
+        """S_a, S_b over who follows now; the recovery leg plans with the same sums."""
+        self.aggregate = agg = CampusAggregate.from_model(self._model, self._leader,
+                                                          self.outside.mask)
+        self.recovery.agg = Aggregate(agg.decay_capacity, agg.slope_capacity)
 
     def _update_loop(self, t: float, commitment: float, campus_meter_kw: float | None,
                      ambient: float) -> None:
@@ -142,25 +155,41 @@ class TrajectoryGenerator:
             loop.correction_kw = min(max(loop.correction_kw, -bound), bound)
 
     def reference(self, t: float, campus_meter_kw: float | None = None,
-                  ambient: float = 0.0) -> PlanReference:
-        """The plan at time t; call once per control period, in time order."""
+                  ambient: float = 0.0, not_following: Mapping[int, float] | None = None
+                  ) -> PlanReference:
+        """The plan at time t; call once per control period, in time order.
+        ``not_following``: building index → metered kW of the buildings that said they do not
+        follow at this tick (the campus meter's list; None: unknown, as before)."""
         commitment = self.schedule.level_at(t)
         planned = self.recovery.commitment(t, commitment, self.comfort_index)
         if self.campus_loop:
             self._update_loop(t, planned, campus_meter_kw, ambient)
         effective = planned + self.loop.correction_kw
+        changed = self.outside.update(not_following, ambient, self.comfort_index, self._rate,
+                                      committing=planned != 0.0)
+        if changed:
+            self._sum_followers()
+        outside_kw = self.outside.delivered_kw  # what the non-followers deliver themselves
         aggregate = self.aggregate
-        rate = aggregate.rate_for(effective, self.comfort_index)
+        rate = aggregate.rate_for(effective - outside_kw, self.comfort_index)
         effective_rate = self.schedule.rate_at(t) if self._previous_effective is None else \
             (effective - self._previous_effective) / self.step_s
+        if not changed:  # the followers' part changes as the others' delivery does
+            effective_rate -= (outside_kw - self._previous_outside_kw) / self.step_s
         acceleration = (effective_rate - aggregate.decay_capacity * rate) / \
             aggregate.slope_capacity
         reference = PlanReference(comfort_index=self.comfort_index, comfort_rate=rate,
                                   input_effect=acceleration - aggregate.leader_a * rate,
                                   commitment_kw=commitment)
-        self._previous_effective = effective
-        self.comfort_index = float(aggregate.advance(self.comfort_index, effective, self.step_s))
+        self._previous_effective, self._previous_outside_kw, self._rate = \
+            effective, outside_kw, rate
+        self.comfort_index = float(aggregate.advance(self.comfort_index, effective - outside_kw,
+                                                     self.step_s))
         return reference
+
+    @property
+    def model_ids(self) -> tuple[str, ...]:
+        return self._model.ids
 
     @property
     def effective_commitment_kw(self) -> float:

@@ -1,6 +1,8 @@
 """Versioned messages on the wire (JSON, pydantic v2), and a decoder that never raises.
 
-Every message carries an envelope: ``schema_version`` (1), ``sender`` (a building id, "meter"
+Every message carries an envelope: ``schema_version`` (1; 2 for ``PowerReading`` and
+``CampusMeter``, which gained the buildings that do not follow; a v1 one is still read, its
+sender taken as following), ``sender`` (a building id, "meter"
 or "console"), ``seq`` (per sender and key, from 0, strictly increasing), ``tick`` (control
 period index k of campus time t0 + k·h; −1 is the initial state before the first period),
 ``campus_time_s`` (seconds after midnight of the campus day) and ``wall_time_s`` (unix time of
@@ -22,14 +24,14 @@ from collections import Counter
 from collections.abc import Collection
 from typing import Annotated, Any, ClassVar, Literal, TypeVar
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from edge_agent import keys
 from edge_agent.clock_offset import OffsetEstimator
 from edge_agent.consensus import SHARED_COLUMNS
 from edge_agent.schedule import CommitmentSchedule
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 1  # of every message but those that list another in VERSIONS
 MAX_PAYLOAD_BYTES = 64 * 1024  # a state is ~0.7 kB, a plan of 256 changes ~16 kB
 MAX_INT = 2**53  # seq, tick, counts: exact in every JSON implementation
 SenderId = Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,64}$")]
@@ -39,7 +41,7 @@ CampusDigest = Annotated[str, Field(pattern=r"^[0-9a-f]{16}$")]
 class Envelope(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
-    schema_version: Annotated[int, Field(ge=1, le=1)] = 1  # an int (strict: not true)
+    schema_version: Annotated[int, Field(ge=1, le=2)] = 1  # an int (strict: not true)
     sender: SenderId
     seq: int = Field(ge=0)
     tick: int = Field(ge=-1)
@@ -54,6 +56,14 @@ class Envelope(BaseModel):
     RANGES: ClassVar[dict[str, tuple[float, float]]] = {
         "seq": (0, MAX_INT), "tick": (-1, MAX_INT),
         "campus_time_s": (-86400.0, 1e9), "wall_time_s": (0.0, 1e11)}
+    VERSIONS: ClassVar[tuple[int, ...]] = (SCHEMA_VERSION,)  # the schema versions it reads
+
+    @model_validator(mode="after")
+    def _known_version(self) -> Envelope:
+        if self.schema_version not in self.VERSIONS:
+            raise ValueError(f"schema_version {self.schema_version} of {type(self).__name__} "
+                             f"is not one of {self.VERSIONS}")
+        return self
 
     def encode(self) -> bytes:
         return self.model_dump_json().encode()
@@ -124,10 +134,16 @@ class BuildingState(Envelope):
 
 
 class PowerReading(Envelope):
-    """A building's meter at the start of ``tick``, for the campus main meter."""
+    """A building's meter at the start of ``tick``, for the campus main meter.
 
+    v2: ``following``, false while the building's own control has the actuator (an operator
+    override, readings its agent cannot trust); a v1 sender is taken as following."""
+
+    VERSIONS: ClassVar[tuple[int, ...]] = (1, 2)
+    schema_version: Annotated[int, Field(ge=1, le=2)] = 2
     kind: Literal["power"] = "power"
     power_kw: float = Field(ge=0)
+    following: bool = True
 
     RANGES: ClassVar[dict[str, tuple[float, float]]] = {"power_kw": (0.0, 1e5)}
 
@@ -135,13 +151,24 @@ class PowerReading(Envelope):
 class CampusMeter(Envelope):
     """The campus main meter at the start of ``tick`` (sum of ``buildings`` readings)."""
 
+    VERSIONS: ClassVar[tuple[int, ...]] = (1, 2)
+    schema_version: Annotated[int, Field(ge=1, le=2)] = 2
     kind: Literal["meter"] = "meter"
     power_kw: float = Field(ge=0)
     buildings: int = Field(ge=0)
     complete: bool  # every building's reading of this tick was included
+    # v2: the buildings whose newest reading says they do not follow, and their power [kW]
+    # (in power_kw too): the leader's trajectory counts on the others (non_following.py)
+    not_following: dict[SenderId, Annotated[float, Field(ge=0)]] = Field(default_factory=dict)
 
     RANGES: ClassVar[dict[str, tuple[float, float]]] = {"power_kw": (0.0, 1e8),
                                                          "buildings": (0, 1e5)}
+
+    def _collection_violation(self) -> str | None:
+        if len(self.not_following) > 1024 or any(v > 1e5 for v in
+                                                 self.not_following.values()):
+            return "not_following: more than 1024 buildings or a power above 1e5 kW"
+        return None
 
 
 class LeaderPlan(Envelope):
@@ -259,8 +286,8 @@ class Decoder:
         except (ValueError, UnicodeDecodeError, RecursionError) as exc:
             self._reject("json", key, f"{type(exc).__name__}: {exc}")
             return None
-        if isinstance(data, dict) and data.get("schema_version", SCHEMA_VERSION) != \
-                SCHEMA_VERSION:
+        if isinstance(data, dict) and data.get("schema_version", SCHEMA_VERSION) not in \
+                model.VERSIONS:
             self._reject("version", key, f"schema_version {data.get('schema_version')!r}")
             return None
         try:
