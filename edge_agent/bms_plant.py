@@ -4,7 +4,9 @@ Every tick, ``read`` does in one bounded round (all requests concurrently, on th
 :class:`~edge_agent.bms_connection.BmsConnection`): write the heartbeat counter, read the zone
 temperatures (weighted mean, °C), the power meter (kW), the actuator's priority array and the
 status flags of the BACnet inputs that have them (fault → ``sensor-fault``; out of service or
-overridden → ``stale``: the value is not the sensor's).
+overridden → ``stale``: the value is not the sensor's).  The BACnet reads go in one
+ReadPropertyMultiple where the device supports it (probed at start), else one ReadProperty
+each: the agent's CPU per tick is mostly per request.
 ``command_ramp`` turns the controller's ramp into the actuator's value through the local loop of
 :mod:`edge_agent.actuation` and writes it at the configured priority, and only there.
 
@@ -32,7 +34,7 @@ from functools import partial
 from typing import Any, TypeVar
 
 from edge_agent.actuation import LocalLoop, proportional_band_sensitivity
-from edge_agent.bacnet_client import BacnetClient
+from edge_agent.bacnet_client import BacnetClient, priority_slots
 from edge_agent.bms_connection import BmsConnection
 from edge_agent.config import BuildingConfig
 from edge_agent.device_io import DeviceError
@@ -113,6 +115,24 @@ def first_fault(faults: list[str]) -> str | None:
                else len(FAULT_ORDER))
 
 
+def point_value(value: Any, point: Point) -> Any:
+    """A BACnet present value read in a batch → the point's value in its units, or the
+    exception (a non-number is a bad value, as ``read_float`` says)."""
+    if isinstance(value, BaseException):
+        return value
+    try:
+        return float(value) * point.scale
+    except (TypeError, ValueError):
+        return DeviceError("bad-value", f"{point.object}: {value!r} is not a number")
+
+
+def as_slots(obj: str, array: Any) -> Any:
+    try:
+        return priority_slots(obj, array)
+    except DeviceError as exc:
+        return exc
+
+
 class BmsPlant:
     """The building of ``points`` through its BACnet/IP device and Modbus TCP meter."""
 
@@ -130,6 +150,8 @@ class BmsPlant:
                                                              building.comfort_tolerance))
         self.heartbeat = 0
         self.flagged: list[str] = []  # BACnet inputs whose status flags are read every tick
+        self.reads: list[tuple[str, str]] = []  # a tick's BACnet reads: (object, property)
+        self.multiple = False  # they go in one ReadPropertyMultiple
         self.base_setpoint_c: float | None = None
         self.last_power_kw: float | None = None
         self.write_fault: str | None = None
@@ -163,6 +185,10 @@ class BmsPlant:
                                        f"({exc})") from None
                 time.sleep(0.2)
         self.flagged = [o for o in bacnet_inputs(self.points) if self._has_flags(o)]
+        self.reads = [*((o, "present-value") for o in bacnet_inputs(self.points)),
+                      *((o, "status-flags") for o in self.flagged),
+                      (self.actuator.object, "priority-array")]
+        self.multiple = self._supports_multiple()
         obj, priority = self.actuator.object, self.actuator.priority
         for name, o in ((self.points.heartbeat.name, self.points.heartbeat.object),
                         (self.actuator.name, obj)):
@@ -175,20 +201,49 @@ class BmsPlant:
             self._call(self._bac().relinquish(obj, priority))
 
     # --- Plant ---------------------------------------------------------------------------
+    async def _bacnet_reads(self) -> dict[tuple[str, str], Any]:
+        """The tick's BACnet reads, each a value or its exception."""
+        bac = self._bac()
+        if self.multiple:
+            try:
+                values = await bac.read_multiple(self.reads)
+            except DeviceError as exc:
+                values = [exc] * len(self.reads)
+        else:
+            values = await asyncio.gather(*(bac.read(o, p) for o, p in self.reads),
+                                          return_exceptions=True)
+        return dict(zip(self.reads, values, strict=True))
+
     async def _read_all(self) -> tuple[list[Any], Any, Any, list[Any]]:
         """Zones, meter, the actuator's priority array; the heartbeat and status flags."""
         bac = self._bac()
         self.heartbeat = (self.heartbeat + 1) % HEARTBEAT_WRAP
         beat = bac.write(self.points.heartbeat.object, float(self.heartbeat),
                          self.actuator.priority)
-        zones = [self.io.read_point(p) for p in self.points.zone_temperatures]
-        flags = [bac.read(obj, "status-flags") for obj in self.flagged]
-        n = len(zones)
-        results = await asyncio.gather(
-            *zones, self.io.read_point(self.points.power_meter),
-            bac.read_priority_array(self.actuator.object), beat, *flags,
-            return_exceptions=True)
-        return results[:n], results[n], results[n + 1], results[n + 2:]
+        inputs = [*self.points.zone_temperatures, self.points.power_meter]
+        modbus = [self.io.read_point(p) for p in inputs if p.protocol == "modbus"]
+        gathered: list[Any] = list(await asyncio.gather(self._bacnet_reads(), *modbus, beat,
+                                                        return_exceptions=True))
+        bacnet, answers = gathered[0], gathered[1:]
+        if isinstance(bacnet, BaseException):  # not expected: each read carries its own
+            raise bacnet
+        values = iter(answers[:len(modbus)])
+        read = [next(values) if p.protocol == "modbus" else
+                point_value(bacnet[(p.object or "", "present-value")], p) for p in inputs]
+        slots = bacnet[(self.actuator.object, "priority-array")]
+        if not isinstance(slots, BaseException):
+            slots = as_slots(self.actuator.object, slots)
+        flags = [bacnet[(o, "status-flags")] for o in self.flagged]
+        return read[:-1], read[-1], slots, [answers[-1], *flags]
+
+    def _supports_multiple(self) -> bool:
+        try:
+            self._call(self._bac().read_multiple(self.reads))
+            return True
+        except DeviceError as exc:
+            self.log.info("%s: no ReadPropertyMultiple (%s): one request per property",
+                          self.points.bacnet.address if self.points.bacnet else "BACnet", exc)
+            return False
 
     def read(self, campus_time_s: float) -> Measurement:
         ambient = float(self.ambient(campus_time_s))

@@ -110,16 +110,18 @@ def run_campus(procs: Processes, campus: CampusConfig, record_dir: Path, mode: s
                scenario: str = "A", warmup_s: float = 6.0, timeout_s: float = 150.0,
                campus_file: Path | None = None,
                agent_args: Callable[[str], list[str]] = lambda _: [],
-               epoch: float | None = None, killed: Collection[str] = ()) -> CampusRun:
+               epoch: float | None = None, killed: Collection[str] = (),
+               window: tuple[float, float] | None = None) -> CampusRun:
     """Meter (if the mode needs it) and one agent process per building (with
     ``agent_args(building)`` appended to its command line); waits for the end.  ``epoch``:
     the run's (default: ``warmup_s`` from now); ``killed``: buildings the test kills on
-    purpose (not waited for; no exit code or summary expected)."""
+    purpose (not waited for; no exit code or summary expected); ``window``: the campus
+    (start, end) [s] (default LEAD_S before the event to TAIL_S after it)."""
     from edge_agent.modes import get_mode
 
     schedule = SCENARIOS[scenario][1]
-    start = schedule.start_s - LEAD_S
-    duration = schedule.end_s + TAIL_S - start
+    start, end = window or (schedule.start_s - LEAD_S, schedule.end_s + TAIL_S)
+    duration = end - start
     epoch = time.time() + warmup_s if epoch is None else epoch
     common = ["--time-scale", repr(time_scale), "--epoch", repr(epoch),
               "--start", format_clock(start), "--duration", repr(duration), "--insecure"]

@@ -1,21 +1,21 @@
 """The campus over real protocols: six agents, each driving its own virtual BMS over BACnet/IP
 and Modbus TCP on loopback, with the Zenoh router and the campus meter as always.
 
-1. ``deploy/launch.py --plant virtual-bms --time-scale 30`` (see SCALE: the issue says 60),
-   Scenario A: the committed/delivered summary and its JSON line, RMS error ≤ 3 % of the
-   commitment; beside it the simulated-plant campus of the same scenario through the same
-   launcher (60x).
-2. One Scenario A run driven by the test (``run_campus``, time scale 30), disturbances in
-   disjoint windows, written by a test-side BACnet client as an operator's workstation would:
-   an override at priority 8 on B3 16:10–16:20 that holds the setpoint where DR had it — B3
-   stops following and says why (``following = 0``, ``fault = "override"``), the campus stays
-   within 5 % of the commitment, B3 rejoins after the release; an override 16:24–16:44 back to
-   B3's own setpoint — B3's whole share is lost and only the campus loop makes it up (measured;
-   asserted: the shortfall halves); then SIGKILL of B5's agent at 16:50 — its BMS's watchdog
+1. ``deploy/launch.py --plant virtual-bms --time-scale 60``, Scenario A: the committed/delivered
+   summary and its JSON line, RMS error ≤ 3 % of the commitment; beside it the simulated-plant
+   campus of the same scenario through the same launcher (at 120x: the simulated plant costs
+   a quarter of the CPU).
+2. One run driven by the test (``run_campus``, time scale 60, campus clock 15:57–16:50 of
+   Scenario A), disturbances in disjoint windows, written by a test-side BACnet client as an
+   operator's workstation would: an override at priority 8 on B3 16:10–16:16 that holds the
+   setpoint where DR had it, and one 16:20–16:34 back to B3's own setpoint — each time B3 stops
+   following and says why (``following = 0``, ``fault = "override"``), the others carry its
+   share (edge_agent/non_following.py) and keep the campus within 5 % of the commitment, and
+   B3 rejoins after the release; then SIGKILL of B5's agent at 16:40 — its BMS's watchdog
    releases priority 10 within the heartbeat timeout, the building is back on its own setpoint
    and its power heads back to baseline.
-Real processes, stopped by PID.  About 10 minutes of wall time in all (launcher runs of 4 min at
-30× and 2.5 min at 60×, the disturbance run of 4 min at 30×).
+Real processes, stopped by PID.  About 4.5 minutes of wall time in all (launcher runs of 2.3
+min at 60x and 1.1 min at 120x, the disturbance run of 1.3 min at 60x).
 """
 
 from __future__ import annotations
@@ -34,7 +34,6 @@ from bms_support import BacnetClient, free_udp_port, plan_campus, read_float32, 
 from numpy.typing import NDArray
 from pymodbus.client import AsyncModbusTcpClient
 from support import (
-    LEAD_S,
     PY,
     ROOT,
     Processes,
@@ -51,18 +50,18 @@ from edge_agent.units import format_clock, parse_clock
 
 pytestmark = pytest.mark.integration
 
-# Time scale 30, not the issue's 60: at 60x the twelve processes of a BMS campus need about one
-# core (an agent 9 ms of CPU per tick, a virtual BMS 5), and on this shared 2-core host a burst
-# of other load puts agents seconds behind their neighbours; one more than the inbox's depth
-# behind finds no usable neighbour state and stops being driven (seen: Scenario A 19 % off,
-# the campus 130 kW off while B3 was held).  At 60x on a quiet host Scenario A measured
-# 0.38-0.87 kW (docs/integrator.md).  At 30x a tick has 167 ms.
-SCALE = 30.0
-SIM_SCALE = 60.0  # the simulated plant's comparison run: 1.8 ms per tick, 60x is at ease
-DISTURB_SCALE = 30.0
-WARMUP_S = 25.0  # wall s before the epoch: twelve processes import bacpypes3, zenoh, numpy
-HEARTBEAT_S = 4.0  # the watchdog's timeout, wall seconds (2 campus minutes at 30×)
-KILLED, KILL_AT = "B5", parse_clock("16:50")
+# At 60x a tick has 83 ms; an agent on the virtual BMS needs a few ms of CPU for it (one
+# BACnet ReadPropertyMultiple, the heartbeat and setpoint writes, one Modbus read a tick;
+# docs/integrator.md).  Before that was cut, 60x needed about one core for the twelve
+# processes and agents fell behind on this shared 2-core host.
+SCALE = 60.0
+SIM_SCALE = 120.0  # the simulated plant's comparison run: 2 ms per tick, at ease at 120x
+DISTURB_SCALE = 60.0
+WARMUP_S = 20.0  # wall s before the epoch: twelve processes import bacpypes3, zenoh, numpy
+SIM_WARMUP_S = 10.0  # six agents and a meter, no BMS
+HEARTBEAT_S = 4.0  # the watchdog's timeout, wall seconds (4 campus minutes at 60x)
+DISTURB_WINDOW = (parse_clock("15:57"), parse_clock("16:50"))  # the campus clock of run 2
+KILLED, KILL_AT = "B5", parse_clock("16:40")
 
 
 def launch(procs: Processes, name: str, *args: str, timeout_s: float) -> tuple[dict[str, Any],
@@ -83,7 +82,7 @@ def test_scenario_a_over_virtual_bms_beside_simulated(tmp_path: Path) -> None:
                                     "--time-scale", repr(SCALE), "--warmup", repr(WARMUP_S),
                                     "--record-dir", str(tmp_path / "bms"), timeout_s=600)
         sim, _, sim_wall = launch(procs, "launch-sim", "--time-scale", repr(SIM_SCALE), "--warmup",
-                                  repr(WARMUP_S), "--record-dir", str(tmp_path / "sim"),
+                                  repr(SIM_WARMUP_S), "--record-dir", str(tmp_path / "sim"),
                                   timeout_s=300)
     print(f"\nScenario A, campus RMS error vs the 300 kW commitment:\n"
           f"  virtual BMS over BACnet/Modbus ({SCALE:g}x):   {bms['rms_error_kw']:7.2f} kW "
@@ -113,8 +112,8 @@ class Override:
     hold: bool
 
 
-OVERRIDES = (Override("B3", parse_clock("16:10"), parse_clock("16:20"), hold=True),
-             Override("B3", parse_clock("16:24"), parse_clock("16:44"), hold=False))
+OVERRIDES = (Override("B3", parse_clock("16:10"), parse_clock("16:16"), hold=True),
+             Override("B3", parse_clock("16:20"), parse_clock("16:34"), hold=False))
 
 
 async def _sleep_until(clock: CampusClock, campus_s: float) -> None:
@@ -159,7 +158,7 @@ async def _disturb(clock: CampusClock, procs: Processes, ports: dict[str, tuple[
             seen["own_setpoint"] = float(await c.read(bacnet, "analog-value,1",
                                                       "relinquish-default"))
             seen["release_power"] = await read_float32(meter)
-            await asyncio.sleep(6.0)  # 3 campus minutes
+            await asyncio.sleep(180.0 / DISTURB_SCALE)  # 3 campus minutes
             seen["after_power"] = await read_float32(meter)
         finally:
             meter.close()
@@ -168,14 +167,14 @@ async def _disturb(clock: CampusClock, procs: Processes, ports: dict[str, tuple[
 def test_operator_override_and_sigkill_over_virtual_bms(tmp_path: Path,
                                                         campus_config: CampusConfig) -> None:
     schedule = SCENARIOS["A"][1]
-    start = schedule.start_s - LEAD_S
+    start = DISTURB_WINDOW[0]
     seen: dict[str, Any] = {}
     errors: list[BaseException] = []
     with processes(tmp_path) as procs:
         endpoint = f"tcp/127.0.0.1:{free_port()}"
         start_router(procs, [endpoint])
         virtual = plan_campus(campus_config, tmp_path, HEARTBEAT_S)
-        epoch = time.time() + 14.0
+        epoch = time.time() + WARMUP_S
         start_all(virtual, lambda name, command: procs.start(name, command, stdout_pipe=True),
                   DEFAULT_CAMPUS, DISTURB_SCALE, epoch, format_clock(start))
         ports = {b: (e.bacnet_port, e.modbus_port) for b, e in virtual.endpoints.items()}
@@ -191,7 +190,8 @@ def test_operator_override_and_sigkill_over_virtual_bms(tmp_path: Path,
         disturber.start()
         run = run_campus(procs, campus_config, tmp_path, "meter-campus", DISTURB_SCALE,
                          lambda _: endpoint, epoch=epoch, killed={KILLED},
-                         agent_args=virtual.agent_arguments, timeout_s=300.0)
+                         agent_args=virtual.agent_arguments, timeout_s=300.0,
+                         window=DISTURB_WINDOW)
         disturber.join(30.0)
         bms_log = procs.log(f"bms-{KILLED}")
     assert not errors, errors
@@ -230,13 +230,9 @@ def check_overrides(record: Any, schedule: Any, seen: dict[str, Any]) -> None:
               f"{early:.2f} kW 2–4 min after the onset, {at_release:.2f} kW in the 2 min "
               f"before the release; rejoined {rejoined[0] - o.off:.0f} s after it, max "
               f"|error| {bump:.2f} kW from the release to {format_clock(end)}")
-        if o.hold:
-            assert worst <= 0.05 * schedule.peak_kw
-        else:
-            # B3's whole share is lost at its ramp limit; only the campus loop (a 10 min
-            # integral on the main meter) makes it up, over tens of minutes: the campus is
-            # not within 5 % meanwhile (docs/integrator.md).  What holds: the loop works.
-            assert at_release <= 0.5 * early
+        # held where DR had it, B3 still delivers; back on its own schedule it does not, and
+        # the others carry its share from the tick the meter says so
+        assert worst <= 0.05 * schedule.peak_kw
 
 
 def check_watchdog(campus_config: CampusConfig, seen: dict[str, Any], bms_log: str) -> None:
