@@ -32,7 +32,6 @@ import struct
 import sys
 import time
 from collections.abc import Sequence
-from contextlib import suppress
 from pathlib import Path
 from typing import Any
 
@@ -180,10 +179,9 @@ async def serve(bms: VirtualBms, stop: asyncio.Event) -> None:
                  bms.building.thermostat.gain_kw_per_c, bms.building.thermostat.integral_time_s,
                  bms.watchdog.timeout_s, bms.priority)
         print("READY", flush=True)
-        while not stop.is_set():
+        while not stop.is_set():  # a plain sleep: no task and timer per scan
             bms.scan(time.time())
-            with suppress(TimeoutError):
-                await asyncio.wait_for(stop.wait(), SCAN_S)
+            await asyncio.sleep(SCAN_S)
     finally:
         await modbus.shutdown()  # type: ignore[no-untyped-call]
         app.close()

@@ -4,9 +4,9 @@ Every tick, ``read`` does in one bounded round (all requests concurrently, on th
 :class:`~edge_agent.bms_connection.BmsConnection`): write the heartbeat counter, read the zone
 temperatures (weighted mean, °C), the power meter (kW), the actuator's priority array and the
 status flags of the BACnet inputs that have them (fault → ``sensor-fault``; out of service or
-overridden → ``stale``: the value is not the sensor's).  The BACnet reads go in one
-ReadPropertyMultiple where the device supports it (probed at start), else one ReadProperty
-each: the agent's CPU per tick is mostly per request.
+overridden → ``stale``: the value is not the sensor's).  Which BACnet properties a tick reads,
+in how many requests, and how an override is seen from them: :mod:`edge_agent.bms_reads` (the
+agent's CPU per tick is mostly per request and per priority array).
 ``command_ramp`` turns the controller's ramp into the actuator's value through the local loop of
 :mod:`edge_agent.actuation` and writes it at the configured priority, and only there.
 
@@ -34,8 +34,9 @@ from functools import partial
 from typing import Any, TypeVar
 
 from edge_agent.actuation import LocalLoop, proportional_band_sensitivity
-from edge_agent.bacnet_client import BacnetClient, priority_slots
+from edge_agent.bacnet_client import BacnetClient
 from edge_agent.bms_connection import BmsConnection
+from edge_agent.bms_reads import TickReads, point_value
 from edge_agent.config import BuildingConfig
 from edge_agent.device_io import DeviceError
 from edge_agent.plant import Measurement
@@ -115,24 +116,6 @@ def first_fault(faults: list[str]) -> str | None:
                else len(FAULT_ORDER))
 
 
-def point_value(value: Any, point: Point) -> Any:
-    """A BACnet present value read in a batch → the point's value in its units, or the
-    exception (a non-number is a bad value, as ``read_float`` says)."""
-    if isinstance(value, BaseException):
-        return value
-    try:
-        return float(value) * point.scale
-    except (TypeError, ValueError):
-        return DeviceError("bad-value", f"{point.object}: {value!r} is not a number")
-
-
-def as_slots(obj: str, array: Any) -> Any:
-    try:
-        return priority_slots(obj, array)
-    except DeviceError as exc:
-        return exc
-
-
 class BmsPlant:
     """The building of ``points`` through its BACnet/IP device and Modbus TCP meter."""
 
@@ -150,8 +133,8 @@ class BmsPlant:
                                                              building.comfort_tolerance))
         self.heartbeat = 0
         self.flagged: list[str] = []  # BACnet inputs whose status flags are read every tick
-        self.reads: list[tuple[str, str]] = []  # a tick's BACnet reads: (object, property)
-        self.multiple = False  # they go in one ReadPropertyMultiple
+        self.reads: TickReads | None = None  # a tick's BACnet reads (bms_reads.py)
+        self.written: float | None = None  # our value in the actuator's slot, as written
         self.base_setpoint_c: float | None = None
         self.last_power_kw: float | None = None
         self.write_fault: str | None = None
@@ -185,10 +168,10 @@ class BmsPlant:
                                        f"({exc})") from None
                 time.sleep(0.2)
         self.flagged = [o for o in bacnet_inputs(self.points) if self._has_flags(o)]
-        self.reads = [*((o, "present-value") for o in bacnet_inputs(self.points)),
-                      *((o, "status-flags") for o in self.flagged),
-                      (self.actuator.object, "priority-array")]
-        self.multiple = self._supports_multiple()
+        self.reads = TickReads(self.points, bacnet_inputs(self.points), self.flagged)
+        refused = self.reads.probe(self._bac(), self._call)
+        if refused is not None:
+            self.log.info("no ReadPropertyMultiple (%s): one request per property", refused)
         obj, priority = self.actuator.object, self.actuator.priority
         for name, o in ((self.points.heartbeat.name, self.points.heartbeat.object),
                         (self.actuator.name, obj)):
@@ -201,57 +184,37 @@ class BmsPlant:
             self._call(self._bac().relinquish(obj, priority))
 
     # --- Plant ---------------------------------------------------------------------------
-    async def _bacnet_reads(self) -> dict[tuple[str, str], Any]:
-        """The tick's BACnet reads, each a value or its exception."""
-        bac = self._bac()
-        if self.multiple:
-            try:
-                values = await bac.read_multiple(self.reads)
-            except DeviceError as exc:
-                values = [exc] * len(self.reads)
-        else:
-            values = await asyncio.gather(*(bac.read(o, p) for o, p in self.reads),
-                                          return_exceptions=True)
-        return dict(zip(self.reads, values, strict=True))
-
-    async def _read_all(self) -> tuple[list[Any], Any, Any, list[Any]]:
-        """Zones, meter, the actuator's priority array; the heartbeat and status flags."""
-        bac = self._bac()
+    async def _read_all(self) -> tuple[list[Any], Any, bool | BaseException, list[Any]]:
+        """Zones, meter, whether an operator overrides us (from the priority array, or from
+        our write masked when it was not read); the heartbeat and status flags."""
+        bac, reads = self._bac(), self.reads
+        assert reads is not None
         self.heartbeat = (self.heartbeat + 1) % HEARTBEAT_WRAP
         beat = bac.write(self.points.heartbeat.object, float(self.heartbeat),
                          self.actuator.priority)
         inputs = [*self.points.zone_temperatures, self.points.power_meter]
         modbus = [self.io.read_point(p) for p in inputs if p.protocol == "modbus"]
-        gathered: list[Any] = list(await asyncio.gather(self._bacnet_reads(), *modbus, beat,
-                                                        return_exceptions=True))
+        gathered: list[Any] = list(await asyncio.gather(
+            reads.run(bac, self.local.engaged), *modbus, beat, return_exceptions=True))
         bacnet, answers = gathered[0], gathered[1:]
         if isinstance(bacnet, BaseException):  # not expected: each read carries its own
             raise bacnet
         values = iter(answers[:len(modbus)])
         read = [next(values) if p.protocol == "modbus" else
                 point_value(bacnet[(p.object or "", "present-value")], p) for p in inputs]
-        slots = bacnet[(self.actuator.object, "priority-array")]
-        if not isinstance(slots, BaseException):
-            slots = as_slots(self.actuator.object, slots)
+        slots = reads.slots(bacnet)
+        override: bool | BaseException = slots if isinstance(slots, BaseException) else \
+            reads.masked(bacnet, self.written) if slots is None else self._overridden(slots)
         flags = [bacnet[(o, "status-flags")] for o in self.flagged]
-        return read[:-1], read[-1], slots, [answers[-1], *flags]
-
-    def _supports_multiple(self) -> bool:
-        try:
-            self._call(self._bac().read_multiple(self.reads))
-            return True
-        except DeviceError as exc:
-            self.log.info("%s: no ReadPropertyMultiple (%s): one request per property",
-                          self.points.bacnet.address if self.points.bacnet else "BACnet", exc)
-            return False
+        return read[:-1], read[-1], override, [answers[-1], *flags]
 
     def read(self, campus_time_s: float) -> Measurement:
         ambient = float(self.ambient(campus_time_s))
         try:
-            zones, power, slots, others = self._call(self._read_all())
+            zones, power, override, others = self._call(self._read_all())
         except DeviceError as exc:
             return Measurement(math.nan, math.nan, ambient, fault=exc.reason)
-        faults = [failure_reason(r, self.log) for r in (*zones, power, slots, *others)
+        faults = [failure_reason(r, self.log) for r in (*zones, power, override, *others)
                   if isinstance(r, BaseException)]
         faults += [f for f in map(flag_fault, others[1:]) if f is not None]
         temperature = math.nan
@@ -265,7 +228,7 @@ class BmsPlant:
             faults.append("bad-value")
         if math.isfinite(power_kw):
             self.last_power_kw = power_kw
-        if not isinstance(slots, BaseException) and self._overridden(slots):
+        if override is True:
             faults.append("override")
         if self.write_fault is not None:
             faults.append(self.write_fault)
@@ -293,6 +256,7 @@ class BmsPlant:
                 assert self.base_setpoint_c is not None
                 value = from_si(self.base_setpoint_c + value, self.actuator.units)
             self._call(self._bac().write(self.actuator.object, value, self.actuator.priority))
+            self.written = value
             self.write_fault = None
         except DeviceError as exc:
             self.write_fault = exc.reason
@@ -315,6 +279,7 @@ class BmsPlant:
         if not (self.local.engaged or self.released_pending or self.write_fault):
             return
         self.local.release()
+        self.written = None
         try:
             self._call(self._bac().relinquish(self.actuator.object, self.actuator.priority))
             self.released_pending = False
