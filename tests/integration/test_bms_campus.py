@@ -3,8 +3,8 @@ and Modbus TCP on loopback, with the Zenoh router and the campus meter as always
 
 1. ``deploy/launch.py --plant virtual-bms --time-scale 60``, Scenario A: the committed/delivered
    summary and its JSON line, RMS error ≤ 3 % of the commitment; beside it the simulated-plant
-   campus of the same scenario through the same launcher (at 120x: the simulated plant costs
-   a quarter of the CPU).
+   campus of the same scenario through the same launcher (at 200x: the simulated plant costs
+   a fifth of the CPU; only its tick count is asserted, its error is reported).
 2. One run driven by the test (``run_campus``, time scale 60, campus clock 15:57–16:50 of
    Scenario A), disturbances in disjoint windows, written by a test-side BACnet client as an
    operator's workstation would: an override at priority 8 on B3 16:10–16:16 that holds the
@@ -14,8 +14,8 @@ and Modbus TCP on loopback, with the Zenoh router and the campus meter as always
    B3 rejoins after the release; then SIGKILL of B5's agent at 16:40 — its BMS's watchdog
    releases priority 10 within the heartbeat timeout, the building is back on its own setpoint
    and its power heads back to baseline.
-Real processes, stopped by PID.  About 4.5 minutes of wall time in all (launcher runs of 2.3
-min at 60x and 1.1 min at 120x, the disturbance run of 1.3 min at 60x).
+Real processes, stopped by PID.  About 4.3 minutes of wall time in all (launcher runs of 2.3
+min at 60x and 0.8 min at 200x, the disturbance run of 1.3 min at 60x).
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ pytestmark = pytest.mark.integration
 # docs/integrator.md).  Before that was cut, 60x needed about one core for the twelve
 # processes and agents fell behind on this shared 2-core host.
 SCALE = 60.0
-SIM_SCALE = 120.0  # the simulated plant's comparison run: 2 ms per tick, at ease at 120x
+SIM_SCALE = 200.0  # the simulated plant's comparison run: 2 ms per tick, 40 ticks/s of six agents
 DISTURB_SCALE = 60.0
 WARMUP_S = 20.0  # wall s before the epoch: twelve processes import bacpypes3, zenoh, numpy
 SIM_WARMUP_S = 10.0  # six agents and a meter, no BMS
