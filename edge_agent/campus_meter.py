@@ -8,7 +8,9 @@ Subscribes to ``dr/<campus>/building/*/power`` (the meter reads every building; 
 building and feeds no observer) and publishes ``dr/<campus>/meter/campus`` for tick k as soon
 as every building's reading of tick k is in, or at the deadline with the missing buildings'
 newest readings (``complete = false``), with the buildings whose reading says they do not
-follow and their power (``not_following``: the leader's trajectory counts on the others).
+follow and their power (``not_following``: the leader's trajectory counts on the others), and
+for two minutes after such a building follows again its power too (``rejoining``: the leader
+counts it by its meter until it delivers its share again).
 On a real campus the main meter replaces it (and the agents' power readings still say who
 follows).
 With ``--history FILE`` it also appends one row per completed minute to the campus's meter
@@ -40,6 +42,33 @@ from edge_agent.sd_notify import Notifier
 from edge_agent.signals import install_stop_handlers
 from edge_agent.wire import CampusMeter, Decoder, PowerReading
 
+REJOIN_TICKS = 24  # ticks a building that follows again is listed as rejoining (2 min)
+
+
+class FollowingWatch:
+    """Who does not follow at a tick, and who follows again since fewer than REJOIN_TICKS."""
+
+    def __init__(self) -> None:
+        self.following: dict[str, bool] = {}
+        self.rejoined_at: dict[str, int] = {}
+
+    def lists(self, k: int, values: dict[str, tuple[float, bool] | None]
+              ) -> tuple[dict[str, float], dict[str, float]]:
+        """(not following, rejoining): building → its power [kW] at tick k."""
+        for b, v in values.items():
+            if v is None:
+                continue
+            if v[1] and self.following.get(b) is False:
+                self.rejoined_at[b] = k
+            elif not v[1]:
+                self.rejoined_at.pop(b, None)
+            self.following[b] = v[1]
+        for b in [b for b, k0 in self.rejoined_at.items() if k - k0 >= REJOIN_TICKS]:
+            del self.rejoined_at[b]
+        out = {b: v[0] for b, v in values.items() if v is not None and not v[1]}
+        back = {b: v[0] for b in self.rejoined_at if (v := values.get(b)) is not None}
+        return out, back
+
 
 class CampusMeterProcess:
     def __init__(self, campus_name: str, ids: list[str], step_s: float, clock: CampusClock,
@@ -59,6 +88,7 @@ class CampusMeterProcess:
         self.published = 0
         self.incomplete = 0
         self.history: MeterHistory | None = None  # appends 1-min intervals when set
+        self.watch = FollowingWatch()
 
     def on_power(self, sample: zenoh.Sample) -> None:
         message = self.decoder.decode_building(sample.payload.to_bytes(), PowerReading,
@@ -99,12 +129,12 @@ class CampusMeterProcess:
             complete = len(tick) == n
             if not complete:
                 self.incomplete += 1
+            out, back = self.watch.lists(k, values)
             message = CampusMeter(sender="meter", seq=self.seq, tick=k, campus_time_s=t,
                                   wall_time_s=time.time(),
                                   power_kw=float(sum(p for p, _ in present)),
                                   buildings=len(present), complete=complete,
-                                  not_following={b: v[0] for b, v in values.items()
-                                                 if v is not None and not v[1]},
+                                  not_following=out, rejoining=back,
                                   campus_digest=self.digest)
             publisher.put(message.encode())
             if self.history is not None:

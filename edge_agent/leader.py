@@ -94,19 +94,21 @@ class LeaderReference:
         meter_kw: float | None = None
         meter_lag: int | None = None
         not_following: dict[int, float] | None = None
+        rejoining: dict[int, float] | None = None
         stale = 0
         if self.campus_loop:
             meter = self.link.meter_inbox.collect(k, deadline, stop)["meter"]
             if meter is not None:
                 meter_kw, meter_lag = meter.power_kw, k - meter.tick
-                not_following = {self._index[b]: p for b, p in meter.not_following.items()
-                                 if b in self._index}
+                not_following, rejoining = (
+                    {self._index[b]: p for b, p in listed.items() if b in self._index}
+                    for listed in (meter.not_following, meter.rejoining))
                 if meter_lag != 0 or not meter.complete:
                     stale += 1
             else:
                 stale += 1
         plan = self.generator.reference(t, campus_meter_kw=meter_kw, ambient=ambient,
-                                        not_following=not_following)
+                                        not_following=not_following, rejoining=rejoining)
         self._log_outside(t)
         if self.checkpoint is not None:
             self.checkpoint.save(capture(self.generator, self.plan_version, t,

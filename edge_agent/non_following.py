@@ -22,9 +22,12 @@ nothing, one that sends j back to its own schedule is carried by the others with
 limits.
 
 When j follows again it is not put back into the sum at once (its share would drop onto the
-others before j has taken it up): its D_j is taken to move towards its model share at its ramp
-limit ū_j, the fastest its controller can, and j re-enters the sum when they meet, without a
-jump for the same reason.  All this only while the plan commits (R ≠ 0: the event and its
+others before j has taken it up, and its first minutes may rebound): the meter lists it as
+rejoining for two minutes with its power, and the followers keep carrying whatever its metered
+D_j lacks of its model share; j re-enters the sum when its D_j is within one tick of its ramp
+limit ū_j of that share, without a jump for the same reason.  Once the meter no longer lists
+it (or without a meter reading of it), its D_j is taken to move towards its share at ū_j, the
+fastest its controller can.  All this only while the plan commits (R ≠ 0: the event and its
 recovery); outside events nothing is redistributed.  Buildings already out of the plan
 (saturated, ``saturation.py``) are not counted twice.
 """
@@ -67,27 +70,32 @@ class NonFollowing:
         return float(sum(self.reductions.values())) if self._left().any() else 0.0
 
     def update(self, reported: Mapping[int, float] | None, ambient: float, comfort_index: float,
-               comfort_rate: float, committing: bool) -> bool:
+               comfort_rate: float, committing: bool,
+               rejoining: Mapping[int, float] | None = None) -> bool:
         """``reported``: building index → metered kW of those not following at this tick
-        (None: no meter reading, hold); whether the set left out changed."""
+        (None: no meter reading, hold); ``rejoining``: those following again lately, with
+        theirs; whether the set left out changed."""
         before = set(self.reductions)
         if not committing:
             self.reductions = {}
         elif reported is not None:
-            self.reductions = self._next(reported, ambient, comfort_index, comfort_rate)
+            self.reductions = self._next(reported, rejoining or {}, ambient, comfort_index,
+                                         comfort_rate)
         return set(self.reductions) != before
 
-    def _next(self, reported: Mapping[int, float], ambient: float, comfort_index: float,
-              comfort_rate: float) -> dict[int, float]:
+    def _next(self, reported: Mapping[int, float], rejoining: Mapping[int, float],
+              ambient: float, comfort_index: float, comfort_rate: float) -> dict[int, float]:
         model = self.model
         baseline = model.baseline_power(ambient)
         out = {j: float(baseline[j] - p) for j, p in reported.items() if self.base[j]}
         returning = [j for j in self.reductions if j not in out]
         if returning:
             share = model.reduction_for_state(comfort_index, comfort_rate)
-            for j in returning:  # following again: its share comes back at its ramp limit
-                d, step = self.reductions[j], float(model.ramp_limit[j]) * self.step_s
-                gap = float(share[j]) - d
-                if abs(gap) > step:
-                    out[j] = d + float(np.sign(gap)) * step
+            for j in returning:  # following again: summed once its share is back
+                step = float(model.ramp_limit[j]) * self.step_s
+                d = float(baseline[j] - rejoining[j]) if j in rejoining else \
+                    self.reductions[j] + float(np.clip(share[j] - self.reductions[j], -step,
+                                                       step))
+                if abs(float(share[j]) - d) > step:
+                    out[j] = d
         return out

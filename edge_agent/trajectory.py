@@ -155,18 +155,19 @@ class TrajectoryGenerator:
             loop.correction_kw = min(max(loop.correction_kw, -bound), bound)
 
     def reference(self, t: float, campus_meter_kw: float | None = None,
-                  ambient: float = 0.0, not_following: Mapping[int, float] | None = None
-                  ) -> PlanReference:
+                  ambient: float = 0.0, not_following: Mapping[int, float] | None = None,
+                  rejoining: Mapping[int, float] | None = None) -> PlanReference:
         """The plan at time t; call once per control period, in time order.
         ``not_following``: building index → metered kW of the buildings that said they do not
-        follow at this tick (the campus meter's list; None: unknown, as before)."""
+        follow at this tick (the campus meter's list; None: unknown, as before);
+        ``rejoining``: those that follow again since shortly, with theirs."""
         commitment = self.schedule.level_at(t)
         planned = self.recovery.commitment(t, commitment, self.comfort_index)
         if self.campus_loop:
             self._update_loop(t, planned, campus_meter_kw, ambient)
         effective = planned + self.loop.correction_kw
         changed = self.outside.update(not_following, ambient, self.comfort_index, self._rate,
-                                      committing=planned != 0.0)
+                                      committing=planned != 0.0, rejoining=rejoining)
         if changed:
             self._sum_followers()
         outside_kw = self.outside.delivered_kw  # what the non-followers deliver themselves

@@ -160,14 +160,17 @@ class CampusMeter(Envelope):
     # v2: the buildings whose newest reading says they do not follow, and their power [kW]
     # (in power_kw too): the leader's trajectory counts on the others (non_following.py)
     not_following: dict[SenderId, Annotated[float, Field(ge=0)]] = Field(default_factory=dict)
+    # v2: those following again for less than two minutes, and their power [kW]
+    rejoining: dict[SenderId, Annotated[float, Field(ge=0)]] = Field(default_factory=dict)
 
     RANGES: ClassVar[dict[str, tuple[float, float]]] = {"power_kw": (0.0, 1e8),
                                                          "buildings": (0, 1e5)}
 
     def _collection_violation(self) -> str | None:
-        if len(self.not_following) > 1024 or any(v > 1e5 for v in
-                                                 self.not_following.values()):
-            return "not_following: more than 1024 buildings or a power above 1e5 kW"
+        for name, listed in (("not_following", self.not_following),
+                             ("rejoining", self.rejoining)):
+            if len(listed) > 1024 or any(v > 1e5 for v in listed.values()):
+                return f"{name}: more than 1024 buildings or a power above 1e5 kW"
         return None
 
 

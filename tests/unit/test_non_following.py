@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from edge_agent.campus_meter import REJOIN_TICKS, FollowingWatch
 from edge_agent.schedule import CommitmentSchedule
 from edge_agent.trajectory import TrajectoryGenerator
 from edge_agent.wire import BuildingState, CampusMeter, Decoder, PowerReading
@@ -114,3 +115,35 @@ def test_the_wire_says_who_follows_and_still_reads_v1() -> None:
     assert decoder.counts()["version"] == 2
     with pytest.raises(ValueError, match="schema_version 2 of BuildingState"):
         BuildingState.model_validate({**state, "schema_version": 2})
+
+
+def test_a_rejoining_building_is_counted_by_its_meter_until_its_share_is_back(
+        campus: Campus) -> None:
+    model = campus.params
+    generator, t = generator_at(campus, T16 + 1200.0)
+    baseline = float(model.baseline_power(AMBIENT)[B3])
+    generator.reference(t, ambient=AMBIENT, not_following={B3: baseline})
+    t += H
+    for delivered in (-17.0, -5.0, 10.0):  # following again, rebounding first
+        ref = generator.reference(t, ambient=AMBIENT, not_following={},
+                                  rejoining={B3: baseline - delivered})
+        t += H
+        assert generator.outside.reductions == {B3: pytest.approx(delivered)}
+        followers = np.arange(len(model)) != B3
+        carried = model.reduction_for_state(ref.comfort_index, ref.comfort_rate)[followers]
+        assert_allclose(carried.sum() + delivered, 300.0, rtol=1e-9)
+    share = float(model.reduction_for_state(generator.comfort_index, generator._rate)[B3])
+    generator.reference(t, ambient=AMBIENT, not_following={},
+                        rejoining={B3: baseline - share})
+    assert not generator.outside.reductions  # its share is back: summed again
+
+
+def test_the_meter_lists_who_does_not_follow_and_who_rejoined_lately() -> None:
+    watch = FollowingWatch()
+    follows = {"B2": (150.0, True), "B3": (80.0, True)}
+    assert watch.lists(0, follows) == ({}, {})
+    assert watch.lists(1, {**follows, "B3": (85.0, False)}) == ({"B3": 85.0}, {})
+    assert watch.lists(2, {**follows, "B3": (90.0, True)}) == ({}, {"B3": 90.0})
+    assert watch.lists(2 + REJOIN_TICKS - 1, follows) == ({}, {"B3": 80.0})
+    assert watch.lists(2 + REJOIN_TICKS, follows) == ({}, {})
+    assert watch.lists(99, {"B2": None, "B3": (80.0, True)}) == ({}, {})
