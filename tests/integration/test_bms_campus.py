@@ -14,8 +14,8 @@ and Modbus TCP on loopback, with the Zenoh router and the campus meter as always
    B3 rejoins after the release; then SIGKILL of B5's agent at 16:40 — its BMS's watchdog
    releases priority 10 within the heartbeat timeout, the building is back on its own setpoint
    and its power heads back to baseline.
-Real processes, stopped by PID.  About 4.3 minutes of wall time in all (launcher runs of 2.3
-min at 60x and 0.8 min at 200x, the disturbance run of 1.3 min at 60x).
+Real processes, stopped by PID.  About 4.5 minutes of wall time in all (measured 266 s twice:
+launcher runs of 138 s at 60x and 53 s at 200x, the disturbance run of 75 s at 60x).
 """
 
 from __future__ import annotations
