@@ -48,7 +48,8 @@ from edge_agent.net import free_port
 from edge_agent.schedule import SCENARIOS
 from edge_agent.units import format_clock, parse_clock
 
-pytestmark = pytest.mark.integration
+# exclusive: twelve processes at 60x, and the watchdog's wall-clock timeout is asserted
+pytestmark = [pytest.mark.integration, pytest.mark.exclusive]
 
 # At 60x a tick has 83 ms; an agent on the virtual BMS needs a few ms of CPU for it (one
 # BACnet ReadPropertyMultiple, the heartbeat and setpoint writes, one Modbus read a tick;
