@@ -40,7 +40,7 @@ def _share_the_machine(request: pytest.FixtureRequest) -> Iterator[None]:
 # longest start first, so that the two workers end together (longest-processing-time first).
 LONG_FILES_S = {
     "test_bms_campus.py": 270, "test_openadr.py": 190, "test_hosts_leader_restart.py": 105,
-    "test_console_campus.py": 88, "test_fault_campus.py": 140, "test_agent_campus.py": 81,
+    "test_console_campus.py": 88, "test_fault_campus.py": 190, "test_agent_campus.py": 81,
     "test_hosts_router_failover.py": 80, "test_hosts_try_multihost.py": 80,
     "test_dashboard_campus.py": 79, "test_hosts_campus_and_clock.py": 56,
     "test_fault_fuzz.py": 40, "test_wheel_install.py": 30,

@@ -177,7 +177,8 @@ def test_event_runs_to_its_end_without_console_or_router(tmp_path: Path,
         # the console first: on a loaded 2-core host a process takes seconds to start
         procs.start("console", [PY, "-c", CONSOLE, endpoint, campus_config.name,
                                 repr(start_s)])
-        campus = Campus(procs, campus_config, tmp_path, 250.0, start_s, end_s - start_s,
+        # 120x: at 250x (a tick of 20 ms) a busy second worker left B1 9 kW off its baseline
+        campus = Campus(procs, campus_config, tmp_path, 120.0, start_s, end_s - start_s,
                         connect_for=lambda _: endpoint, leader_plan=[])
         campus.clock.sleep_until(kill_s)
         procs.children[victim].kill()
