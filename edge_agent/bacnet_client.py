@@ -41,6 +41,15 @@ def _address(text: str) -> str:
 _MISSING = object()
 
 
+def as_float(obj: str, prop: str, value: Any) -> float:
+    """A property's value as a float; a non-number is a bad value (NaN and ±inf are passed
+    on: the caller judges)."""
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise DeviceError("bad-value", f"{obj} {prop}: {value!r} is not a number") from None
+
+
 def priority_slots(obj: str, array: Any) -> list[float | None]:
     """A priority-array value → the 16 slots, priority 1 first; None for a Null slot."""
     slots: list[float | None] = []
@@ -151,11 +160,7 @@ class BacnetClient:
 
     async def read_float(self, obj: str, prop: str = "present-value") -> float:
         """A real property as a float (NaN and ±inf are passed on: the caller judges)."""
-        value = await self.read(obj, prop)
-        try:
-            return float(value)
-        except (TypeError, ValueError):
-            raise DeviceError("bad-value", f"{obj} {prop}: {value!r} is not a number") from None
+        return as_float(obj, prop, await self.read(obj, prop))
 
     async def read_units(self, obj: str) -> str:
         """The object's ``units`` as bacpypes3 names it, e.g. ``degrees-celsius``."""

@@ -19,7 +19,7 @@ import asyncio
 import struct
 from typing import Any
 
-from edge_agent.bacnet_client import BacnetClient, priority_slots
+from edge_agent.bacnet_client import BacnetClient, as_float, priority_slots
 from edge_agent.device_io import DeviceError
 from edge_agent.points import Point, PointList
 
@@ -38,9 +38,9 @@ def point_value(value: Any, point: Point) -> Any:
     if isinstance(value, BaseException):
         return value
     try:
-        return float(value) * point.scale
-    except (TypeError, ValueError):
-        return DeviceError("bad-value", f"{point.object}: {value!r} is not a number")
+        return as_float(point.object or "", "present-value", value) * point.scale
+    except DeviceError as exc:
+        return exc
 
 
 class TickReads:

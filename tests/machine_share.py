@@ -20,7 +20,7 @@ import fcntl
 import os
 import tempfile
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import IO
 
@@ -56,11 +56,7 @@ def machine_share(exclusive: bool, run: str | None = None) -> Iterator[None]:
         with _flocked(turnstile, fcntl.LOCK_EX), _flocked(run, fcntl.LOCK_EX):
             yield
         return
-    with _flocked(turnstile, fcntl.LOCK_EX):
-        handle = run.open("ab")
-        fcntl.flock(handle, fcntl.LOCK_SH)
-    try:
+    with ExitStack() as held:
+        with _flocked(turnstile, fcntl.LOCK_EX):  # let go once the run lock is shared
+            held.enter_context(_flocked(run, fcntl.LOCK_SH))
         yield
-    finally:
-        fcntl.flock(handle, fcntl.LOCK_UN)
-        handle.close()
