@@ -38,28 +38,29 @@ from contextlib import ExitStack, suppress
 from dataclasses import dataclass
 from pathlib import Path
 
-from bms_campus import VirtualCampus, plan_campus, start_all  # deploy/, beside this script
-from routers import RouterMesh  # deploy/routers.py, beside this script
+from deploy.router_mesh import RouterMesh
+from deploy.viewer import has_display, viewer_command
+from deploy.virtual_bms.campus import (
+    VirtualCampus,
+    plan_campus,
+    start_all,
+)
+from edge_agent.cli.lifecycle import install_stop_handlers, stop_by_pid
+from edge_agent.config.campus import DEFAULT_CAMPUS, CampusConfig, load_campus
+from edge_agent.config.units import format_clock
+from edge_agent.core.modes import DEFAULT_MODE, MODES, get_mode
+from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule
+from edge_agent.dashboard.schema import APPLICATION_ID
+from edge_agent.dashboard.stream import DashboardStream
+from edge_agent.net.session import ZenohOptions, close_session, free_port, open_session, port_open
+from leader_console.campus.link import CampusLink
+from leader_console.campus.recorder import CampusRecorder
+from leader_console.decisions.log import DecisionLog
+from leader_console.planning.counterfactual import CampusBaseline
+from leader_console.simulation.recording import campus_blueprint, merge_recordings
+from leader_console.simulation.records import assemble
+from leader_console.simulation.simulate import LEAD_S, TAIL_S
 
-from edge_agent.config import DEFAULT_CAMPUS, CampusConfig, load_campus
-from edge_agent.dashboard_schema import APPLICATION_ID
-from edge_agent.dashboard_stream import DashboardStream
-from edge_agent.modes import DEFAULT_MODE, MODES, get_mode
-from edge_agent.net import ZenohOptions, close_session, free_port, open_session, port_open
-from edge_agent.processes import stop_by_pid
-from edge_agent.schedule import SCENARIOS, CommitmentSchedule
-from edge_agent.signals import install_stop_handlers
-from edge_agent.units import format_clock
-from leader_console.campus_baseline import CampusBaseline
-from leader_console.campus_link import CampusLink
-from leader_console.campus_recorder import CampusRecorder
-from leader_console.decision_log import DecisionLog
-from leader_console.offline_recording import campus_blueprint, merge_recordings
-from leader_console.records import assemble
-from leader_console.simulate import LEAD_S, TAIL_S
-from leader_console.viewer import has_display, viewer_command
-
-ROUTER = Path(__file__).resolve().parent / "router.py"
 BMS_WARMUP_S = 5.0  # extra wall seconds before the epoch: the virtual BMSs start first
 
 
@@ -267,7 +268,7 @@ def plan_run(args: argparse.Namespace) -> Run:
 def start_virtual_bms(args: argparse.Namespace, run: Run, launcher: Launcher, epoch: float
                       ) -> VirtualCampus | None:
     """``--plant virtual-bms``: one virtual BMS per building, its point list in the run
-    directory (deploy/bms_campus.py); None for the simulated plant."""
+    directory (deploy/virtual_bms/campus.py); None for the simulated plant."""
     if args.plant != "virtual-bms":
         return None
     virtual = plan_campus(run.campus, run.record_dir, args.heartbeat_timeout)
@@ -285,10 +286,10 @@ def start_processes(args: argparse.Namespace, run: Run, launcher: Launcher,
               "--duration", repr(run.duration_s), "--zenoh-mode", "client",
               *run.mesh.connect_arguments()]
     if get_mode(args.mode).campus_loop:
-        launcher.start("meter", [sys.executable, "-m", "edge_agent.campus_meter", *common])
+        launcher.start("meter", [sys.executable, "-m", "edge_agent.cli.meter", *common])
     agents: dict[str, subprocess.Popen[bytes]] = {}
     for building in run.campus.ids:
-        command = [sys.executable, "-m", "edge_agent.cli", *common, "--building", building,
+        command = [sys.executable, "-m", "edge_agent.cli.agent", *common, "--building", building,
                    "--mode", args.mode, "--record", str(run.record_dir / f"{building}.jsonl"),
                    *dashboard_arguments(building, args.rrd_dir, viewer_url, run.recording_id),
                    *(virtual.agent_arguments(building) if virtual is not None else [])]

@@ -27,16 +27,14 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from netns_lab import LabError, NetnsLab  # deploy/netns_lab.py, beside this script
+from deploy.netns_lab import LabError, NetnsLab
+from edge_agent.cli.lifecycle import stop_by_pid
+from edge_agent.config.campus import DEFAULT_CAMPUS, load_campus
+from edge_agent.config.units import format_clock
+from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule
+from leader_console.simulation.recording import rerun_executable
+from leader_console.simulation.records import assemble
 
-from edge_agent.config import DEFAULT_CAMPUS, load_campus
-from edge_agent.processes import stop_by_pid
-from edge_agent.schedule import SCENARIOS, CommitmentSchedule
-from edge_agent.units import format_clock
-from leader_console.offline_recording import rerun_executable
-from leader_console.records import assemble
-
-HERE = Path(__file__).resolve().parent
 PY = sys.executable
 LEAD_S, TAIL_S = 900.0, 1800.0
 AGENT_HOSTS = ("host-a", "host-b", "host-c")
@@ -75,7 +73,7 @@ def place(campus_ids: list[str]) -> dict[str, str]:
 
 
 def check_plain_refused(lab: NetnsLab, campus: Path) -> bool:
-    command = [*lab.prefix("host-a"), PY, "-m", "edge_agent.cli", "--campus", str(campus),
+    command = [*lab.prefix("host-a"), PY, "-m", "edge_agent.cli.agent", "--campus", str(campus),
                "--building", "B1", "--connect", f"tcp/{lab.address('router-1')}:7447"]
     show(command[4:])
     result = subprocess.run(command, capture_output=True, text=True, timeout=60, check=False)
@@ -86,7 +84,7 @@ def check_plain_refused(lab: NetnsLab, campus: Path) -> bool:
 
 def start_routers(lab: NetnsLab, children: Children, tls: Path) -> None:
     for name in ("router-1", "router-2"):
-        command = [PY, str(HERE / "router.py"), "--config", str(tls / f"{name}.json5")]
+        command = [PY, "-m", "edge_agent.cli.router", "--config", str(tls / f"{name}.json5")]
         show(command)
         process = children.start(name, [*lab.prefix(name), *command], stdout_pipe=True)
         assert process.stdout is not None
@@ -136,7 +134,7 @@ def run(args: argparse.Namespace, lab: NetnsLab, work: Path, ids: list[str],
     print(f"lab: {', '.join(f'{h} {lab.address(h)}' for h in HOSTS)}; files in {work}")
     tls = work / "tls"
     step("1. certificates and configurations (docs/deploy.md §2)")
-    command = [PY, str(HERE / "secure" / "make_certs.py"), "--out", str(tls), "--campus",
+    command = [PY, "-m", "deploy.secure.make_certs", "--out", str(tls), "--campus",
                str(args.campus), "--router", lab.address("router-1"),
                "--router", lab.address("router-2")]
     show(command)
@@ -158,7 +156,7 @@ def run(args: argparse.Namespace, lab: NetnsLab, work: Path, ids: list[str],
                  "--start", format_clock(start_s), "--duration", repr(duration)]
         hosts = place(ids)
         for b in ids:
-            command = [PY, "-m", "edge_agent.cli", "--campus", str(args.campus),
+            command = [PY, "-m", "edge_agent.cli.agent", "--campus", str(args.campus),
                        "--building", b, "--config", str(tls / f"{b}.json5"),
                        "--plant-state", str(work / f"{b}.plant.json"),
                        "--record", str(work / f"{b}.jsonl"), *clock]
@@ -167,7 +165,7 @@ def run(args: argparse.Namespace, lab: NetnsLab, work: Path, ids: list[str],
             print(f"[{hosts[b]}] ", end="")
             show(command)
             children.start(b, [*lab.prefix(hosts[b]), *command])
-        meter = [PY, "-m", "edge_agent.campus_meter", "--campus", str(args.campus),
+        meter = [PY, "-m", "edge_agent.cli.meter", "--campus", str(args.campus),
                  "--config", str(tls / "meter.json5"), *clock]
         print("[ops] ", end="")
         show(meter)

@@ -1,12 +1,12 @@
 """One building's edge agent: its plant, its :class:`ConsensusCore`, its Zenoh session.
 
 Tick k of the campus clock (campus time start + k·h) does what one step of
-``leader_console.simulate.simulate`` does for this building (:mod:`edge_agent.tick`), so that a
+``leader_console.simulation.simulate.simulate`` does for this building (:mod:`edge_agent.tick`), so that a
 distributed campus is the in-process simulation when every message arrives in time.  The agent
 is the fixed-rate loop over its collaborators: the Zenoh link (:mod:`edge_agent.link`), the
 tick, the leader's reference (:mod:`edge_agent.leader`, B0 only), the JSONL record
 (:class:`~edge_agent.tick_record.TickRecord` per line) and, with a
-:class:`~edge_agent.dashboard_stream.DashboardStream`, the dashboard feed (non-blocking; never
+:class:`~edge_agent.dashboard.stream.DashboardStream`, the dashboard feed (non-blocking; never
 stops the loop).
 """
 
@@ -23,28 +23,28 @@ from typing import IO
 
 import zenoh
 
-from edge_agent import saturation
-from edge_agent.campus_digest import campus_digest
 from edge_agent.checkpoint import ObserverCheckpointFile
-from edge_agent.clock import CampusClock
-from edge_agent.config import CampusConfig
-from edge_agent.consensus import ConsensusCore
+from edge_agent.clock.campus_clock import CampusClock
+from edge_agent.config.campus import CampusConfig
+from edge_agent.config.digest import campus_digest
+from edge_agent.config.units import format_clock
+from edge_agent.core import saturation
+from edge_agent.core.consensus import ConsensusCore
+from edge_agent.core.graph import CommunicationGraph
+from edge_agent.core.modes import get_mode
+from edge_agent.core.schedule import CommitmentSchedule
+from edge_agent.core.thermal import BuildingParameters
+from edge_agent.core.trajectory import TrajectoryGenerator
+from edge_agent.dashboard.stream import DashboardStream
 from edge_agent.dashboard_feed import DashboardFeed
-from edge_agent.dashboard_stream import DashboardStream
-from edge_agent.graph import CommunicationGraph
 from edge_agent.leader import IDLE_SCHEDULE, LeaderReference
 from edge_agent.leader_checkpoint import LeaderCheckpointFile
 from edge_agent.link import AgentLink
-from edge_agent.modes import get_mode
-from edge_agent.plant import Plant
+from edge_agent.net.wire import Decoder
+from edge_agent.plant.base import Plant
 from edge_agent.reading_guard import GuardSettings, ReadingGuard, nominal_reading
-from edge_agent.schedule import CommitmentSchedule
-from edge_agent.thermal import BuildingParameters
 from edge_agent.tick import ControlTick
 from edge_agent.tick_record import TickRecord
-from edge_agent.trajectory import TrajectoryGenerator
-from edge_agent.units import format_clock
-from edge_agent.wire import Decoder
 
 
 @dataclass(frozen=True)

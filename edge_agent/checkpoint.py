@@ -1,11 +1,8 @@
-"""Checkpoint files that survive a kill: one atomic JSON write, and the observer's checkpoint.
+"""The own-power observer's checkpoint: its bias ŵ, saved every tick, restored on a restart.
 
-The meter observer's bias ŵ is checkpointed every tick and restored on a restart (a slowly
-varying model offset; assuming the building settled, as a first start does, would be wrong
-mid-event by the building's comfort rate).
-
-:func:`write_json_atomic` writes a temporary file next to the target, then renames it over the
-old one: a kill leaves the previous or the new checkpoint, never half of one.
+ŵ is a slowly varying model offset; assuming the building settled, as a first start does,
+would be wrong mid-event by the building's comfort rate.  Written atomically
+(``edge_agent/config/state.py``).
 """
 
 from __future__ import annotations
@@ -13,22 +10,14 @@ from __future__ import annotations
 import json
 import logging
 import math
-import os
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from edge_agent.consensus import ConsensusCore, ObserverCheckpoint
+from edge_agent.config.state import write_json_atomic
+from edge_agent.core.consensus import ConsensusCore, ObserverCheckpoint
 
 MAX_PLAUSIBLE_BIAS = 1e-2  # |ŵ| [1/s]: far beyond any model offset of a real building
-
-
-def write_json_atomic(path: Path, data: Any) -> None:
-    """``path`` holds ``data`` as JSON, replaced atomically."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data))
-    os.replace(tmp, path)
 
 
 def save_observer(path: Path, checkpoint: ObserverCheckpoint) -> None:

@@ -6,9 +6,9 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass, field
 
-from edge_agent.dashboard_schema import BuildingSnapshot
-from edge_agent.dashboard_stream import DashboardStream
-from edge_agent.thermal import BuildingParameters
+from edge_agent.core.thermal import BuildingParameters
+from edge_agent.dashboard.schema import BuildingSnapshot
+from edge_agent.dashboard.stream import DashboardStream
 from edge_agent.tick_record import TickRecord
 
 GUARD_EVENTS = {1: "too warm, DR overridden", -1: "too cold, DR overridden", 0: "released"}

@@ -1,10 +1,10 @@
 """The leader's side of a tick: the newest plan, the campus meter, the trajectory's reference.
 
-The leader (B0) runs the :class:`~edge_agent.trajectory.TrajectoryGenerator` itself, so the
+The leader (B0) runs the :class:`~edge_agent.core.trajectory.TrajectoryGenerator` itself, so the
 plan is followed to its end whatever happens to the console.  A newer plan from the console
 takes over from the current state; in campus-loop modes the campus meter of the same tick
 closes the slow loop, and its list of buildings that do not follow lets the others carry their
-share at once (``edge_agent/non_following.py``).
+share at once (``edge_agent/core/non_following.py``).
 """
 
 from __future__ import annotations
@@ -13,12 +13,12 @@ import logging
 import threading
 from dataclasses import dataclass
 
-from edge_agent.consensus import PlanReference
+from edge_agent.config.units import format_clock
+from edge_agent.core.consensus import PlanReference
+from edge_agent.core.schedule import Change, CommitmentSchedule
+from edge_agent.core.trajectory import TrajectoryGenerator
 from edge_agent.leader_checkpoint import LeaderCheckpointFile, capture, resume
 from edge_agent.link import AgentLink
-from edge_agent.schedule import Change, CommitmentSchedule
-from edge_agent.trajectory import TrajectoryGenerator
-from edge_agent.units import format_clock
 
 MAX_RESUME_GAP_S = 6 * 3600.0  # a checkpoint older than this is of another run, not a restart
 IDLE_SCHEDULE = CommitmentSchedule(changes=(Change(time_s=0.0, level_kw=0.0, ramp_s=0.0),))

@@ -22,8 +22,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from edge_agent.schedule import CommitmentSchedule
-from edge_agent.trajectory import TrajectoryGenerator
+from edge_agent.core.schedule import CommitmentSchedule
+from edge_agent.core.trajectory import TrajectoryGenerator
 
 
 class LeaderCheckpoint(BaseModel):

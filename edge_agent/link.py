@@ -2,7 +2,7 @@
 
 Only in-neighbours' exact state keys are subscribed (plus, for the leader, the plan and, in
 campus-loop modes, the campus meter); whatever fails validation is counted by the
-:class:`~edge_agent.wire.Decoder` and never reaches the core.  A neighbour counts as alive while
+:class:`~edge_agent.net.wire.Decoder` and never reaches the core.  A neighbour counts as alive while
 it holds its liveliness token and its newest message is fresh.
 """
 
@@ -18,13 +18,12 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from edge_agent import keys
-from edge_agent.consensus import StepResult
+from edge_agent.core.consensus import StepResult
+from edge_agent.core.schedule import CommitmentSchedule
 from edge_agent.inbox import TickInbox
-from edge_agent.plan_channel import declare_accepted_queryable, declare_plan_subscriber
-from edge_agent.plant import Measurement
-from edge_agent.schedule import CommitmentSchedule
-from edge_agent.wire import (
+from edge_agent.net import keys
+from edge_agent.net.plan_channel import declare_accepted_queryable, declare_plan_subscriber
+from edge_agent.net.wire import (
     AcceptedPlan,
     BuildingState,
     CampusMeter,
@@ -32,6 +31,7 @@ from edge_agent.wire import (
     LeaderPlan,
     PowerReading,
 )
+from edge_agent.plant.base import Measurement
 
 
 class AgentLink:
@@ -157,10 +157,10 @@ class AgentLink:
                 keys.building_alive(campus, source), self._on_alive(source)))
         if self.leader:
             # zenoh.ext: the plan cached by a running console also reaches a leader that
-            # (re)starts later, and a missed one is recovered (edge_agent/plan_channel.py)
+            # (re)starts later, and a missed one is recovered (edge_agent/net/plan_channel.py)
             self._declared.append(declare_plan_subscriber(session, keys.leader_plan(campus),
                                                           self._on_plan))
-            # a console started later asks for the accepted plan (edge_agent/plan_channel.py)
+            # a console started later asks for the accepted plan (edge_agent/net/plan_channel.py)
             self._declared.append(declare_accepted_queryable(
                 session, keys.leader_accepted(campus), self._answer_accepted))
             if self.campus_loop:

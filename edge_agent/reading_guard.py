@@ -1,6 +1,6 @@
 """What an agent does with a reading it cannot trust (beyond the paper), for any plant.
 
-Every tick the agent passes the plant's :class:`~edge_agent.plant.Measurement` through a
+Every tick the agent passes the plant's :class:`~edge_agent.plant.simulated.Measurement` through a
 :class:`ReadingGuard` before anything else sees it.  A reading is *bad*, counted under its
 reason, when
 
@@ -32,10 +32,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from edge_agent.consensus import StepResult
-from edge_agent.controller import saturate
-from edge_agent.plant import Measurement
-from edge_agent.thermal import BuildingParameters
+from edge_agent.core.consensus import StepResult
+from edge_agent.core.controller import saturate
+from edge_agent.core.thermal import BuildingParameters
+from edge_agent.plant.base import Measurement
 
 TEMPERATURE_RANGE_C = (-50.0, 80.0)
 

@@ -19,18 +19,18 @@ from collections.abc import Callable
 import numpy as np
 
 from edge_agent.checkpoint import ObserverCheckpointFile
-from edge_agent.consensus import (
+from edge_agent.core.consensus import (
     SHARED_COLUMNS,
     ConsensusCore,
     PlanReference,
     StepResult,
     initial_row,
 )
+from edge_agent.core.thermal import BuildingParameters
 from edge_agent.leader import LeaderInputs, LeaderReference
 from edge_agent.link import AgentLink
-from edge_agent.plant import Measurement, Plant
+from edge_agent.plant.base import Measurement, Plant
 from edge_agent.reading_guard import GuardVerdict, ReadingGuard, release_ramp
-from edge_agent.thermal import BuildingParameters
 from edge_agent.tick_record import TickRecord
 
 

@@ -27,9 +27,9 @@ from bacpypes3.primitivedata import Null, Real
 from pymodbus.server import ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
-from edge_agent.device_io import DeviceLoop
-from edge_agent.modbus_client import encode_value
-from edge_agent.net import free_port
+from edge_agent.bms.device_io import DeviceLoop
+from edge_agent.bms.modbus_client import encode_value
+from edge_agent.net.session import free_port
 
 UNITS = {"degC": EngineeringUnits.degreesCelsius, "degF": EngineeringUnits.degreesFahrenheit,
          "kW": EngineeringUnits.kilowatts, "W": EngineeringUnits.watts,

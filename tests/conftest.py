@@ -8,8 +8,8 @@ from collections.abc import Iterator
 import pytest
 from machine_share import machine_share
 
-from edge_agent.config import CampusConfig, load_campus
-from leader_console.simulate import Campus
+from edge_agent.config.campus import CampusConfig, load_campus
+from leader_console.simulation.simulate import Campus
 
 os.environ.setdefault("RERUN", "off")
 os.environ.setdefault("RERUN_ANALYTICS", "0")

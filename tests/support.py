@@ -15,16 +15,16 @@ from typing import Any
 
 import numpy as np
 
-from edge_agent.config import DEFAULT_CAMPUS, CampusConfig
-from edge_agent.processes import stop_by_pid
-from edge_agent.schedule import SCENARIOS
-from edge_agent.units import format_clock
-from leader_console.kpi import commitment_tracking, day_of_baseline
-from leader_console.records import CampusRecord, assemble
-from leader_console.simulate import Campus, SimulationOptions, simulate
+from edge_agent.cli.lifecycle import stop_by_pid
+from edge_agent.config.campus import DEFAULT_CAMPUS, CampusConfig
+from edge_agent.config.units import format_clock
+from edge_agent.core.schedule import SCENARIOS
+from leader_console.simulation.kpi import commitment_tracking, day_of_baseline
+from leader_console.simulation.records import CampusRecord, assemble
+from leader_console.simulation.simulate import Campus, SimulationOptions, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
-ROUTER = ROOT / "deploy" / "router.py"
+ROUTER = [sys.executable, "-m", "edge_agent.cli.router"]  # campus-router
 PY = sys.executable
 LEAD_S, TAIL_S = 900.0, 1800.0
 
@@ -83,7 +83,7 @@ def processes(log_dir: Path) -> Iterator[Processes]:
 def start_router(procs: Processes, listen: list[str], prefix: list[str] | None = None,
                  timeout_s: float = 20.0) -> None:
     # plain tcp in test namespaces (a trusted, isolated network): --insecure
-    command = [PY, str(ROUTER), "--insecure"]
+    command = [*ROUTER, "--insecure"]
     for endpoint in listen:
         command += ["--listen", endpoint]
     process = procs.start("router", command, prefix, stdout_pipe=True)
@@ -117,7 +117,7 @@ def run_campus(procs: Processes, campus: CampusConfig, record_dir: Path, mode: s
     the run's (default: ``warmup_s`` from now); ``killed``: buildings the test kills on
     purpose (not waited for; no exit code or summary expected); ``window``: the campus
     (start, end) [s] (default LEAD_S before the event to TAIL_S after it)."""
-    from edge_agent.modes import get_mode
+    from edge_agent.core.modes import get_mode
 
     schedule = SCENARIOS[scenario][1]
     start, end = window or (schedule.start_s - LEAD_S, schedule.end_s + TAIL_S)
@@ -128,10 +128,10 @@ def run_campus(procs: Processes, campus: CampusConfig, record_dir: Path, mode: s
     if campus_file is not None:
         common += ["--campus", str(campus_file)]
     if get_mode(mode).campus_loop:
-        procs.start("meter", [PY, "-m", "edge_agent.campus_meter", *common, "--zenoh-mode",
+        procs.start("meter", [PY, "-m", "edge_agent.cli.meter", *common, "--zenoh-mode",
                               "client", "--connect", connect_for("meter")], prefix_for("meter"))
     for building in campus.ids:
-        command = [PY, "-m", "edge_agent.cli", *common, "--building", building, "--mode", mode,
+        command = [PY, "-m", "edge_agent.cli.agent", *common, "--building", building, "--mode", mode,
                    "--zenoh-mode", "client", "--connect", connect_for(building),
                    "--record", str(record_dir / f"{building}.jsonl"), *agent_args(building)]
         if building == campus.leader:
@@ -199,8 +199,8 @@ class RunningCampus:
                  agent_args: Callable[[str], list[str]] = lambda _: [],
                  env_for: Callable[[str], dict[str, str] | None] = lambda _: None,
                  mode: str | None = None, warmup_s: float = 15.0) -> None:
-        from edge_agent.clock import CampusClock
-        from edge_agent.modes import DEFAULT_MODE
+        from edge_agent.clock.campus_clock import CampusClock
+        from edge_agent.core.modes import DEFAULT_MODE
 
         self.procs, self.campus, self.record_dir = procs, campus, record_dir
         self.clock = CampusClock(epoch=time.time() + warmup_s, start_s=start_s,
@@ -209,9 +209,9 @@ class RunningCampus:
                   "--start", format_clock(start_s), "--duration", repr(duration_s),
                   "--zenoh-mode", "client"]
         self.commands: dict[str, list[str]] = {
-            "meter": [PY, "-m", "edge_agent.campus_meter", *common, *connect_args("meter")]}
+            "meter": [PY, "-m", "edge_agent.cli.meter", *common, *connect_args("meter")]}
         for b in campus.ids:
-            self.commands[b] = [PY, "-m", "edge_agent.cli", *common, "--building", b,
+            self.commands[b] = [PY, "-m", "edge_agent.cli.agent", *common, "--building", b,
                                 "--mode", mode or DEFAULT_MODE, *connect_args(b),
                                 "--plant-state", str(record_dir / f"{b}.plant.json"),
                                 *agent_args(b)]
@@ -240,7 +240,7 @@ def start_routers(procs: Processes, endpoints: list[str], timeout_s: float = 20.
     zids = {}
     for i, endpoint in enumerate(endpoints):
         name = f"router-{i + 1}"
-        command = [PY, str(ROUTER), "--listen", endpoint,
+        command = [*ROUTER, "--listen", endpoint,
                    *[arg for other in endpoints[:i] for arg in ("--connect", other)]]
         ready = _ready_line(procs.start(name, command, stdout_pipe=True), timeout_s)
         if not ready.startswith("READY "):

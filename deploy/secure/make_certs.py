@@ -43,10 +43,7 @@ import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parents[1]))
-
-from edge_agent.config import DEFAULT_CAMPUS, load_campus  # noqa: E402
+from edge_agent.config.campus import DEFAULT_CAMPUS, load_campus
 
 DAYS = 3650
 DEFAULT_PORT = 7447

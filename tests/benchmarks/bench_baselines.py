@@ -3,7 +3,7 @@
     python tests/benchmarks/bench_baselines.py            # 5 seeds per case
     python tests/benchmarks/bench_baselines.py --seeds 2  # quicker
 
-Each run writes an 11-business-day meter history (``leader_console.history_sim``: the thermal
+Each run writes an 11-business-day meter history (``leader_console.settlement.history_sim``: the thermal
 model's baseline power at each day's ambient, the daily peak drawn around the campus
 profile's 30 °C with 1 °C spread, plus load noise; on the event day Scenario A — 300 kW,
 16:00–17:00 — run by the in-process simulator) to a real SQLite file, computes each method's
@@ -27,12 +27,12 @@ from pathlib import Path
 
 import numpy as np
 
-from edge_agent.config import load_campus
-from edge_agent.meter_history import MeterHistory, midnight
-from edge_agent.schedule import SCENARIOS
-from leader_console.history_sim import HistoryOptions, simulate_history, write_history
-from leader_console.settlement_baseline import METHODS, EventWindow, day_loads, window_baseline
-from leader_console.simulate import Campus
+from edge_agent.config.campus import load_campus
+from edge_agent.core.schedule import SCENARIOS
+from edge_agent.meter.history import MeterHistory, midnight
+from leader_console.settlement.baseline import METHODS, EventWindow, day_loads, window_baseline
+from leader_console.settlement.history_sim import HistoryOptions, simulate_history, write_history
+from leader_console.simulation.simulate import Campus
 
 EVENT_DAY = dt.date(2026, 7, 15)
 WINDOW = EventWindow(EVENT_DAY, 16 * 3600.0, 17 * 3600.0)

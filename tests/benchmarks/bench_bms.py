@@ -4,7 +4,7 @@
     python tests/benchmarks/bench_bms.py --ticks 200 --window 15   # shorter
     python tests/benchmarks/bench_bms.py --protocol-only           # (i) only, ~20 s
 
-(i) Round trips per tick against one virtual BMS (deploy/virtual_bms.py), with plain
+(i) Round trips per tick against one virtual BMS (deploy/virtual_bms/device.py), with plain
 bacpypes3/pymodbus clients doing what an agent does every period: read the zone temperature
 (BACnet ReadProperty), read the setpoint's priority array (override detection), read the power
 (Modbus FC 4, two registers), write the setpoint and the heartbeat at priority 10 (BACnet
@@ -27,22 +27,13 @@ import time
 from pathlib import Path
 
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from bms_support import (
-    VIRTUAL_BMS,
-    BacnetClient,
-    free_udp_port,
-    plan_campus,
-    read_float32,
-    ready,
-    start_all,
-)
 from pymodbus.client import AsyncModbusTcpClient
 from support import PY, ROOT, Processes, processes, start_router
 
-from edge_agent.config import load_campus
-from edge_agent.net import free_port
+from deploy.virtual_bms.campus import VIRTUAL_BMS, free_udp_port, plan_campus, ready, start_all
+from deploy.virtual_bms.clients import BacnetClient, read_float32
+from edge_agent.config.campus import load_campus
+from edge_agent.net.session import free_port
 
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 SCALE = 60.0
@@ -124,10 +115,10 @@ def campus_cpu(plant: str, directory: Path, window_s: float) -> dict[str, float]
             start_all(virtual, lambda name, command: _piped(procs, name, command),
                       ROOT / "deploy" / "campus.toml", SCALE, epoch, "15:45")
             extra = {b: virtual.agent_arguments(b) for b in campus.ids}
-        procs.start("meter", [PY, "-m", "edge_agent.campus_meter", *common,
+        procs.start("meter", [PY, "-m", "edge_agent.cli.meter", *common,
                               "--zenoh-mode", "client", "--connect", endpoint])
         for b in campus.ids:
-            command = [PY, "-m", "edge_agent.cli", *common, "--building", b, "--zenoh-mode",
+            command = [PY, "-m", "edge_agent.cli.agent", *common, "--building", b, "--zenoh-mode",
                        "client", "--connect", endpoint, *extra[b]]
             if b == campus.leader:
                 command += ["--scenario", "A"]

@@ -4,8 +4,8 @@
     python tests/benchmarks/bench_core.py --quick    # 2 conditions, one speed repeat
 
 (i) Accuracy.  One table per scenario (A, B, C of the paper); rows are the modes of
-``edge_agent.modes.MODES``, columns the RMS commitment error [kW] (and % of the scenario's peak
-commitment) outside the settling windows (``leader_console.kpi``) under five sensor / model
+``edge_agent.core.modes.MODES``, columns the RMS commitment error [kW] (and % of the scenario's peak
+commitment) outside the settling windows (``leader_console.simulation.kpi``) under five sensor / model
 conditions, then the comfort spread max and the input sign reversals per hour under the
 reference condition (noise 0.01 °C).  Explicit modes (forward Euler on the sign terms or a
 finite difference: ``discretization == "explicit"``, except ``open-loop``, which integrates
@@ -34,11 +34,11 @@ from typing import Any
 
 import numpy as np
 
-from edge_agent.config import load_campus
-from edge_agent.modes import DEFAULT_MODE, MODES, EstimationMode
-from edge_agent.schedule import SCENARIOS, CommitmentSchedule
-from leader_console.kpi import commitment_tracking, event_kpis
-from leader_console.simulate import Campus, SimulationOptions, simulate
+from edge_agent.config.campus import load_campus
+from edge_agent.core.modes import DEFAULT_MODE, MODES, EstimationMode
+from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule
+from leader_console.simulation.kpi import commitment_tracking, event_kpis
+from leader_console.simulation.simulate import Campus, SimulationOptions, simulate
 
 EXPLICIT_STEP_S = 1.0
 SPEED_TARGETS_S = {6: 0.3, 1000: 1.0}
@@ -210,9 +210,9 @@ def speed_table(campus: Campus, repeats: int, out: Callable[[str], None]) -> Non
     out("-" * len(header))
     campuses: list[tuple[str, Campus | None, str]] = [(f"{campus.name} (6)", campus, "")]
     try:
-        from leader_console.synthetic import synthetic_campus
+        from leader_console.simulation.synthetic import synthetic_campus
     except ImportError as exc:
-        campuses.append(("synthetic (1000)", None, f"leader_console.synthetic: {exc}"))
+        campuses.append(("synthetic (1000)", None, f"leader_console.simulation.synthetic: {exc}"))
     else:
         campuses.append(("synthetic (1000)", synthetic_campus(1000, 0), ""))
     # warm-up: imports, first-call allocations

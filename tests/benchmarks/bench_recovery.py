@@ -15,7 +15,7 @@ Rows per scenario, side by side in one run on the paper's campus (deploy/campus.
 
 Columns: rebound peak above the day-of baseline [kW] and as a fraction of the cap; time until
 every building is within the tolerance (0.01 in ε) of its pre-event comfort index, measured
-and predicted (analytic, edge_agent/recovery.py); energy paid back [kWh]; the largest
+and predicted (analytic, edge_agent/core/recovery.py); energy paid back [kWh]; the largest
 |ε_i − ε_i,pre| 30 min after the event; the event's tracking RMS (% of peak).  The issue's
 check: with the default cap the rebound peak is within 5 % of the cap (never above) and the
 time to comfort within ±10 % of the prediction (``ok`` / ``MISS``).  Not a test: a report.
@@ -30,12 +30,12 @@ from typing import Any
 
 import numpy as np
 
-from edge_agent.config import load_campus
-from edge_agent.recovery import RecoveryChoice
-from edge_agent.schedule import SCENARIOS
-from leader_console.kpi import event_kpis
-from leader_console.rebound import pre_event_comfort, snap_back
-from leader_console.simulate import Campus, SimulationOptions, SimulationResult, simulate
+from edge_agent.config.campus import load_campus
+from edge_agent.core.recovery import RecoveryChoice
+from edge_agent.core.schedule import SCENARIOS
+from leader_console.simulation.kpi import event_kpis
+from leader_console.simulation.rebound import pre_event_comfort, snap_back
+from leader_console.simulation.simulate import Campus, SimulationOptions, SimulationResult, simulate
 
 
 def gap_after(result: SimulationResult, seconds: float) -> float:

@@ -34,8 +34,8 @@ from typing import Any
 
 import numpy as np
 
-from edge_agent.net import free_port
-from edge_agent.processes import stop_by_pid
+from edge_agent.cli.lifecycle import stop_by_pid
+from edge_agent.net.session import free_port
 
 ROOT = Path(__file__).resolve().parents[2]
 PY = sys.executable
@@ -109,7 +109,7 @@ def run_agents(n: int, time_scale: float, window_s: float, directory: Path,
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     run = Run(directory)
     try:
-        router = run.start("router", [PY, str(ROOT / "deploy" / "router.py"), "--listen",
+        router = run.start("router", [PY, "-m", "edge_agent.cli.router", "--listen",
                                       endpoint, "--log-level", "warning"], stdout_pipe=True)
         assert router.stdout is not None
         ready: list[bytes] = []
@@ -124,7 +124,7 @@ def run_agents(n: int, time_scale: float, window_s: float, directory: Path,
         epoch = time.time() + warmup
         for i in range(n):
             building = f"B{i}"
-            command = [PY, "-m", "edge_agent.cli", "--campus", str(campus), "--building",
+            command = [PY, "-m", "edge_agent.cli.agent", "--campus", str(campus), "--building",
                        building, "--mode", "meter", "--time-scale", repr(time_scale),
                        "--epoch", repr(epoch), "--start", "16:00", "--connect", endpoint,
                        "--record", str(directory / f"{building}.jsonl")]

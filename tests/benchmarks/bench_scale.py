@@ -3,7 +3,7 @@
     sudo .venv/bin/python tests/benchmarks/bench_scale.py                 # 100 agents, ~8 min
     sudo .venv/bin/python tests/benchmarks/bench_scale.py --agents 40 --duration 120
 
-A synthetic campus (``leader_console.synthetic``: Table 1-like buildings, a random spanning tree
+A synthetic campus (``leader_console.simulation.synthetic``: Table 1-like buildings, a random spanning tree
 rooted at B0 plus 20 % extra edges) is written as a campus TOML file and run as one
 ``edge-agent`` process per building, spread round-robin over ``--hosts`` agent namespaces of
 one LAN (``deploy/netns_lab.py``), every agent a client of two meshed routers (each in its own
@@ -35,18 +35,15 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT / "deploy"))
-
-from netns_lab import NetnsLab  # noqa: E402
-
-from edge_agent.config import DEFAULT_CAMPUS, load_campus  # noqa: E402
-from edge_agent.modes import DEFAULT_MODE, get_mode  # noqa: E402
-from edge_agent.processes import stop_by_pid  # noqa: E402
-from edge_agent.schedule import Change, CommitmentSchedule  # noqa: E402
-from edge_agent.units import format_clock  # noqa: E402
-from leader_console.records import read_record  # noqa: E402
-from leader_console.simulate import Campus  # noqa: E402
-from leader_console.synthetic import synthetic_campus  # noqa: E402
+from deploy.netns_lab import NetnsLab  # noqa: E402
+from edge_agent.cli.lifecycle import stop_by_pid  # noqa: E402
+from edge_agent.config.campus import DEFAULT_CAMPUS, load_campus  # noqa: E402
+from edge_agent.config.units import format_clock  # noqa: E402
+from edge_agent.core.modes import DEFAULT_MODE, get_mode  # noqa: E402
+from edge_agent.core.schedule import Change, CommitmentSchedule  # noqa: E402
+from leader_console.simulation.records import read_record  # noqa: E402
+from leader_console.simulation.simulate import Campus  # noqa: E402
+from leader_console.simulation.synthetic import synthetic_campus  # noqa: E402
 
 PY = sys.executable
 TICKS_PER_S = 100  # /proc/<pid>/stat clock ticks (USER_HZ)
@@ -58,7 +55,7 @@ def campus_toml(campus: Campus, base_file: Path) -> str:
     ``base_file``'s (the synthetic campus's are the default campus's)."""
     p = campus.params
     lines = ["schema_version = 1", f'name = "{campus.name}"',
-             'description = "synthetic campus (leader_console.synthetic) for bench_scale"',
+             'description = "synthetic campus (leader_console.simulation.synthetic) for bench_scale"',
              f'leader = "{p.ids[campus.graph.leader]}"', ""]
     for i, b in enumerate(p.ids):
         lines += ["[[buildings]]", f'id = "{b}"', f"cop = {p.cop[i]:g}",
@@ -143,7 +140,7 @@ def main() -> int:
           f"{args.duration:g} campus s; files in {work}", flush=True)
     with NetnsLab(["router-1", "router-2", *hosts, "ops"], subnet=89) as lab:
         tls = work / "tls"
-        subprocess.run([PY, str(ROOT / "deploy" / "secure" / "make_certs.py"), "--out",
+        subprocess.run([PY, "-m", "deploy.secure.make_certs", "--out",
                         str(tls), "--campus", str(campus_file),
                         "--router", lab.address("router-1"), "--router", lab.address("router-2")],
                        check=True, capture_output=True)
@@ -161,7 +158,7 @@ def main() -> int:
         try:
             routers = {}
             for name in ("router-1", "router-2"):
-                routers[name] = start(name, name, [PY, str(ROOT / "deploy" / "router.py"),
+                routers[name] = start(name, name, [PY, "-m", "edge_agent.cli.router",
                                                    "--config", str(tls / f"{name}.json5")],
                                       pipe=True)
                 ready = routers[name].stdout
@@ -170,12 +167,12 @@ def main() -> int:
             epoch = time.time() + warmup
             clock = ["--time-scale", repr(args.time_scale), "--epoch", repr(epoch),
                      "--start", format_clock(start_s), "--duration", repr(args.duration)]
-            start("meter", "ops", [PY, "-m", "edge_agent.campus_meter", "--campus",
+            start("meter", "ops", [PY, "-m", "edge_agent.cli.meter", "--campus",
                                    str(campus_file), "--config", str(tls / "meter.json5"),
                                    *clock])
             agents = {}
             for i, b in enumerate(ids):
-                command = [PY, "-m", "edge_agent.cli", "--campus", str(campus_file),
+                command = [PY, "-m", "edge_agent.cli.agent", "--campus", str(campus_file),
                            "--building", b, "--mode", DEFAULT_MODE,
                            "--config", str(tls / f"{b}.json5"),
                            "--record", str(work / f"{b}.jsonl"), "--log-level", "warning",

@@ -22,13 +22,13 @@ from typing import Any
 
 import numpy as np
 
-from edge_agent.config import load_campus
-from edge_agent.modes import DEFAULT_MODE, get_mode
-from edge_agent.schedule import SCENARIOS
-from leader_console.certify import certify
-from leader_console.feasibility import feasibility
-from leader_console.kpi import day_of_baseline, event_kpis
-from leader_console.simulate import Campus, SimulationOptions, SimulationResult, simulate
+from edge_agent.config.campus import load_campus
+from edge_agent.core.modes import DEFAULT_MODE, get_mode
+from edge_agent.core.schedule import SCENARIOS
+from leader_console.planning.certify import certify
+from leader_console.planning.feasibility import feasibility
+from leader_console.simulation.kpi import day_of_baseline, event_kpis
+from leader_console.simulation.simulate import Campus, SimulationOptions, SimulationResult, simulate
 
 ROOT = Path(__file__).resolve().parents[2]
 DOC = ROOT / "docs" / "reproduction.md"

@@ -4,7 +4,7 @@
     python tests/benchmarks/screenshot_dashboard.py --wait 60 --out /tmp/shot.png
 
 1. simulates Scenario B (meter-campus mode) and writes it with the console's blueprint
-   (``leader_console.offline_recording.write_simulation_rrd``);
+   (``leader_console.simulation.recording.write_simulation_rrd``);
 2. serves it with Rerun's web viewer on 127.0.0.1 (``rerun FILE --serve-web``, free ports);
 3. opens the viewer in headless Chromium (software WebGL), driven over the DevTools protocol on
    a pipe (``--remote-debugging-pipe``: no extra Python package), waits until the page has
@@ -33,11 +33,11 @@ import time
 from pathlib import Path
 from typing import Any
 
-from edge_agent.config import load_campus
-from edge_agent.net import free_port, port_open
-from edge_agent.schedule import SCENARIOS
-from leader_console.offline_recording import rerun_executable, write_simulation_rrd
-from leader_console.simulate import Campus, SimulationOptions, simulate
+from edge_agent.config.campus import load_campus
+from edge_agent.core.schedule import SCENARIOS
+from edge_agent.net.session import free_port, port_open
+from leader_console.simulation.recording import rerun_executable, write_simulation_rrd
+from leader_console.simulation.simulate import Campus, SimulationOptions, simulate
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_OUT = ROOT / "docs" / "dashboard-scenario-b.png"

@@ -14,9 +14,9 @@ from pathlib import Path
 import pytest
 from support import compare_with_simulator, processes, run_campus, start_router
 
-from edge_agent.config import CampusConfig
-from edge_agent.modes import DEFAULT_MODE
-from edge_agent.net import free_port
+from edge_agent.config.campus import CampusConfig
+from edge_agent.core.modes import DEFAULT_MODE
+from edge_agent.net.session import free_port
 
 pytestmark = pytest.mark.integration
 

@@ -16,13 +16,13 @@ import pytest
 import zenoh
 from support import PY, processes, start_router
 
-from edge_agent import keys
-from edge_agent.clock import CampusClock
-from edge_agent.config import CampusConfig
-from edge_agent.graph import CommunicationGraph
-from edge_agent.net import ZenohOptions, close_session, free_port
-from edge_agent.units import format_clock
-from edge_agent.wire import BuildingState
+from edge_agent.clock.campus_clock import CampusClock
+from edge_agent.config.campus import CampusConfig
+from edge_agent.config.units import format_clock
+from edge_agent.core.graph import CommunicationGraph
+from edge_agent.net import keys
+from edge_agent.net.session import ZenohOptions, close_session, free_port
+from edge_agent.net.wire import BuildingState
 
 pytestmark = pytest.mark.integration
 
@@ -48,7 +48,7 @@ def test_agent_uses_only_valid_in_neighbour_messages(tmp_path: Path,
     record = tmp_path / "B3.jsonl"
     with processes(tmp_path) as procs:
         start_router(procs, [endpoint])
-        procs.start("B3", [PY, "-m", "edge_agent.cli", "--building", "B3", "--mode", "meter",
+        procs.start("B3", [PY, "-m", "edge_agent.cli.agent", "--building", "B3", "--mode", "meter",
                            "--time-scale", repr(SCALE), "--epoch", repr(clock.epoch),
                            "--start", format_clock(start), "--duration", repr(TICKS * h),
                            "--zenoh-mode", "client", "--connect", endpoint,

@@ -12,11 +12,11 @@ import pytest
 import zenoh
 from support import PY, processes, start_router
 
-from edge_agent import keys
-from edge_agent.config import CampusConfig
-from edge_agent.net import ZenohOptions, close_session, free_port
-from edge_agent.schedule import SCENARIOS
-from edge_agent.wire import LeaderPlan
+from edge_agent.config.campus import CampusConfig
+from edge_agent.core.schedule import SCENARIOS
+from edge_agent.net import keys
+from edge_agent.net.session import ZenohOptions, close_session, free_port
+from edge_agent.net.wire import LeaderPlan
 
 pytestmark = pytest.mark.integration
 
@@ -39,7 +39,7 @@ def test_agent_stops_within_a_second(tmp_path: Path, campus_config: CampusConfig
         session = zenoh.open(ZenohOptions(mode="client", connect=[endpoint]).build())
         try:
             session.liveliness().declare_subscriber(alive_key, on_alive, history=True)
-            agent = procs.start("B4", [PY, "-m", "edge_agent.cli", "--building", "B4",
+            agent = procs.start("B4", [PY, "-m", "edge_agent.cli.agent", "--building", "B4",
                                        "--connect", endpoint, "--start", "16:00"])
             assert seen.wait(20), procs.log("B4")  # real time: one tick every 5 s
             seen.clear()
@@ -67,7 +67,7 @@ def test_leader_follows_the_plan_it_receives(tmp_path: Path, campus_config: Camp
     record = tmp_path / "B0.jsonl"
     with processes(tmp_path) as procs:
         start_router(procs, [endpoint])
-        leader = procs.start("B0", [PY, "-m", "edge_agent.cli", "--building", "B0",
+        leader = procs.start("B0", [PY, "-m", "edge_agent.cli.agent", "--building", "B0",
                                     "--mode", "meter", "--connect", endpoint,
                                     "--time-scale", repr(scale), "--epoch", repr(epoch),
                                     "--start", "15:58", "--duration", repr(duration),

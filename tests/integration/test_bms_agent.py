@@ -12,7 +12,7 @@ import pytest
 from bms_devices import BacnetObjects, bms_devices
 from support import PY, processes
 
-from edge_agent.net import free_port
+from edge_agent.net.session import free_port
 
 pytestmark = pytest.mark.integration
 
@@ -20,7 +20,7 @@ SETPOINT, HEARTBEAT = "analog-value,1", "analog-value,2"
 
 
 def agent_command(points: Path, *extra: str) -> list[str]:
-    return [PY, "-m", "edge_agent.cli", "--building", "B3", "--plant", "bms", "--points",
+    return [PY, "-m", "edge_agent.cli.agent", "--building", "B3", "--plant", "bms", "--points",
             str(points), "--zenoh-mode", "peer", "--listen", f"tcp/127.0.0.1:{free_port()}",
             "--time-scale", "20", "--start", "16:00", *extra]
 
@@ -84,7 +84,7 @@ def test_point_list_checked_against_the_campus(tmp_path: Path) -> None:
         agent = procs.start("B3", agent_command(devices.points_file))
         assert agent.wait(30) == 2
         assert "actuator.max_offset: 3 °C exceeds B3's comfort tolerance" in procs.log("B3")
-        bare = procs.start("B3c", [PY, "-m", "edge_agent.cli", "--building", "B3", "--plant",
+        bare = procs.start("B3c", [PY, "-m", "edge_agent.cli.agent", "--building", "B3", "--plant",
                                    "bms"])
         assert bare.wait(30) == 2
         assert "--plant bms needs --points FILE" in procs.log("B3c")

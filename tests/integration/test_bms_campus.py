@@ -10,7 +10,7 @@ and Modbus TCP on loopback, with the Zenoh router and the campus meter as always
    operator's workstation would: an override at priority 8 on B3 16:10–16:16 that holds the
    setpoint where DR had it, and one 16:20–16:34 back to B3's own setpoint — each time B3 stops
    following and says why (``following = 0``, ``fault = "override"``), the others carry its
-   share (edge_agent/non_following.py) and keep the campus within 5 % of the commitment, and
+   share (edge_agent/core/non_following.py) and keep the campus within 5 % of the commitment, and
    B3 rejoins after the release; then SIGKILL of B5's agent at 16:40 — its BMS's watchdog
    releases priority 10 within the heartbeat timeout, the building is back on its own setpoint
    and its power heads back to baseline.
@@ -30,23 +30,23 @@ from typing import Any
 
 import numpy as np
 import pytest
-from bms_support import BacnetClient, free_udp_port, plan_campus, read_float32, start_all
 from numpy.typing import NDArray
 from pymodbus.client import AsyncModbusTcpClient
 from support import (
     PY,
-    ROOT,
     Processes,
     processes,
     run_campus,
     start_router,
 )
 
-from edge_agent.clock import CampusClock
-from edge_agent.config import DEFAULT_CAMPUS, CampusConfig
-from edge_agent.net import free_port
-from edge_agent.schedule import SCENARIOS
-from edge_agent.units import format_clock, parse_clock
+from deploy.virtual_bms.campus import free_udp_port, plan_campus, start_all
+from deploy.virtual_bms.clients import BacnetClient, read_float32
+from edge_agent.clock.campus_clock import CampusClock
+from edge_agent.config.campus import DEFAULT_CAMPUS, CampusConfig
+from edge_agent.config.units import format_clock, parse_clock
+from edge_agent.core.schedule import SCENARIOS
+from edge_agent.net.session import free_port
 
 # exclusive: twelve processes at 60x, and the watchdog's wall-clock timeout is asserted
 pytestmark = [pytest.mark.integration, pytest.mark.exclusive]
@@ -68,7 +68,7 @@ KILLED, KILL_AT = "B5", parse_clock("16:40")
 def launch(procs: Processes, name: str, *args: str, timeout_s: float) -> tuple[dict[str, Any],
                                                                                 str, float]:
     started = time.monotonic()
-    process = procs.start(name, [PY, str(ROOT / "deploy" / "launch.py"), *args])
+    process = procs.start(name, [PY, "-m", "deploy.launch", *args])
     code = process.wait(timeout_s)
     wall = time.monotonic() - started
     out = procs.log(name)

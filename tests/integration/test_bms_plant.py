@@ -14,11 +14,11 @@ import pytest
 from bms_devices import BacnetObjects, Devices, ModbusMeter, bms_devices
 from numpy.testing import assert_allclose
 
-from edge_agent.bms_plant import BmsPlant
-from edge_agent.config import CampusConfig
-from edge_agent.points import PointsError, load_points
+from edge_agent.bms.plant import BmsPlant
+from edge_agent.bms.points import PointsError, load_points
+from edge_agent.config.campus import CampusConfig
+from edge_agent.core.thermal import AmbientProfile
 from edge_agent.reading_guard import ReadingGuard
-from edge_agent.thermal import AmbientProfile
 
 pytestmark = pytest.mark.integration
 

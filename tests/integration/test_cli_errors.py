@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from edge_agent.net import free_port
+from edge_agent.net.session import free_port
 
 pytestmark = pytest.mark.integration
 
@@ -35,7 +35,7 @@ def test_console_without_router_says_which_endpoint_in_one_line() -> None:
 
 def test_agent_without_router_exits_non_zero_with_one_error_line() -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    done = run("-m", "edge_agent.cli", "--building", "B1", "--connect", endpoint,
+    done = run("-m", "edge_agent.cli.agent", "--building", "B1", "--connect", endpoint,
                "--duration", "5")
     assert done.returncode == 1
     lines = error_lines(done.stderr)
@@ -45,11 +45,11 @@ def test_agent_without_router_exits_non_zero_with_one_error_line() -> None:
 
 def test_router_on_a_port_in_use_says_so() -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    first = subprocess.Popen([sys.executable, "deploy/router.py", "--listen", endpoint],
+    first = subprocess.Popen([sys.executable, "-m", "edge_agent.cli.router", "--listen", endpoint],
                              cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
     try:
         assert first.stdout is not None and first.stdout.readline().startswith(b"READY")
-        done = run("deploy/router.py", "--listen", endpoint)
+        done = run("-m", "edge_agent.cli.router", "--listen", endpoint)
         assert done.returncode == 1
         lines = error_lines(done.stderr)
         assert len(lines) == 1 and "already in use" in lines[0] and endpoint in lines[0]

@@ -30,14 +30,14 @@ import numpy as np
 import pytest
 from support import PY, hot_evening, processes, start_router
 
-from edge_agent.clock import CampusClock
-from edge_agent.config import load_campus
-from edge_agent.modes import DEFAULT_MODE
-from edge_agent.net import free_port
-from edge_agent.units import format_clock, parse_clock
-from leader_console.decision_log import DecisionLog
-from leader_console.kpi import commitment_tracking, day_of_baseline
-from leader_console.records import assemble
+from edge_agent.clock.campus_clock import CampusClock
+from edge_agent.config.campus import load_campus
+from edge_agent.config.units import format_clock, parse_clock
+from edge_agent.core.modes import DEFAULT_MODE
+from edge_agent.net.session import free_port
+from leader_console.decisions.log import DecisionLog
+from leader_console.simulation.kpi import commitment_tracking, day_of_baseline
+from leader_console.simulation.records import assemble
 
 pytestmark = pytest.mark.integration
 
@@ -68,9 +68,9 @@ def test_console_drives_scenarios_a_b_c(tmp_path: Path) -> None:
 
     with processes(tmp_path) as procs:
         start_router(procs, [endpoint])
-        procs.start("meter", [PY, "-m", "edge_agent.campus_meter", *common, *zenoh])
+        procs.start("meter", [PY, "-m", "edge_agent.cli.meter", *common, *zenoh])
         for building in campus_config.ids:
-            procs.start(building, [PY, "-m", "edge_agent.cli", *common, "--building", building,
+            procs.start(building, [PY, "-m", "edge_agent.cli.agent", *common, "--building", building,
                                    "--mode", DEFAULT_MODE, *zenoh,
                                    "--record", str(tmp_path / f"{building}.jsonl")])
         until("15:16")

@@ -25,11 +25,11 @@ import pytest
 from numpy.testing import assert_allclose
 from rerun.chunk import RrdReader
 
-from edge_agent import dashboard_schema as d
-from edge_agent.dashboard_schema import BuildingSnapshot
-from edge_agent.dashboard_stream import DashboardStream
-from edge_agent.net import port_open
-from leader_console.offline_recording import (
+from edge_agent.dashboard import schema as d
+from edge_agent.dashboard.schema import BuildingSnapshot
+from edge_agent.dashboard.stream import DashboardStream
+from edge_agent.net.session import port_open
+from leader_console.simulation.recording import (
     merge_recordings,
     read_scalar_series,
     rerun_executable,
@@ -101,8 +101,8 @@ def _assert_kept_rate(elapsed: float, durations: list[float], count: int) -> Non
 # (b) -----------------------------------------------------------------------------------------
 AGENT_SCRIPT = textwrap.dedent("""
     import sys
-    from edge_agent.dashboard_schema import BuildingSnapshot
-    from edge_agent.dashboard_stream import DashboardStream
+    from edge_agent.dashboard.schema import BuildingSnapshot
+    from edge_agent.dashboard.stream import DashboardStream
     building, path, rid, base = sys.argv[1], sys.argv[2], sys.argv[3], float(sys.argv[4])
     with DashboardStream("campus_dr", rid, file_path=path) as stream:
         for k in range(50):

@@ -29,16 +29,16 @@ from numpy.testing import assert_allclose
 from rerun.chunk import RrdReader
 from support import ROOT, processes, run_campus, start_router
 
-from edge_agent import dashboard_schema as d
-from edge_agent.config import CampusConfig
-from edge_agent.dashboard_stream import DashboardStream
-from edge_agent.modes import DEFAULT_MODE
-from edge_agent.net import free_port
-from edge_agent.schedule import SCENARIOS
-from edge_agent.thermal import AmbientProfile, BuildingParameters
-from edge_agent.wire import BuildingState, CampusMeter
-from leader_console.campus_recorder import CampusRecorder
-from leader_console.offline_recording import merge_recordings, read_scalar_series
+from edge_agent.config.campus import CampusConfig
+from edge_agent.core.modes import DEFAULT_MODE
+from edge_agent.core.schedule import SCENARIOS
+from edge_agent.core.thermal import AmbientProfile, BuildingParameters
+from edge_agent.dashboard import schema as d
+from edge_agent.dashboard.stream import DashboardStream
+from edge_agent.net.session import free_port
+from edge_agent.net.wire import BuildingState, CampusMeter
+from leader_console.campus.recorder import CampusRecorder
+from leader_console.simulation.recording import merge_recordings, read_scalar_series
 
 pytestmark = pytest.mark.integration
 
@@ -138,7 +138,7 @@ def test_launcher_serves_the_web_viewer_and_leaves_the_campus_recording(
     env.pop("DISPLAY", None)
     env.pop("WAYLAND_DISPLAY", None)  # --open-viewer without a display: the web viewer
     launcher = subprocess.Popen(
-        [sys.executable, str(ROOT / "deploy" / "launch.py"), "--time-scale", "300",
+        [sys.executable, "-m", "deploy.launch", "--time-scale", "300",
          "--warmup", "8", "--progress", "2", "--record-dir", str(record_dir),
          "--rrd-dir", str(rrd_dir), "--open-viewer"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT, env=env)

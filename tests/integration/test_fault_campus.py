@@ -21,14 +21,14 @@ import numpy as np
 import pytest
 from support import PY, Processes, processes, start_router
 
-from edge_agent.clock import CampusClock
-from edge_agent.config import CampusConfig
-from edge_agent.modes import DEFAULT_MODE
-from edge_agent.net import free_port
-from edge_agent.schedule import SCENARIOS, CommitmentSchedule
-from edge_agent.units import format_clock
-from leader_console.kpi import day_of_baseline
-from leader_console.records import CampusRecord, assemble, read_record
+from edge_agent.clock.campus_clock import CampusClock
+from edge_agent.config.campus import CampusConfig
+from edge_agent.config.units import format_clock
+from edge_agent.core.modes import DEFAULT_MODE
+from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule
+from edge_agent.net.session import free_port
+from leader_console.simulation.kpi import day_of_baseline
+from leader_console.simulation.records import CampusRecord, assemble, read_record
 
 pytestmark = pytest.mark.integration
 
@@ -51,10 +51,10 @@ class Campus:
                   "--insecure"]  # plain tcp inside the test's namespaces
         self.commands: dict[str, list[str]] = {}
         self.prefix_for = prefix_for
-        procs.start("meter", [PY, "-m", "edge_agent.campus_meter", *common, "--zenoh-mode",
+        procs.start("meter", [PY, "-m", "edge_agent.cli.meter", *common, "--zenoh-mode",
                               "client", "--connect", connect_for("meter")], prefix_for("meter"))
         for b in config.ids:
-            command = [PY, "-m", "edge_agent.cli", *common, "--building", b,
+            command = [PY, "-m", "edge_agent.cli.agent", *common, "--building", b,
                        "--mode", DEFAULT_MODE, "--zenoh-mode", "client",
                        "--connect", connect_for(b), "--plant-state", str(tmp / f"{b}.plant.json")]
             if b == config.leader:
@@ -142,11 +142,11 @@ def test_follower_killed_and_restarted(tmp_path: Path, campus_config: CampusConf
 
 CONSOLE = """
 import sys, time, zenoh
-from edge_agent import keys
-from edge_agent.net import ZenohOptions
-from edge_agent.wire import LeaderPlan
-from edge_agent.recovery import RecoveryChoice
-from edge_agent.schedule import SCENARIOS, CommitmentSchedule
+from edge_agent.net import keys
+from edge_agent.net.session import ZenohOptions
+from edge_agent.net.wire import LeaderPlan
+from edge_agent.core.recovery import RecoveryChoice
+from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule
 endpoint, campus, t0 = sys.argv[1], sys.argv[2], float(sys.argv[3])
 # recovery off: this test is about losing the console or the router (recovery: test_recovery_cli)
 schedule = CommitmentSchedule(changes=SCENARIOS["A"][1].changes,

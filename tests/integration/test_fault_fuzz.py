@@ -26,14 +26,14 @@ import pytest
 import zenoh
 from support import PY, Processes, processes, start_router
 
-from edge_agent import keys
-from edge_agent.clock import CampusClock
-from edge_agent.config import CampusConfig
-from edge_agent.net import ZenohOptions, close_session, free_port
-from edge_agent.schedule import CommitmentSchedule
-from edge_agent.units import format_clock
-from edge_agent.wire import MAX_PAYLOAD_BYTES, BuildingState, Decoder, LeaderPlan
-from leader_console.records import read_record
+from edge_agent.clock.campus_clock import CampusClock
+from edge_agent.config.campus import CampusConfig
+from edge_agent.config.units import format_clock
+from edge_agent.core.schedule import CommitmentSchedule
+from edge_agent.net import keys
+from edge_agent.net.session import ZenohOptions, close_session, free_port
+from edge_agent.net.wire import MAX_PAYLOAD_BYTES, BuildingState, Decoder, LeaderPlan
+from leader_console.simulation.records import read_record
 
 pytestmark = pytest.mark.integration
 
@@ -205,7 +205,7 @@ def run_pair(tmp: Path, campus: CampusConfig, attack: bool) -> dict[str, Any]:
         start_router(procs, [endpoint])
         for building in ("B0", "B1"):
             extra = ["--schedule", str(schedule_file)] if building == "B0" else []
-            procs.start(building, [PY, "-m", "edge_agent.cli", "--building", building, *common,
+            procs.start(building, [PY, "-m", "edge_agent.cli.agent", "--building", building, *common,
                                    *extra, "--record", str(tmp / f"{building}.jsonl")])
         console = zenoh.open(ZenohOptions(mode="client", connect=[endpoint]).build())
         attacker = Attacker(endpoint, campus.name, plan) if attack else None

@@ -9,14 +9,12 @@ import tomllib
 from pathlib import Path
 
 import pytest
+from campus_files import heat_wave_file
 
-from edge_agent.config import parse_campus
-from edge_agent.schedule import SCENARIOS
-from leader_console.kpi import event_kpis
-from leader_console.simulate import Campus, simulate
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "unit"))
-from test_saturation import heat_wave_file
+from edge_agent.config.campus import parse_campus
+from edge_agent.core.schedule import SCENARIOS
+from leader_console.simulation.kpi import event_kpis
+from leader_console.simulation.simulate import Campus, simulate
 
 pytestmark = pytest.mark.integration
 

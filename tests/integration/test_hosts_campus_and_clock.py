@@ -18,10 +18,10 @@ import numpy as np
 import pytest
 from support import PY, ROOT, RunningCampus, processes, start_router
 
-from edge_agent.campus_digest import campus_digest
-from edge_agent.config import DEFAULT_CAMPUS, CampusConfig, load_campus
-from edge_agent.net import free_port
-from leader_console.records import read_record
+from edge_agent.config.campus import DEFAULT_CAMPUS, CampusConfig, load_campus
+from edge_agent.config.digest import campus_digest
+from edge_agent.net.session import free_port
+from leader_console.simulation.records import read_record
 
 pytestmark = pytest.mark.integration
 

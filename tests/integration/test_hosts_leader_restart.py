@@ -27,12 +27,12 @@ import numpy as np
 import pytest
 from support import PY, ROOT, RunningCampus, processes, start_router
 
-from edge_agent.config import CampusConfig
-from edge_agent.net import free_port
-from edge_agent.schedule import SCENARIOS
-from edge_agent.units import format_clock
-from leader_console.decision_log import DecisionLog
-from leader_console.records import assemble, read_record
+from edge_agent.config.campus import CampusConfig
+from edge_agent.config.units import format_clock
+from edge_agent.core.schedule import SCENARIOS
+from edge_agent.net.session import free_port
+from leader_console.decisions.log import DecisionLog
+from leader_console.simulation.records import assemble, read_record
 
 pytestmark = pytest.mark.integration
 
@@ -169,11 +169,11 @@ def test_leader_restarted_without_resend_and_a_late_console_adopts_its_plan(
 
 CONSOLE = """
 import sys, time
-from edge_agent.config import load_campus
-from edge_agent.net import ZenohOptions, open_session, close_session
-from edge_agent.schedule import SCENARIOS
-from leader_console.campus_link import CampusLink
-from leader_console.plan_publisher import PlanPublisher
+from edge_agent.config.campus import load_campus
+from edge_agent.net.session import ZenohOptions, open_session, close_session
+from edge_agent.core.schedule import SCENARIOS
+from leader_console.campus.link import CampusLink
+from leader_console.campus.publisher import PlanPublisher
 import logging
 session = open_session(ZenohOptions(connect=[sys.argv[1]]), logging.getLogger("console"))
 publisher = PlanPublisher(session, CampusLink(session, load_campus()))
@@ -194,7 +194,7 @@ def test_late_leader_gets_the_plan_from_the_console_cache(tmp_path: Path) -> Non
             procs.log("console")
         time.sleep(1.0)  # the plan is published once, before the leader exists
         epoch = time.time() + 4.0
-        leader = procs.start("B0", [PY, "-m", "edge_agent.cli", "--building", "B0",
+        leader = procs.start("B0", [PY, "-m", "edge_agent.cli.agent", "--building", "B0",
                                     "--connect", endpoint, "--time-scale", "50",
                                     "--epoch", repr(epoch), "--start", format_clock(T16 - 30.0),
                                     "--duration", "120",

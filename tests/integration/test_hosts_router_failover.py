@@ -20,10 +20,10 @@ import numpy as np
 import pytest
 from support import RunningCampus, processes, start_routers
 
-from edge_agent.config import CampusConfig
-from edge_agent.net import free_port
-from edge_agent.schedule import SCENARIOS
-from leader_console.records import assemble, read_record
+from edge_agent.config.campus import CampusConfig
+from edge_agent.core.schedule import SCENARIOS
+from edge_agent.net.session import free_port
+from leader_console.simulation.records import assemble, read_record
 
 pytestmark = pytest.mark.integration
 
@@ -61,7 +61,7 @@ def back_to_following_s(rows: list[dict[str, Any]], kill_wall: float) -> float:
 
 
 def failover_ms(log: str, lost_zid: str) -> float | None:
-    """The agent's failover time as it logged it (edge_agent/router_watch.py), if it lost
+    """The agent's failover time as it logged it (edge_agent/net/router_watch.py), if it lost
     router ``lost_zid``."""
     lost = log.find(f"zenoh: lost router {lost_zid}")
     if lost < 0:

@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 from support import PY, ROUTER, processes, start_router
 
-from edge_agent.net import free_port
-from edge_agent.units import format_clock
+from edge_agent.config.units import format_clock
+from edge_agent.net.session import free_port
 
 pytestmark = pytest.mark.integration
 
@@ -44,7 +44,7 @@ def test_agent_notifies_ready_watchdog_per_tick_and_stopping(tmp_path: Path) -> 
         env = {**os.environ, "NOTIFY_SOCKET": str(path), "WATCHDOG_USEC": "1000000"}
         epoch = time.time() + 4.0
         procs.children["B5"] = subprocess.Popen(
-            [PY, "-m", "edge_agent.cli", "--building", "B5", "--connect", endpoint,
+            [PY, "-m", "edge_agent.cli.agent", "--building", "B5", "--connect", endpoint,
              "--time-scale", "50", "--epoch", repr(epoch), "--start", format_clock(57600.0),
              "--duration", "100", "--plant-state", str(tmp_path / "B5.plant.json")],
             env=env, stdin=subprocess.DEVNULL,
@@ -65,7 +65,7 @@ def test_router_notifies_ready_and_watchdog(tmp_path: Path) -> None:
     with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) as server:
         server.bind(str(path))
         process = subprocess.Popen(
-            [PY, str(ROUTER), "--listen", f"tcp/127.0.0.1:{free_port()}"],
+            [*ROUTER, "--listen", f"tcp/127.0.0.1:{free_port()}"],
             env={**os.environ, "NOTIFY_SOCKET": str(path)},
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:

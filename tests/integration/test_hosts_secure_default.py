@@ -13,12 +13,12 @@ pytestmark = pytest.mark.integration
 PY = sys.executable
 REMOTE = "tcp/10.11.12.13:7447"  # never reached: the check comes before any connection
 PROGRAMS = {
-    "edge-agent": [PY, "-m", "edge_agent.cli", "--building", "B1", "--connect", REMOTE],
-    "meter": [PY, "-m", "edge_agent.campus_meter", "--connect", REMOTE],
+    "edge-agent": [PY, "-m", "edge_agent.cli.agent", "--building", "B1", "--connect", REMOTE],
+    "meter": [PY, "-m", "edge_agent.cli.meter", "--connect", REMOTE],
     "leader-console status": [PY, "-m", "leader_console.cli", "status", "--connect", REMOTE],
-    "router": [PY, str(ROOT / "deploy" / "router.py"), "--listen", "tcp/0.0.0.0:7447"],
+    "router": [PY, "-m", "edge_agent.cli.router", "--listen", "tcp/0.0.0.0:7447"],
     "edge-agent with the plain config file": [
-        PY, "-m", "edge_agent.cli", "--building", "B1", "--config",
+        PY, "-m", "edge_agent.cli.agent", "--building", "B1", "--config",
         str(ROOT / "deploy" / "zenoh" / "client.json5")],
 }
 

@@ -19,7 +19,7 @@ pytestmark = pytest.mark.integration
 @pytest.mark.skipif(os.geteuid() != 0, reason="network namespaces need root")
 def test_try_multihost_passes(tmp_path: Path) -> None:
     # 100x (the script's default is 50x): the same campus in half the wall time
-    result = subprocess.run([sys.executable, str(ROOT / "deploy" / "try_multihost.py"),
+    result = subprocess.run([sys.executable, "-m", "deploy.try_multihost",
                              "--keep", str(tmp_path), "--time-scale", "100"],
                             capture_output=True, text=True, timeout=600, cwd=ROOT, check=False)
     summary = [line for line in result.stdout.splitlines() if line.startswith('{"rms_error')]

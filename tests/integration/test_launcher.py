@@ -25,7 +25,7 @@ def children_of(pid: int) -> set[int]:
 
 def test_launcher_stop_stops_every_process(tmp_path: Path) -> None:
     launcher = subprocess.Popen(
-        [sys.executable, str(ROOT / "deploy" / "launch.py"), "--time-scale", "100",
+        [sys.executable, "-m", "deploy.launch", "--time-scale", "100",
          "--progress", "1", "--warmup", "4", "--record-dir", str(tmp_path)],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
     try:

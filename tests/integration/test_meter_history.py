@@ -5,7 +5,7 @@ is lost.  Real processes, a real SQLite file, a real Zenoh session.
     reporting each start once ``append`` has returned (committed), killed at a random point
     (several times): every interval it reported is in the file, at most one more (committed
     but not yet reported), none torn, and the integrity check passes;
-(b) the real campus meter process (``python -m edge_agent.campus_meter --history FILE``) at 120×
+(b) the real campus meter process (``python -m edge_agent.cli.meter --history FILE``) at 120×
     (no buildings: every minute is stored as incomplete, 0 kW), read by a second connection
     while it writes, killed mid-run: every minute that ended before the last tick it
     published is stored except at most the last one.
@@ -25,19 +25,19 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from edge_agent import keys
-from edge_agent.meter_history import MeterHistory, calendar_time
-from edge_agent.net import ZenohOptions, free_port
-from edge_agent.processes import stop_by_pid
-from edge_agent.units import format_clock
-from edge_agent.wire import CampusMeter
+from edge_agent.cli.lifecycle import stop_by_pid
+from edge_agent.config.units import format_clock
+from edge_agent.meter.history import MeterHistory, calendar_time
+from edge_agent.net import keys
+from edge_agent.net.session import ZenohOptions, free_port
+from edge_agent.net.wire import CampusMeter
 
 pytestmark = pytest.mark.integration
 
 ROOT = Path(__file__).resolve().parents[2]
 WRITER = """
 import sys
-from edge_agent.meter_history import Interval, MeterHistory
+from edge_agent.meter.history import Interval, MeterHistory
 history = MeterHistory(sys.argv[1])
 k = 0
 while True:
@@ -94,7 +94,7 @@ def test_campus_meter_process_killed_mid_run(tmp_path: Path) -> None:
     port = free_port()
     scale, start = 120.0, "15:45"
     epoch = time.time() + 2.0
-    command = [sys.executable, "-m", "edge_agent.campus_meter", "--time-scale", repr(scale),
+    command = [sys.executable, "-m", "edge_agent.cli.meter", "--time-scale", repr(scale),
                "--epoch", repr(epoch), "--start", start, "--history", str(path),
                "--zenoh-mode", "peer", "--listen", f"tcp/127.0.0.1:{port}"]
     log = (tmp_path / "meter.log").open("wb")

@@ -32,16 +32,16 @@ from oadr_vtn import TestVtn
 from rerun.chunk import RrdReader
 from support import PY, hot_evening, processes, start_router
 
-from edge_agent import dashboard_schema as d
-from edge_agent.clock import CampusClock
-from edge_agent.config import load_campus
-from edge_agent.modes import DEFAULT_MODE
-from edge_agent.net import free_port
-from edge_agent.units import format_clock, parse_clock
-from leader_console.decision_log import DecisionLog
-from leader_console.kpi import commitment_tracking, day_of_baseline
-from leader_console.records import assemble
-from leader_console.ven_store import VenStore
+from edge_agent.clock.campus_clock import CampusClock
+from edge_agent.config.campus import load_campus
+from edge_agent.config.units import format_clock, parse_clock
+from edge_agent.core.modes import DEFAULT_MODE
+from edge_agent.dashboard import schema as d
+from edge_agent.net.session import free_port
+from leader_console.decisions.log import DecisionLog
+from leader_console.openadr.store import VenStore
+from leader_console.simulation.kpi import commitment_tracking, day_of_baseline
+from leader_console.simulation.records import assemble
 
 pytestmark = pytest.mark.integration
 
@@ -151,9 +151,9 @@ def start_campus(procs: Any, tmp_path: Path, campus_file: Path, ids: list[str],
     common = ["--time-scale", repr(SCALE), "--epoch", repr(clock.epoch),
               "--start", format_clock(START), "--duration", repr(END - START),
               "--campus", str(campus_file)]
-    procs.start("meter", [PY, "-m", "edge_agent.campus_meter", *common, *zenoh])
+    procs.start("meter", [PY, "-m", "edge_agent.cli.meter", *common, *zenoh])
     for building in ids:
-        procs.start(building, [PY, "-m", "edge_agent.cli", *common, "--building", building,
+        procs.start(building, [PY, "-m", "edge_agent.cli.agent", *common, "--building", building,
                                "--mode", DEFAULT_MODE, *zenoh,
                                "--record", str(tmp_path / f"{building}.jsonl")])
     return clock

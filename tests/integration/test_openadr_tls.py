@@ -27,8 +27,8 @@ from openleadr import OpenADRServer, objects, utils
 from openleadr.service.vtn_service import VTNService
 from support import PY, processes
 
-from edge_agent.net import free_port
-from leader_console.ven_store import VenStore
+from edge_agent.net.session import free_port
+from leader_console.openadr.store import VenStore
 
 pytestmark = pytest.mark.integration
 VEN_ID = "ven-tls"

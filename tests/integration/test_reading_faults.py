@@ -21,17 +21,18 @@ import numpy as np
 import pytest
 import zenoh
 
-from edge_agent import keys
 from edge_agent.agent import AgentSettings, EdgeAgent
-from edge_agent.clock import CampusClock
-from edge_agent.config import CampusConfig
+from edge_agent.clock.campus_clock import CampusClock
+from edge_agent.config.campus import CampusConfig
+from edge_agent.core.thermal import AmbientProfile, BuildingParameters, TemperatureSensor
 from edge_agent.dashboard_feed import DashboardFeed
-from edge_agent.net import ZenohOptions, close_session, free_port
-from edge_agent.plant import Measurement, SimulatedPlant
+from edge_agent.net import keys
+from edge_agent.net.session import ZenohOptions, close_session, free_port
+from edge_agent.net.wire import BuildingState, Decoder
+from edge_agent.plant.base import Measurement
+from edge_agent.plant.simulated import SimulatedPlant
 from edge_agent.reading_guard import GuardSettings
-from edge_agent.thermal import AmbientProfile, BuildingParameters, TemperatureSensor
 from edge_agent.tick_record import TickRecord
-from edge_agent.wire import BuildingState, Decoder
 
 pytestmark = pytest.mark.integration
 
@@ -171,7 +172,7 @@ def test_bad_readings_never_reach_the_observer(campus_config: CampusConfig,
         good = plant.served[max(j for j in range(k) if j not in BAD)]
         assert (rows[k]["temperature_c"], rows[k]["power_kw"]) == (good.temperature_c,
                                                                    good.power_kw), k
-    assert np.all(np.isfinite(agent.core.meter.comfort_estimate))
+    assert np.all(np.isfinite(agent.core.power_observer.comfort_estimate))
     assert agent.reading_guard.counts == {"non-finite": 3 + 8, "jump": 1, "stuck": 7}
 
     def following(k: int) -> bool:

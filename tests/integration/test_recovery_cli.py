@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from edge_agent.config import DEFAULT_CAMPUS
+from edge_agent.config.campus import DEFAULT_CAMPUS
 
 pytestmark = pytest.mark.integration
 CLI = [sys.executable, "-m", "leader_console.cli"]

@@ -21,20 +21,20 @@ from typing import Any
 
 import pytest
 import zenoh
-from support import PY, ROOT, ROUTER, processes
+from support import PY, ROUTER, processes
 
-from edge_agent import keys
-from edge_agent.clock import CampusClock
-from edge_agent.config import CampusConfig
-from edge_agent.net import free_port
-from edge_agent.schedule import SCENARIOS
-from edge_agent.units import format_clock
-from edge_agent.wire import AcceptedPlan, BuildingState, LeaderPlan
-from leader_console.records import read_record
+from edge_agent.clock.campus_clock import CampusClock
+from edge_agent.config.campus import CampusConfig
+from edge_agent.config.units import format_clock
+from edge_agent.core.schedule import SCENARIOS
+from edge_agent.net import keys
+from edge_agent.net.session import free_port
+from edge_agent.net.wire import AcceptedPlan, BuildingState, LeaderPlan
+from leader_console.simulation.records import read_record
 
 pytestmark = pytest.mark.integration
 
-MAKE_CERTS = ROOT / "deploy" / "secure" / "make_certs.py"
+MAKE_CERTS = [PY, "-m", "deploy.secure.make_certs"]  # campus-certs
 T16 = 16 * 3600.0
 SCALE, START, DURATION = 50.0, T16 - 60.0, 300.0
 
@@ -45,7 +45,7 @@ def pki(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         pytest.skip("openssl is not installed")
     dirs = {"good": tmp_path_factory.mktemp("pki"), "rogue": tmp_path_factory.mktemp("rogue")}
     for name, out in dirs.items():
-        subprocess.run([PY, str(MAKE_CERTS), "--out", str(out), "--ca-name", f"{name} CA"],
+        subprocess.run([*MAKE_CERTS, "--out", str(out), "--ca-name", f"{name} CA"],
                        check=True, capture_output=True)
     return dirs
 
@@ -60,7 +60,7 @@ def session_config(path: Path, endpoint: str, **changes: Any) -> zenoh.Config:
 
 
 def start_secure_router(procs: Any, pki: dict[str, Path], endpoint: str) -> None:
-    process = procs.start("router", [PY, str(ROUTER), "--config", str(pki["good"] / "router.json5"),
+    process = procs.start("router", [*ROUTER, "--config", str(pki["good"] / "router.json5"),
                                      "--listen", endpoint], stdout_pipe=True)
     assert process.stdout is not None
     assert process.stdout.readline().startswith(b"READY"), procs.log("router")
@@ -98,7 +98,7 @@ def test_rogue_identity_publishes_nothing_that_takes_effect(
     with processes(tmp_path) as procs:
         start_secure_router(procs, pki, endpoint)
         for b in ("B0", "B1"):
-            procs.start(b, [PY, "-m", "edge_agent.cli", "--building", b, *common,
+            procs.start(b, [PY, "-m", "edge_agent.cli.agent", "--building", b, *common,
                             "--config", str(good / f"{b}.json5"),
                             "--record", str(tmp_path / f"{b}.jsonl")])
         console = zenoh.open(session_config(good / "console.json5", endpoint))

@@ -1,4 +1,4 @@
-"""deploy/virtual_bms.py over real BACnet/IP and Modbus TCP on loopback, with plain clients.
+"""deploy/virtual_bms/device.py over real BACnet/IP and Modbus TCP on loopback, with plain clients.
 
 The objects and units of the point-list contract, the priority array (a DR write at 10, an
 operator's override at 8 and its release), the meters (Modbus FLOAT32 in both word orders, the
@@ -15,11 +15,12 @@ import time
 from pathlib import Path
 
 import pytest
-from bms_support import VIRTUAL_BMS, BacnetClient, free_udp_port, read_float32, ready
 from pymodbus.client import AsyncModbusTcpClient
 from support import PY, Processes, processes
 
-from edge_agent.net import free_port
+from deploy.virtual_bms.campus import VIRTUAL_BMS, free_udp_port, ready
+from deploy.virtual_bms.clients import BacnetClient, read_float32
+from edge_agent.net.session import free_port
 
 pytestmark = pytest.mark.integration
 

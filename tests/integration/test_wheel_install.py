@@ -50,7 +50,7 @@ def test_the_installed_wheel_runs_on_its_embedded_campus(tmp_path: Path) -> None
     help_text = run([str(bin_dir / "edge-agent"), "--help"], elsewhere).stdout
     assert "--building" in help_text
     # the default campus is the package's own file, not a path into a checkout
-    installed = run([str(python), "-c", "from edge_agent.config import DEFAULT_CAMPUS, "
+    installed = run([str(python), "-c", "from edge_agent.config.campus import DEFAULT_CAMPUS, "
                      "load_campus; print(DEFAULT_CAMPUS); print(load_campus().name)"],
                     elsewhere).stdout.split()
     assert "site-packages" in installed[0] and installed[1] == "ucr-campus"

@@ -70,6 +70,6 @@ def test_no_function_over_80_lines_and_no_class_over_250() -> None:
 
 def test_the_check_itself_sees_a_long_function_and_a_wrong_import() -> None:
     body = "\n".join(f"    x{i} = {i}" for i in range(85))
-    tree = ast.parse(f"from leader_console.kpi import event_kpis\ndef f():\n{body}\n")
+    tree = ast.parse(f"from leader_console.simulation.kpi import event_kpis\ndef f():\n{body}\n")
     assert ("function", "f", 86) in lengths(tree)
-    assert imported(tree) == ["leader_console.kpi"]
+    assert imported(tree) == ["leader_console.simulation.kpi"]

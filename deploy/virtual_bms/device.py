@@ -1,0 +1,240 @@
+"""A virtual building management system (BMS): one building over BACnet/IP and Modbus TCP.
+
+    python deploy/virtual_bms/device.py --building B3 --bacnet-address 127.0.0.1/32:47813 \\
+        --device-instance 3003 --modbus-port 15023 --time-scale 60 --epoch 1760000000 \\
+        --start 15:45
+
+The building is eq. (1) of its campus-file row under its own local thermostat
+(``bms_physics``): the TCL fleet's power follows the *effective* zone setpoint, never a power
+command.  It runs on the campus clock (``--time-scale``, ``--epoch``, ``--start`` as every other
+process of a run) and exposes what a real BMS would (docs/integrator.md):
+
+- BACnet/IP device ``--device-instance`` at ``--bacnet-address`` (bacpypes3):
+  ``analog-input,1`` zone temperature; ``analog-value,1`` the commandable zone setpoint
+  (16-slot priority array, relinquish default = the building's own setpoint);
+  ``analog-value,2`` the commandable DR heartbeat; ``analog-input,10`` building power [kW];
+- Modbus TCP at 127.0.0.1:``--modbus-port``, unit 1: building power in kW as FLOAT32 at input
+  registers 0–1 (big-endian bytes, ``--word-order`` big or little).
+
+The heartbeat watchdog: while the setpoint's slot ``--dr-priority`` is occupied and the
+heartbeat's value has not changed for ``--heartbeat-timeout`` wall seconds, the BMS writes Null
+into that slot of the setpoint and of the heartbeat and logs one line.  Prints ``READY`` on
+stdout once both servers listen; SIGTERM/SIGINT stop it cleanly.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import logging
+import signal
+import struct
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from bacpypes3.app import Application
+from bacpypes3.basetypes import EngineeringUnits, PriorityValue
+from bacpypes3.local.analog import AnalogInputObject, AnalogValueObjectCmd
+from bacpypes3.local.device import DeviceObject
+from bacpypes3.local.networkport import NetworkPortObject
+from pymodbus.server import ModbusTcpServer
+from pymodbus.simulator import DataType, SimData, SimDevice
+
+from deploy.virtual_bms.physics import ThermostatBuilding
+from deploy.virtual_bms.watchdog import HeartbeatWatchdog
+from edge_agent.clock.campus_clock import CampusClock
+from edge_agent.config.campus import DEFAULT_CAMPUS, ConfigError, load_campus
+from edge_agent.core.thermal import AmbientProfile, BuildingParameters
+
+READ_INPUT_REGISTERS = 4  # Modbus function code
+SCAN_S = 0.05  # wall seconds between physics/watchdog scans
+log = logging.getLogger("virtual-bms")
+
+
+def to_unit(celsius: float, fahrenheit: bool) -> float:
+    return celsius * 9.0 / 5.0 + 32.0 if fahrenheit else celsius
+
+
+def from_unit(value: float, fahrenheit: bool) -> float:
+    return (value - 32.0) * 5.0 / 9.0 if fahrenheit else value
+
+
+def float32_registers(value: float, word_order: str) -> list[int]:
+    """FLOAT32 as two 16-bit registers, big-endian bytes; ``word_order`` which word first."""
+    high, low = struct.unpack(">HH", struct.pack(">f", value))
+    return [high, low] if word_order == "big" else [low, high]
+
+
+class BacnetObjects:
+    """The device's objects, and what the physics reads from and writes to them."""
+
+    def __init__(self, args: argparse.Namespace, own_setpoint_c: float, temperature_c: float,
+                 power_kw: float) -> None:
+        self.fahrenheit = bool(args.fahrenheit)
+        units = EngineeringUnits("degreesFahrenheit" if self.fahrenheit else "degreesCelsius")
+        own = to_unit(own_setpoint_c, self.fahrenheit)
+        name = f"{args.building}"
+        self.device = DeviceObject(objectIdentifier=("device", args.device_instance),
+                                   objectName=f"virtual-bms-{name}", vendorIdentifier=999)
+        self.port = NetworkPortObject(args.bacnet_address, objectIdentifier=("network-port", 1),
+                                      objectName="NetworkPort-1")
+        self.zone = AnalogInputObject(objectIdentifier=("analog-input", 1),
+                                      objectName=f"{name}-zone-temperature", units=units,
+                                      presentValue=to_unit(temperature_c, self.fahrenheit))
+        self.setpoint = AnalogValueObjectCmd(objectIdentifier=("analog-value", 1),
+                                             objectName=f"{name}-zone-setpoint", units=units,
+                                             presentValue=own, relinquishDefault=own)
+        self.heartbeat = AnalogValueObjectCmd(objectIdentifier=("analog-value", 2),
+                                              objectName=f"{name}-dr-heartbeat",
+                                              units=EngineeringUnits("noUnits"),
+                                              presentValue=0.0, relinquishDefault=0.0)
+        self.power = AnalogInputObject(objectIdentifier=("analog-input", 10),
+                                       objectName=f"{name}-building-power",
+                                       units=EngineeringUnits("kilowatts"), presentValue=power_kw)
+
+    def objects(self) -> list[Any]:
+        return [self.device, self.port, self.zone, self.setpoint, self.heartbeat, self.power]
+
+    def effective_setpoint_c(self) -> float:
+        return from_unit(float(self.setpoint.presentValue), self.fahrenheit)
+
+    def slot_occupied(self, priority: int) -> bool:
+        return self.setpoint.priorityArray[priority - 1].null is None
+
+    def relinquish(self, priority: int) -> None:
+        for obj in (self.setpoint, self.heartbeat):
+            obj.priorityArray[priority - 1] = PriorityValue(null=())
+
+    def publish(self, temperature_c: float, power_kw: float) -> None:
+        self.zone.presentValue = to_unit(temperature_c, self.fahrenheit)
+        self.power.presentValue = power_kw
+
+
+class VirtualBms:
+    """Physics, BACnet objects, Modbus registers and the watchdog of one building."""
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        campus = load_campus(args.campus)
+        rows = [b for b in campus.buildings if b.id == args.building]
+        if not rows:
+            raise ConfigError(f"{args.campus}: no building {args.building!r} "
+                              f"(buildings: {', '.join(campus.ids)})")
+        self.clock = CampusClock.from_args(args.epoch, args.start, args.time_scale)
+        self.building = ThermostatBuilding(BuildingParameters.from_config(rows),
+                                           AmbientProfile.from_config(campus.ambient),
+                                           self.clock.start_s)
+        self.priority = int(args.dr_priority)
+        self.word_order = str(args.word_order)
+        self.bacnet = BacnetObjects(args, self.building.own_setpoint_c,
+                                    self.building.temperature_c, self.building.power_kw)
+        self.watchdog = HeartbeatWatchdog(args.heartbeat_timeout)
+        self.registers = float32_registers(self.building.power_kw, self.word_order)
+        self.modbus_port = int(args.modbus_port)
+        self.bacnet_address = str(args.bacnet_address)
+
+    def scan(self, wall: float) -> None:
+        """Advance the building to the campus time of ``wall``; run the watchdog; publish."""
+        now = self.clock.campus_time(wall)
+        if now > self.building.time_s:
+            self.building.advance(now, self.bacnet.effective_setpoint_c())
+        occupied = self.bacnet.slot_occupied(self.priority)
+        if self.watchdog.observe(float(self.bacnet.heartbeat.presentValue), occupied, wall):
+            self.bacnet.relinquish(self.priority)
+            log.warning("watchdog: heartbeat unchanged for %.1f s; relinquished priority %d "
+                        "of the setpoint (now %.2f), back on the building's own schedule",
+                        self.watchdog.timeout_s, self.priority,
+                        self.bacnet.effective_setpoint_c())
+        self.bacnet.publish(self.building.temperature_c, self.building.power_kw)
+        self.registers[:] = float32_registers(self.building.power_kw, self.word_order)
+
+    async def read_power(self, function_code: int, start_address: int, address: int, count: int,
+                         current_registers: list[int],
+                         set_values: list[int] | list[bool] | None) -> None:
+        """pymodbus action: every read of the input registers sees the latest scan's power."""
+        if function_code == READ_INPUT_REGISTERS:
+            current_registers[0:2] = self.registers
+
+    def modbus_device(self) -> SimDevice:
+        """Unit 1, separate blocks: the meter's input registers 0–1; one placeholder each of
+        coils, discrete inputs and holding registers (pymodbus needs every block)."""
+        bits = [SimData(0, values=[False] * 16, datatype=DataType.BITS)]
+        holding = [SimData(0, values=[0], datatype=DataType.REGISTERS)]
+        inputs = [SimData(0, values=list(self.registers), datatype=DataType.REGISTERS)]
+        return SimDevice(id=1, simdata=(bits, list(bits), holding, inputs),
+                         action=self.read_power)
+
+
+async def serve(bms: VirtualBms, stop: asyncio.Event) -> None:
+    app = Application.from_object_list(bms.bacnet.objects())
+    modbus = ModbusTcpServer(bms.modbus_device(), address=("127.0.0.1", bms.modbus_port))
+    await modbus.serve_forever(background=True)
+    try:
+        log.info("%s: BACnet device %s at %s, Modbus TCP 127.0.0.1:%d; thermostat K_p %.1f "
+                 "kW/degC, T_i %.0f s; watchdog %.1f s at priority %d",
+                 bms.building.params.ids[0], bms.bacnet.device.objectIdentifier,
+                 bms.bacnet_address, bms.modbus_port,
+                 bms.building.thermostat.gain_kw_per_c, bms.building.thermostat.integral_time_s,
+                 bms.watchdog.timeout_s, bms.priority)
+        print("READY", flush=True)
+        while not stop.is_set():  # a plain sleep: no task and timer per scan
+            bms.scan(time.time())
+            await asyncio.sleep(SCAN_S)
+    finally:
+        await modbus.shutdown()  # type: ignore[no-untyped-call]
+        app.close()
+        log.info("stopped at %.2f degC, %.1f kW", bms.building.temperature_c,
+                 bms.building.power_kw)
+
+
+async def run(args: argparse.Namespace) -> None:
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        loop.add_signal_handler(sig, stop.set)
+    await serve(VirtualBms(args), stop)
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--campus", type=Path, default=DEFAULT_CAMPUS, metavar="FILE")
+    p.add_argument("--building", required=True, metavar="ID")
+    p.add_argument("--bacnet-address", required=True, metavar="ADDR",
+                   help="bacpypes3 address of the device, e.g. 127.0.0.1/32:47813")
+    p.add_argument("--device-instance", type=int, required=True, metavar="N")
+    p.add_argument("--modbus-port", type=int, required=True, metavar="PORT")
+    p.add_argument("--word-order", choices=["big", "little"], default="big",
+                   help="which 16-bit word of the FLOAT32 power comes first")
+    p.add_argument("--fahrenheit", action="store_true",
+                   help="zone temperature and setpoint in degreesFahrenheit")
+    p.add_argument("--dr-priority", type=int, default=10, choices=range(1, 17), metavar="1..16",
+                   help="the DR agent's write priority the watchdog releases (default 10)")
+    p.add_argument("--heartbeat-timeout", type=float, default=30.0, metavar="S",
+                   help="wall seconds without a heartbeat change before the watchdog "
+                        "releases the DR slot (default 30)")
+    clock = p.add_argument_group("campus clock")
+    clock.add_argument("--time-scale", type=float, default=1.0, metavar="K")
+    clock.add_argument("--epoch", type=float, metavar="UNIX_S", help="default: now")
+    clock.add_argument("--start", metavar="HH:MM", help="campus time at the epoch")
+    p.add_argument("--log-level", default="info")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    logging.basicConfig(stream=sys.stderr, level=args.log_level.upper(),
+                        format=f"[bms {args.building}] %(asctime)s %(levelname)s %(message)s",
+                        datefmt="%H:%M:%S")
+    try:
+        asyncio.run(run(args))
+    except (ConfigError, ValueError, OSError) as exc:
+        print(f"virtual-bms: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,35 @@
+"""``edge-agent --plant bms --points FILE``: open the BMS plant of a point list, cross-checked
+against the campus file before any device is touched."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from edge_agent.bms.plant import BmsPlant
+from edge_agent.bms.points import PointList, PointsError, load_points
+from edge_agent.config.campus import CampusConfig
+from edge_agent.core.thermal import AmbientProfile
+
+
+def check_against_campus(points: PointList, campus: CampusConfig, building: str,
+                         source: str) -> None:
+    """The point list is this building's, and its actuator stays within the comfort band."""
+    if points.building != building:
+        raise PointsError(f"{source}: building: the point list is {points.building!r}'s, "
+                          f"this agent runs {building!r}")
+    tolerance = campus.building(building).comfort_tolerance
+    offset = points.actuator.max_offset
+    if offset is not None and offset > tolerance + 1e-9:
+        raise PointsError(f"{source}: actuator.max_offset: {offset:g} °C exceeds {building}'s "
+                          f"comfort tolerance Δθ = {tolerance:g} °C (campus file)")
+
+
+def open_bms_plant(points_file: Path, campus: CampusConfig, building: str,
+                   logger: logging.Logger | None = None) -> BmsPlant:
+    """Raises :class:`PointsError` (bad point list, unit mismatch: exit 2) or RuntimeError
+    (the BMS does not answer)."""
+    points = load_points(points_file)
+    check_against_campus(points, campus, building, str(points_file))
+    return BmsPlant(points, campus.building(building), AmbientProfile.from_config(campus.ambient),
+                    logger)

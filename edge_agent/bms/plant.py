@@ -1,0 +1,315 @@
+"""A real building behind its BMS: the :class:`~edge_agent.plant.simulated.Plant` of a point list.
+
+Every tick, ``read`` does in one bounded round (all requests concurrently, on the plant's
+:class:`~edge_agent.bms.connection.BmsConnection`): write the heartbeat counter, read the zone
+temperatures (weighted mean, °C), the power meter (kW), the actuator's priority array and the
+status flags of the BACnet inputs that have them (fault → ``sensor-fault``; out of service or
+overridden → ``stale``: the value is not the sensor's).  Which BACnet properties a tick reads,
+in how many requests, and how an override is seen from them: :mod:`edge_agent.bms.reads` (the
+agent's CPU per tick is mostly per request and per priority array).
+``command_ramp`` turns the controller's ramp into the actuator's value through the local loop of
+:mod:`edge_agent.bms.actuation` and writes it at the configured priority, and only there.
+
+Safety (docs/integrator.md):
+
+- at start: every declared unit is checked against the object's ``units`` property (a
+  mismatch is a :class:`~edge_agent.bms.points.PointsError` naming the point), and a write of ours
+  left in the priority array by a crash is relinquished (logged);
+- an operator's write at a *higher* priority (a lower number) than ours is an override: the
+  reading carries ``fault="override"``, the agent stops following and the plant stops writing
+  (``release``), until the slot is released;
+- any failed, timed-out or non-finite read is reported in ``Measurement.fault``;
+- ``release`` and ``close`` write Null at our priority (the BMS is back on its own schedule);
+  ``close`` also relinquishes the heartbeat, so the BMS's watchdog sees the agent gone.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import time
+from collections.abc import Callable, Coroutine
+from functools import partial
+from typing import Any, TypeVar
+
+from edge_agent.bms.actuation import LocalLoop, proportional_band_sensitivity
+from edge_agent.bms.bacnet_client import BacnetClient
+from edge_agent.bms.connection import BmsConnection
+from edge_agent.bms.device_io import DeviceError
+from edge_agent.bms.points import BACNET_UNITS, Point, PointList, PointsError, from_si, to_si
+from edge_agent.bms.reads import TickReads, point_value
+from edge_agent.config.campus import BuildingConfig
+from edge_agent.core.thermal import AmbientProfile
+from edge_agent.plant.base import Measurement
+
+T = TypeVar("T")
+HEARTBEAT_WRAP = 1_000_000  # the counter restarts at 0 here (a float32 AV stays exact)
+FAULT_ORDER = ("unreachable", "timeout", "device-error", "sensor-fault", "stale", "bad-value",
+               "override")
+
+
+def named(point: str, where: str, call: Callable[[], T]) -> T:
+    """``call()``; a device refusing the point (unknown object, property or register) is an
+    error of the point list, naming the point."""
+    try:
+        return call()
+    except DeviceError as exc:
+        if exc.reason == "device-error":
+            raise PointsError(f"point {point!r} ({where}): the device refuses it: "
+                              f"{exc.detail}") from None
+        raise
+
+
+def check_units(points: PointList, read_units: Callable[[str], str]) -> None:
+    """Each BACnet point's declared units against the object's own ``units`` property."""
+    declared: list[tuple[str, str | None, str]] = [
+        (p.name, p.object, p.units) for p in points.zone_temperatures if p.protocol == "bacnet"]
+    meter = points.power_meter
+    if meter.protocol == "bacnet":
+        declared.append((meter.name, meter.object, meter.units))
+    declared.append((points.actuator.name, points.actuator.object, points.actuator.units))
+    for name, obj, units in declared:
+        assert obj is not None
+        actual = named(name, obj, partial(read_units, obj))
+        if actual != BACNET_UNITS[units]:
+            raise PointsError(f"point {name!r} ({obj}): the point list says {units} "
+                              f"({BACNET_UNITS[units]}) but the device reports {actual}")
+
+
+def where(point: Point) -> str:
+    return point.object or f"{point.register_kind} register {point.first_register}"
+
+
+def bacnet_inputs(points: PointList) -> list[str]:
+    """The BACnet objects of the zone temperatures and the meter."""
+    inputs = [*points.zone_temperatures, points.power_meter]
+    return [p.object for p in inputs if p.protocol == "bacnet" and p.object is not None]
+
+
+def flag_fault(flags: Any) -> str | None:
+    """BACnet status flags [in-alarm, fault, overridden, out-of-service] → a fault: the
+    sensor reports itself faulty, or its value is not the sensor's (overridden at the BMS,
+    out of service): stale."""
+    if isinstance(flags, BaseException):
+        return None  # counted as a failed request already
+    bits = [int(b) for b in flags]
+    if len(bits) >= 2 and bits[1]:
+        return "sensor-fault"
+    if any(bits[2:4]):
+        return "stale"
+    return None
+
+
+def failure_reason(error: BaseException, log: logging.Logger) -> str:
+    if isinstance(error, DeviceError):
+        return error.reason
+    log.warning("BMS request: %s: %s", type(error).__name__, error)
+    return "device-error"
+
+
+def first_fault(faults: list[str]) -> str | None:
+    """The most telling of several faults (a dead device explains a bad value)."""
+    if not faults:
+        return None
+    return min(faults, key=lambda f: FAULT_ORDER.index(f) if f in FAULT_ORDER
+               else len(FAULT_ORDER))
+
+
+class BmsPlant:
+    """The building of ``points`` through its BACnet/IP device and Modbus TCP meter."""
+
+    def __init__(self, points: PointList, building: BuildingConfig, ambient: AmbientProfile,
+                 logger: logging.Logger | None = None, start_wait_s: float = 10.0) -> None:
+        self.points = points
+        self.ambient = ambient
+        self.log = logger or logging.getLogger(f"edge_agent.bms.{points.building}")
+        self.actuator = points.actuator
+        self.weights = points.weights()
+        self.io = BmsConnection(points)
+        self.timeout_s = self.io.timeout_s
+        self.local = LocalLoop(points.actuator, building.max_power_kw,
+                               proportional_band_sensitivity(building.max_power_kw,
+                                                             building.comfort_tolerance))
+        self.heartbeat = 0
+        self.flagged: list[str] = []  # BACnet inputs whose status flags are read every tick
+        self.reads: TickReads | None = None  # a tick's BACnet reads (bms_reads.py)
+        self.written: float | None = None  # our value in the actuator's slot, as written
+        self.base_setpoint_c: float | None = None
+        self.last_power_kw: float | None = None
+        self.write_fault: str | None = None
+        self.released_pending = False  # a relinquish that failed, retried on the next release
+        self.closed = False
+        try:
+            self._start(start_wait_s)
+        except BaseException:
+            self.close()
+            raise
+
+    def _call(self, coroutine: Coroutine[Any, Any, Any]) -> Any:
+        return self.io.call(coroutine)
+
+    def _bac(self) -> BacnetClient:
+        return self.io.bac
+
+    # --- start ---------------------------------------------------------------------------
+    def _start(self, wait_s: float) -> None:
+        deadline = time.monotonic() + wait_s
+        while True:
+            try:
+                self._call(self.io.open())
+                check_units(self.points, lambda obj: self._call(self._bac().read_units(obj)))
+                for p in [*self.points.zone_temperatures, self.points.power_meter]:
+                    named(p.name, where(p), partial(self._call, self.io.read_point(p)))
+                break
+            except DeviceError as exc:
+                if time.monotonic() >= deadline:
+                    raise RuntimeError(f"{self.points.building}: the BMS does not answer "
+                                       f"({exc})") from None
+                time.sleep(0.2)
+        self.flagged = [o for o in bacnet_inputs(self.points) if self._has_flags(o)]
+        self.reads = TickReads(self.points, bacnet_inputs(self.points), self.flagged)
+        refused = self.reads.probe(self._bac(), self._call)
+        if refused is not None:
+            self.log.info("no ReadPropertyMultiple (%s): one request per property", refused)
+        obj, priority = self.actuator.object, self.actuator.priority
+        for name, o in ((self.points.heartbeat.name, self.points.heartbeat.object),
+                        (self.actuator.name, obj)):
+            slots = named(name, o, partial(self._call, self._bac().read_priority_array(o)))
+        stale = slots[priority - 1]
+        if stale is not None:
+            self.log.warning("%s (%s): a write of %g at our priority %d is left from a "
+                             "previous run: relinquished", self.actuator.name, obj, stale,
+                             priority)
+            self._call(self._bac().relinquish(obj, priority))
+
+    # --- Plant ---------------------------------------------------------------------------
+    async def _read_all(self) -> tuple[list[Any], Any, bool | BaseException, list[Any]]:
+        """Zones, meter, whether an operator overrides us (from the priority array, or from
+        our write masked when it was not read); the heartbeat and status flags."""
+        bac, reads = self._bac(), self.reads
+        assert reads is not None
+        self.heartbeat = (self.heartbeat + 1) % HEARTBEAT_WRAP
+        beat = bac.write(self.points.heartbeat.object, float(self.heartbeat),
+                         self.actuator.priority)
+        inputs = [*self.points.zone_temperatures, self.points.power_meter]
+        modbus = [self.io.read_point(p) for p in inputs if p.protocol == "modbus"]
+        gathered: list[Any] = list(await asyncio.gather(
+            reads.run(bac, self.local.engaged), *modbus, beat, return_exceptions=True))
+        bacnet, answers = gathered[0], gathered[1:]
+        if isinstance(bacnet, BaseException):  # not expected: each read carries its own
+            raise bacnet
+        values = iter(answers[:len(modbus)])
+        read = [next(values) if p.protocol == "modbus" else
+                point_value(bacnet[(p.object or "", "present-value")], p) for p in inputs]
+        slots = reads.slots(bacnet)
+        override: bool | BaseException = slots if isinstance(slots, BaseException) else \
+            reads.masked(bacnet, self.written) if slots is None else self._overridden(slots)
+        flags = [bacnet[(o, "status-flags")] for o in self.flagged]
+        return read[:-1], read[-1], override, [answers[-1], *flags]
+
+    def read(self, campus_time_s: float) -> Measurement:
+        ambient = float(self.ambient(campus_time_s))
+        try:
+            zones, power, override, others = self._call(self._read_all())
+        except DeviceError as exc:
+            return Measurement(math.nan, math.nan, ambient, fault=exc.reason)
+        faults = [failure_reason(r, self.log) for r in (*zones, power, override, *others)
+                  if isinstance(r, BaseException)]
+        faults += [f for f in map(flag_fault, others[1:]) if f is not None]
+        temperature = math.nan
+        if not any(isinstance(z, BaseException) for z in zones):
+            temperature = sum(w * to_si(z, p.units) for w, z, p in
+                              zip(self.weights, zones, self.points.zone_temperatures,
+                                  strict=True))
+        power_kw = math.nan if isinstance(power, BaseException) else \
+            to_si(power, self.points.power_meter.units)
+        if not (math.isfinite(temperature) and math.isfinite(power_kw)) and not faults:
+            faults.append("bad-value")
+        if math.isfinite(power_kw):
+            self.last_power_kw = power_kw
+        if override is True:
+            faults.append("override")
+        if self.write_fault is not None:
+            faults.append(self.write_fault)
+        return Measurement(temperature, power_kw, ambient, fault=first_fault(faults))
+
+    def _has_flags(self, obj: str) -> bool:
+        try:
+            self._call(self._bac().read(obj, "status-flags"))
+            return True
+        except DeviceError:
+            return False
+
+    def _overridden(self, slots: list[float | None]) -> bool:
+        """A non-null slot at a higher priority (a lower number) than ours."""
+        return any(v is not None for v in slots[:self.actuator.priority - 1])
+
+    def command_ramp(self, ramp_kw_per_s: float, campus_time_s: float, step_s: float) -> None:
+        if self.last_power_kw is None:
+            return  # no meter reading yet: nothing to follow from
+        try:
+            if not self.local.engaged:
+                self._engage()
+            value = self.local.update(self.last_power_kw, ramp_kw_per_s, step_s)
+            if self.actuator.kind == "setpoint-offset":
+                assert self.base_setpoint_c is not None
+                value = from_si(self.base_setpoint_c + value, self.actuator.units)
+            self._call(self._bac().write(self.actuator.object, value, self.actuator.priority))
+            self.written = value
+            self.write_fault = None
+        except DeviceError as exc:
+            self.write_fault = exc.reason
+            self.log.warning("%s: write failed (%s)", self.actuator.name, exc)
+
+    def _engage(self) -> None:
+        """Take the actuator: P_ref := meter; the BMS's own setpoint (the relinquish default)
+        is the base of offsets."""
+        assert self.last_power_kw is not None
+        if self.actuator.kind == "setpoint-offset":
+            self.base_setpoint_c = to_si(self._call(self._bac().read_float(
+                self.actuator.object, "relinquish-default")), self.actuator.units)
+        # a demand limit starts at the fleet's present draw (100·P/rated): binding from the
+        # first write without moving the power; the BMS's own limit is usually 100 % (idle)
+        self.local.engage(self.last_power_kw)
+        self.log.info("%s: following, P_ref seeded at %.1f kW", self.actuator.name,
+                      self.last_power_kw)
+
+    def release(self, ramp_kw_per_s: float, campus_time_s: float, step_s: float) -> None:
+        if not (self.local.engaged or self.released_pending or self.write_fault):
+            return
+        self.local.release()
+        self.written = None
+        try:
+            self._call(self._bac().relinquish(self.actuator.object, self.actuator.priority))
+            self.released_pending = False
+            self.write_fault = None
+            self.log.warning("%s: relinquished priority %d, the BMS has it back",
+                             self.actuator.name, self.actuator.priority)
+        except DeviceError as exc:
+            self.released_pending = True
+            self.log.warning("%s: relinquish failed (%s), retrying", self.actuator.name, exc)
+
+    def true_temperature(self) -> float | None:
+        return None
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        if self.io.bacnet is not None:
+            objects = (self.actuator.object, self.points.heartbeat.object)
+            try:
+                results = self._call(self.io.relinquish_all(objects, self.actuator.priority))
+            except DeviceError as exc:
+                results = [exc] * len(objects)
+            for obj, result in zip(objects, results, strict=True):
+                if isinstance(result, BaseException):
+                    self.log.warning("close: relinquish %s failed (%s)", obj, result)
+                else:
+                    self.log.info("closed: relinquished priority %d of %s",
+                                  self.actuator.priority, obj)
+        try:
+            self.io.close()
+        except DeviceError as exc:
+            self.log.warning("close: %s", exc)

@@ -1,0 +1,102 @@
+"""The command-line flags that several programs share, declared once.
+
+Zenoh's session flags follow zenoh-python's examples (``-e/--connect``, ``-l/--listen``,
+``-c/--config``), with ``--zenoh-mode`` for their ``-m/--mode`` (``--mode`` is the estimation
+mode here); the campus clock's flags; ``--version``; ``--json`` for commands that change
+something; and argument types that turn a bad value into one argparse line.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from edge_agent import __version__
+from edge_agent.config.campus import DEFAULT_CAMPUS
+from edge_agent.net.endpoint_policy import require_secure
+from edge_agent.net.session import DEFAULT_ROUTER, ZenohMode, ZenohOptions
+
+
+def add_version_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--version", action="version",
+                        version=f"%(prog)s (campus-dr) {__version__}")
+
+
+def add_json_argument(parser: argparse.ArgumentParser, what: str = "the result") -> None:
+    parser.add_argument("--json", action="store_true", help=f"print {what} as JSON")
+
+
+def add_campus_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--campus", type=Path, default=DEFAULT_CAMPUS, metavar="FILE",
+                        help="campus file (default: the embedded campus of Table 1, "
+                             "edge_agent/data/campus.toml)")
+
+
+def add_log_level_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--log-level", default="info",
+                        choices=["debug", "info", "warning", "error"],
+                        help="default info")
+
+
+def typed(convert: Callable[[str], Any], what: str) -> Callable[[str], Any]:
+    """An argparse type from ``convert``: its ValueError becomes ``what: reason``."""
+    def wrapped(text: str) -> Any:
+        try:
+            return convert(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(f"{what}: {exc}") from None
+    return wrapped
+
+
+def positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1; got {value}")
+    return value
+
+
+def add_clock_arguments(parser: argparse.ArgumentParser) -> None:
+    group = parser.add_argument_group("campus clock",
+                                      "campus_time = start + (wall - epoch) * time_scale")
+    group.add_argument("--time-scale", type=float, default=1.0, metavar="K",
+                       help="run K times faster than the wall clock (default 1: real time)")
+    group.add_argument("--epoch", type=float, metavar="UNIX_S",
+                       help="wall time (unix s) shared by every process of a run (default: now)")
+    group.add_argument("--start", metavar="HH:MM",
+                       help="campus time at the epoch (default: the local time of day)")
+
+
+def add_zenoh_arguments(parser: argparse.ArgumentParser, default_mode: ZenohMode = "client"
+                        ) -> None:
+    group = parser.add_argument_group(
+        "zenoh", "the session (zenoh-python's -m/--mode is --zenoh-mode here: --mode is the "
+                 "estimation mode); multicast scouting is always off")
+    group.add_argument("--zenoh-mode", choices=["peer", "client", "router"], default=default_mode,
+                       help=f"zenoh session mode (default {default_mode})")
+    group.add_argument("-e", "--connect", action="append", metavar="ENDPOINT",
+                       help=f"endpoint to connect to, repeatable (default for a client: "
+                            f"{DEFAULT_ROUTER})")
+    group.add_argument("-l", "--listen", action="append", metavar="ENDPOINT",
+                       help="endpoint to listen on, repeatable (default: none)")
+    group.add_argument("-c", "--config", type=Path, metavar="FILE.json5",
+                       help="zenoh configuration file; --connect/--listen override its values")
+    group.add_argument("--insecure", action="store_true",
+                       help="allow plain tcp/udp/ws endpoints off loopback (unauthenticated; "
+                            "default: refused, use the mTLS profile of deploy/secure/)")
+
+
+def zenoh_options(args: argparse.Namespace) -> ZenohOptions:
+    """The session options of a program's command line; a plain endpoint off the host without
+    ``--insecure`` ends the program here (exit 2, one line: ``edge_agent.net.endpoint_policy``)."""
+    options = ZenohOptions(mode=args.zenoh_mode, connect=args.connect, listen=args.listen,
+                           config_file=args.config)
+    try:
+        config = options.build()
+    except (zenoh.ZError, ValueError):  # a bad --config file: opening the session says so
+        return options
+    require_secure(config, getattr(args, "insecure", False))
+    return options

@@ -1,0 +1,83 @@
+"""Saturated sliding-mode consensus controller, eq. (13)–(15), and its gain design.
+
+    v̂_i = −K_i δ̂_i − ρ_i sgn(K_i δ̂_i),      u_i = sat_ū(v̂_i)                 (eq. 14, 13)
+
+Gains are designed in normalized form from physical quantities (docs/design.md, "Facts of the
+campus": raw gains span 1e-7 … 1e6).  With d_i the in-degree of building i (leader pinning
+included), the consensus error obeys δ̇_i2 = a_i δ_i2 + b_i d_i u_i + (neighbours' inputs), so
+
+    K_i = [ω_f ω_s, ω_f + ω_s + a_i] / (b_i d_i)
+
+places the poles of each building's own loop at −ω_f and −ω_s.  The fast pole (τ_ξ = 1 min)
+aligns comfort *rates*, which is what carries the commitment; the slow one (τ_ε = 30 min) aligns
+comfort *levels*.  A fast level loop would turn every 10⁻⁴ of comfort-index noise or bias between
+neighbours into tens of kW (closing Δε in τ needs Δξ = Δε/τ, i.e. ΔP = Δε/(τ|b|)).  For a graph
+without cycles among the followers, L + D0 is triangular and these are exactly the eigenvalues
+of the closed loop 𝒜 of eq. (20) (tests check it).  ρ_i is a fraction of ū_i, which keeps
+ρ_max < min ū_i (eq. 16).
+
+Discretization of sgn(K_i δ̂_i): ``explicit`` evaluates it at the current estimate (it flips
+every sample in sliding); ``implicit`` selects s ∈ sgn(σ⁺) for the predicted σ⁺ = K_i δ̂_i⁺
+one step ahead, in closed form
+
+    σ⁺ = σ_free − h k2 ρ s,  σ_free = (1 − h k2) σ + h (K1 + K2 a) δ̂2,
+    s = clip(σ_free/(h k2 ρ), −1, 1),   k2 = ω_f + ω_s + a.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from edge_agent.core.arrays import FloatArray
+
+
+@dataclass(frozen=True)
+class ControllerGains:
+    gain: FloatArray  # K_i, shape (n, 2) [kW/s per unit δ1, kW/s per unit δ2 (1/s)]
+    switching: FloatArray  # ρ_i [kW/s]
+    ramp_limit: FloatArray  # ū_i [kW/s]
+    normalized_rate_gain: FloatArray  # k2 = ω_f + ω_s + a_i [1/s], for the implicit selection
+
+    @classmethod
+    def design(cls, a: FloatArray, b: FloatArray, degree: FloatArray, ramp_limit: FloatArray,
+               rate_time_constant: float, comfort_time_constant: float,
+               switching_fraction: float) -> ControllerGains:
+        fast, slow = 1.0 / rate_time_constant, 1.0 / comfort_time_constant
+        k1 = np.full_like(a, fast * slow)
+        k2 = fast + slow + a
+        scale = b * degree
+        return cls(gain=np.stack([k1 / scale, k2 / scale], axis=1),
+                   switching=switching_fraction * ramp_limit,
+                   ramp_limit=np.asarray(ramp_limit, dtype=np.float64),
+                   normalized_rate_gain=k2)
+
+
+def sliding_variable(gains: ControllerGains, estimate: FloatArray) -> FloatArray:
+    """σ_i = K_i δ̂_i [kW/s]."""
+    return gains.gain[:, 0] * estimate[:, 0] + gains.gain[:, 1] * estimate[:, 1]
+
+
+def saturate(value: FloatArray, limit: FloatArray) -> FloatArray:
+    """eq. (13): sat_ū(v) = sgn(v)·min(|v|, ū)."""
+    return np.minimum(np.maximum(value, -limit), limit)
+
+
+def control_explicit(gains: ControllerGains, estimate: FloatArray, a: FloatArray, step: float
+                     ) -> FloatArray:
+    """eq. (14) as published: v̂ = −Kδ̂ − ρ sgn(Kδ̂); the caller saturates (eq. 15)."""
+    sigma = sliding_variable(gains, estimate)
+    return -sigma - gains.switching * np.sign(sigma)
+
+
+def control_implicit(gains: ControllerGains, estimate: FloatArray, a: FloatArray, step: float
+                     ) -> FloatArray:
+    """eq. (14) with the implicit selection of sgn(Kδ̂) (module docstring); not saturated."""
+    sigma = sliding_variable(gains, estimate)
+    k2 = gains.normalized_rate_gain
+    free = (1.0 - step * k2) * sigma + step * (gains.gain[:, 0] + gains.gain[:, 1] * a) \
+        * estimate[:, 1]
+    width = step * k2 * gains.switching
+    selection = np.minimum(np.maximum(free / np.where(width > 0, width, 1.0), -1.0), 1.0)
+    return -sigma - gains.switching * selection

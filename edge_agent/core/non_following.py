@@ -1,0 +1,99 @@
+"""Buildings that stop following mid-event: the others carry their share at once (beyond the paper).
+
+A building whose own control has the actuator (an operator override at a higher priority, or
+readings its agent cannot trust: ``edge_agent/reading_guard.py``) no longer delivers the share
+the leader's trajectory counts on.  Without this module only the campus-meter loop (a 10 min
+integral, ``trajectory.py``) would make it up.  The building says so in its ``PowerReading``
+(``following = false``); the campus meter lists those buildings with their metered power in its
+``CampusMeter`` of the same tick (``edge_agent/net/wire.py``, schema v2), and the leader then
+
+- sums S_a, S_b over the buildings that still follow (``CampusAggregate.from_model`` with the
+  mask, as for saturated buildings), and
+- takes what each non-follower j still delivers off the commitment the followers must meet,
+  D_j = P_base,j(θamb) − P_j (its metered reduction below its model baseline, eq. 1 at its
+  setpoint; negative while it rebounds):
+
+      ξ0 = (R_eff − Σ D_j − S_a'(ε0 − ½)) / S_b'.
+
+While j still delivers its model share (ξ0 + |a_j|(ε0 − ½))/|b_j|, the switch moves neither
+ε_ref nor ξ_ref (the followers' part of the sum is what it was); from then on the followers pick
+up, tick by tick, whatever j stops delivering: an override that holds j where DR had it costs
+nothing, one that sends j back to its own schedule is carried by the others within their ramp
+limits.
+
+When j follows again it is not put back into the sum at once (its share would drop onto the
+others before j has taken it up, and its first minutes may rebound): the meter lists it as
+rejoining for two minutes with its power, and the followers keep carrying whatever its metered
+D_j lacks of its model share; j re-enters the sum when its D_j is within one tick of its ramp
+limit ū_j of that share, without a jump for the same reason.  Once the meter no longer lists
+it (or without a meter reading of it), its D_j is taken to move towards its share at ū_j, the
+fastest its controller can.  All this only while the plan commits (R ≠ 0: the event and its
+recovery); outside events nothing is redistributed.  Buildings already out of the plan
+(saturated, ``saturation.py``) are not counted twice.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from edge_agent.core.arrays import BoolArray
+from edge_agent.core.thermal import BuildingParameters
+
+
+class NonFollowing:
+    """Who the leader's sum leaves out, and what they deliver [kW], one update per tick."""
+
+    def __init__(self, model: BuildingParameters, base: BoolArray | None, step_s: float) -> None:
+        """``base``: the buildings the plan counts on at all (default every one)."""
+        self.model, self.step_s = model, step_s
+        self.base: BoolArray = np.ones(len(model), dtype=bool) if base is None else base
+        self.reductions: dict[int, float] = {}  # D_j of the buildings out of the sum
+
+    def _left(self) -> BoolArray:
+        left = self.base.copy()
+        left[list(self.reductions)] = False
+        return left
+
+    @property
+    def mask(self) -> BoolArray:
+        """The buildings summed into the aggregate (all of ``base`` if none would be left)."""
+        left = self._left()
+        return left if left.any() else self.base
+
+    @property
+    def delivered_kw(self) -> float:
+        """Σ D_j of the buildings out of the sum (0 if nobody would be left to carry it)."""
+        return float(sum(self.reductions.values())) if self._left().any() else 0.0
+
+    def update(self, reported: Mapping[int, float] | None, ambient: float, comfort_index: float,
+               comfort_rate: float, committing: bool,
+               rejoining: Mapping[int, float] | None = None) -> bool:
+        """``reported``: building index → metered kW of those not following at this tick
+        (None: no meter reading, hold); ``rejoining``: those following again lately, with
+        theirs; whether the set left out changed."""
+        before = set(self.reductions)
+        if not committing:
+            self.reductions = {}
+        elif reported is not None:
+            self.reductions = self._next(reported, rejoining or {}, ambient, comfort_index,
+                                         comfort_rate)
+        return set(self.reductions) != before
+
+    def _next(self, reported: Mapping[int, float], rejoining: Mapping[int, float],
+              ambient: float, comfort_index: float, comfort_rate: float) -> dict[int, float]:
+        model = self.model
+        baseline = model.baseline_power(ambient)
+        out = {j: float(baseline[j] - p) for j, p in reported.items() if self.base[j]}
+        returning = [j for j in self.reductions if j not in out]
+        if returning:
+            share = model.reduction_for_state(comfort_index, comfort_rate)
+            for j in returning:  # following again: summed once its share is back
+                step = float(model.ramp_limit[j]) * self.step_s
+                d = float(baseline[j] - rejoining[j]) if j in rejoining else \
+                    self.reductions[j] + float(np.clip(share[j] - self.reductions[j], -step,
+                                                       step))
+                if abs(float(share[j]) - d) > step:
+                    out[j] = d
+        return out

@@ -1,0 +1,100 @@
+"""Buildings at their rated power: who cannot follow the consensus, and who is cut off by them.
+
+A building whose baseline n(θamb − θset)/(ηR) (eq. 1 at the setpoint) exceeds its rated fleet
+power n·rated cannot even hold its setpoint: it runs at rated power and warms whatever the plan
+says, so it cannot follow the leader's comfort state (for Table 1, B4 above about 36.5 °C).
+Such a building stops following (it publishes ``following = 0`` and stays at what it can
+draw, like an isolated one), and a follower that hears the leader only through saturated
+buildings is cut off and returns to its baseline too.  The leader's trajectory and the
+feasibility ceiling count only the buildings that still follow, which carry the others' shares
+(beyond the paper, which assumes every building can always follow).
+
+Hysteresis: saturated from baseline ≥ rated, released below RELEASE_FRACTION of rated, so an
+ambient hovering at the threshold does not make a building flap.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from edge_agent.core.arrays import BoolArray, FloatArray
+from edge_agent.core.graph import CommunicationGraph
+from edge_agent.core.thermal import AmbientProfile, BuildingParameters
+
+RELEASE_FRACTION = 0.98
+
+
+def saturated(model: BuildingParameters, ambient: FloatArray | float) -> BoolArray:
+    """Per building: its baseline at this ambient is at or above its rated power."""
+    return np.asarray(model.baseline_power(ambient) >= model.max_power, dtype=bool)
+
+
+def thresholds(model: BuildingParameters) -> tuple[FloatArray, FloatArray]:
+    """Ambients [°C] at which each building saturates, and below which it is released: the
+    baseline is linear in the ambient, n(θamb − θset)/(ηR) = P ⇔ θamb = θset + ηR·P/n."""
+    per_kw = model.cop * model.resistance / model.tcl_count
+    return (model.setpoint + per_kw * model.max_power,
+            model.setpoint + per_kw * RELEASE_FRACTION * model.max_power)
+
+
+def update(state: BoolArray, model: BuildingParameters, ambient: FloatArray | float,
+           limits: tuple[FloatArray, FloatArray] | None = None) -> BoolArray:
+    """The saturation state after one reading of the ambient, with hysteresis; ``limits``:
+    ``thresholds(model)``, precomputed by a caller that updates every control period."""
+    on, off = thresholds(model) if limits is None else limits
+    return np.asarray((ambient >= on) | (state & (ambient > off)), dtype=bool)
+
+
+def cut_off(excluded: BoolArray, source: NDArray[np.intp], target: NDArray[np.intp],
+            leader: int) -> BoolArray:
+    """Buildings not excluded that the leader reaches only through excluded ones."""
+    n = len(excluded)
+    children: list[list[int]] = [[] for _ in range(n)]
+    for s, t in zip(source.tolist(), target.tolist(), strict=True):
+        if not excluded[s] and not excluded[t]:
+            children[s].append(t)
+    reached = np.zeros(n, dtype=bool)
+    if not excluded[leader]:
+        reached[leader] = True
+        queue = deque([leader])
+        while queue:
+            for child in children[queue.popleft()]:
+                if not reached[child]:
+                    reached[child] = True
+                    queue.append(child)
+    return np.asarray(~reached & ~excluded, dtype=bool)
+
+
+def participating(model: BuildingParameters, peak_ambient: float, source: NDArray[np.intp],
+                  target: NDArray[np.intp], leader: int) -> tuple[BoolArray, BoolArray, BoolArray]:
+    """(following, saturated, cut off) at the warmest ambient of an event."""
+    hot = saturated(model, peak_ambient)
+    lost = cut_off(hot, source, target, leader)
+    return np.asarray(~hot & ~lost, dtype=bool), hot, lost
+
+
+def for_event(model: BuildingParameters, ambient: AmbientProfile, start_s: float, end_s: float,
+              source: NDArray[np.intp], target: NDArray[np.intp], leader: int,
+              step_s: float = 60.0) -> BoolArray:
+    """Who follows the leader through an event: not saturated at its warmest ambient, not cut
+    off behind a saturated building."""
+    times = np.arange(start_s, max(end_s, start_s) + step_s, step_s)
+    return participating(model, float(np.max(ambient(times))), source, target, leader)[0]
+
+
+def for_campus(config: Any) -> Callable[[Any], BoolArray]:
+    """``schedule ↦ who follows through it`` for a campus file (a ``CampusConfig``), at its
+    ambient profile: what the leader's trajectory generator asks of each new plan."""
+    params = BuildingParameters.from_config(config.buildings)
+    graph = CommunicationGraph.from_config(config)
+    ambient = AmbientProfile.from_config(config.ambient)
+
+    def following(schedule: Any) -> BoolArray:
+        return for_event(params, ambient, schedule.start_s, schedule.end_s, graph.source,
+                         graph.target, graph.leader)
+    return following

@@ -1,0 +1,194 @@
+"""Thermal model of the buildings, eq. (1)–(6), vectorized over buildings.
+
+Internal units: s, kW, kJ, °C.  With C in kJ/°C the paper's coefficients are
+
+    a_i = −1/(R_i C_i)                          [1/s]           (eq. 4)
+    b_i = −η_i / (2 Δθ_i C_i n_i)               [1/(kW·s)]      (eq. 4)
+    r_i = (θ_amb − θset_i + Δθ_i)/(2 Δθ_i C_i R_i)   [1/s]      (eq. 4)
+
+and ξ_i = dε_i/dt = a_i ε_i + b_i P_i + r_i.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Self
+
+import numpy as np
+from numpy.typing import NDArray
+
+from edge_agent.config.campus import AmbientConfig, BuildingConfig
+from edge_agent.core.arrays import FloatArray
+
+
+@dataclass(frozen=True)
+class BuildingParameters:
+    """Table 1 in internal units, one entry per building."""
+
+    ids: tuple[str, ...]
+    cop: FloatArray
+    tolerance: FloatArray  # Δθ [°C]
+    setpoint: FloatArray  # θset [°C]
+    resistance: FloatArray  # R [°C/kW]
+    capacitance: FloatArray  # C [kJ/°C]
+    tcl_count: FloatArray  # n
+    max_power: FloatArray  # n·rated [kW]
+    ramp_limit: FloatArray  # ū [kW/s]
+    comfort_guard: FloatArray | None = None  # [°C] beyond the band edge; None: 1 °C
+
+    @classmethod
+    def from_config(cls, buildings: list[BuildingConfig]) -> Self:
+        def column(name: str) -> FloatArray:
+            return np.array([float(getattr(b, name)) for b in buildings])
+
+        return cls(
+            ids=tuple(b.id for b in buildings),
+            cop=column("cop"),
+            tolerance=column("comfort_tolerance"),
+            setpoint=column("setpoint"),
+            resistance=column("thermal_resistance"),
+            capacitance=column("thermal_capacitance"),
+            tcl_count=column("tcl_count"),
+            max_power=np.array([b.max_power_kw for b in buildings]),
+            ramp_limit=column("ramp_limit"),
+            comfort_guard=column("comfort_guard"),
+        )
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def subset(self, index: list[int] | NDArray[np.intp]) -> BuildingParameters:
+        idx = np.asarray(index, dtype=np.intp)
+        fields = {
+            name: getattr(self, name)[idx]
+            for name in ("cop", "tolerance", "setpoint", "resistance", "capacitance",
+                         "tcl_count", "max_power", "ramp_limit", "guard")
+        }
+        fields["comfort_guard"] = fields.pop("guard")
+        return BuildingParameters(ids=tuple(self.ids[i] for i in idx), **fields)
+
+    def with_model_error(self, resistance_factor: FloatArray, capacitance_factor: FloatArray
+                         ) -> BuildingParameters:
+        """The same buildings as a controller with wrong R and C believes them to be."""
+        return replace(self, resistance=self.resistance * resistance_factor,
+                       capacitance=self.capacitance * capacitance_factor)
+
+    @property
+    def guard(self) -> FloatArray:
+        return np.full(len(self.ids), 1.0) if self.comfort_guard is None else self.comfort_guard
+
+    # eq. (4) coefficients
+    @property
+    def a(self) -> FloatArray:
+        return -1.0 / (self.resistance * self.capacitance)
+
+    @property
+    def b(self) -> FloatArray:
+        return -self.cop / (2.0 * self.tolerance * self.capacitance * self.tcl_count)
+
+    def r(self, ambient: FloatArray | float) -> FloatArray:
+        return (np.asarray(ambient) - self.setpoint + self.tolerance) / (
+            2.0 * self.tolerance * self.capacitance * self.resistance
+        )
+
+    def comfort_index(self, temperature: FloatArray) -> FloatArray:
+        """eq. (2): ε = (θ − θset + Δθ)/(2Δθ); ε = ½ at the setpoint, [0, 1] is the band."""
+        return (temperature - self.setpoint + self.tolerance) / (2.0 * self.tolerance)
+
+    def temperature(self, comfort_index: FloatArray) -> FloatArray:
+        return self.setpoint + (comfort_index - 0.5) * 2.0 * self.tolerance
+
+    def comfort_rate(self, comfort_index: FloatArray, power: FloatArray,
+                     ambient: FloatArray | float) -> FloatArray:
+        """eq. (4): ξ = a ε + b P + r."""
+        return self.a * comfort_index + self.b * power + self.r(ambient)
+
+    def baseline_power(self, ambient: FloatArray | float) -> FloatArray:
+        """Power that holds θ = θset at this ambient (ξ = 0 at ε = ½): n(θamb − θset)/(ηR)."""
+        return self.tcl_count * (np.asarray(ambient) - self.setpoint) / (self.cop * self.resistance)
+
+    def reduction_for_state(self, comfort_index: FloatArray | float,
+                            comfort_rate: FloatArray | float) -> FloatArray:
+        """Reduction below baseline that realises (ε, ξ): (ξ + |a|(ε − ½))/|b| [kW].
+
+        From eq. (4) with P = P_base − ΔP; the ambient term cancels against the baseline.
+        """
+        return (np.asarray(comfort_rate) + np.abs(self.a) * (np.asarray(comfort_index) - 0.5)
+                ) / np.abs(self.b)
+
+    @property
+    def flexibility(self) -> FloatArray:
+        """1/|b_i| [kW·s]: reduction per unit of comfort-index slope; shares follow it."""
+        return 1.0 / np.abs(self.b)
+
+
+@dataclass(frozen=True)
+class AmbientProfile:
+    """Piecewise-linear outdoor temperature, seconds after midnight → °C."""
+
+    times: FloatArray
+    temperatures: FloatArray
+
+    @classmethod
+    def from_config(cls, config: AmbientConfig) -> Self:
+        return cls(np.array([p.time for p in config.profile]),
+                   np.array([p.temperature for p in config.profile]))
+
+    def __call__(self, t: FloatArray | float) -> FloatArray:
+        return np.asarray(np.interp(t, self.times, self.temperatures), dtype=np.float64)
+
+
+class ThermalPlant:
+    """The real buildings of eq. (1), integrated exactly over each step with P held.
+
+    θ_{k+1} = θ∞ + (θ_k − θ∞)·exp(−h/RC), θ∞ = θ_amb − ηRP/n (zero-order hold on P and on the
+    ambient at mid-step).  The power integrates the controller's ramp u = dP/dt, clipped at the
+    ramp limit and at 0 … n·rated.
+    """
+
+    def __init__(self, params: BuildingParameters, temperature: FloatArray, power: FloatArray
+                 ) -> None:
+        self.params = params
+        self.temperature = np.array(temperature, dtype=np.float64)
+        self.power = np.array(power, dtype=np.float64)
+        self._tau = params.resistance * params.capacitance
+        self._gain = params.cop * params.resistance / params.tcl_count
+        self._decay: tuple[float, FloatArray] = (0.0, np.ones(len(params)))
+
+    @classmethod
+    def at_setpoint(cls, params: BuildingParameters, ambient: float) -> ThermalPlant:
+        """Steady state at the setpoint: θ = θset, P = baseline (clipped to what it can draw)."""
+        power = np.clip(params.baseline_power(ambient), 0.0, params.max_power)
+        return cls(params, params.setpoint.copy(), power)
+
+    def step(self, ramp: FloatArray, ambient_mid: FloatArray | float, step: float) -> FloatArray:
+        """Apply u for one step and advance θ; returns the ramp the actuators really made.
+
+        The power moves linearly from P_k to P_{k+1} within the step, so θ sees its mean.
+        """
+        limit = self.params.ramp_limit
+        limited = np.minimum(np.maximum(ramp, -limit), limit)
+        new_power = np.minimum(np.maximum(self.power + step * limited, 0.0),
+                               self.params.max_power)
+        realised = (new_power - self.power) / step
+        steady = np.asarray(ambient_mid) - self._gain * 0.5 * (self.power + new_power)
+        if self._decay[0] != step:
+            self._decay = (step, np.exp(-step / self._tau))
+        self.temperature = steady + (self.temperature - steady) * self._decay[1]
+        self.power = new_power
+        return realised
+
+
+@dataclass(frozen=True)
+class TemperatureSensor:
+    """A room-temperature sensor: white noise of std ``noise`` [°C], then quantization."""
+
+    noise: float = 0.0
+    quantization: float = 0.0
+
+    def read(self, temperature: FloatArray, rng: np.random.Generator) -> FloatArray:
+        reading = temperature + self.noise * rng.standard_normal(temperature.shape) \
+            if self.noise > 0 else temperature.copy()
+        if self.quantization > 0:
+            reading = np.round(reading / self.quantization) * self.quantization
+        return reading

@@ -1,0 +1,209 @@
+"""From the manager's commitment R*(t) to the leader's comfort trajectory, and its limits.
+
+If every building shares one comfort state (ε0, ξ0), building i's reduction below its own
+baseline is (ξ0 + |a_i|(ε0 − ½))/|b_i| (docs/design.md; the ambient term cancels).  Summing over
+the campus, the commitment is met when
+
+    ξ0 = (R*(t) − S_a (ε0 − ½)) / S_b,   S_b = Σ 1/|b_i|,   S_a = Σ |a_i|/|b_i|,
+
+an ODE dε0/dt = ξ0 that the leader integrates exactly (first order, time constant S_b/S_a).
+Each building's share is then 1/|b_i| / S_b of the slope term: equal comfort use everywhere.
+
+The trajectory generator runs inside the leader (in the simulator or in B0's edge agent), so the
+plan is followed to its end whatever happens to the console.  With ``campus_loop`` it also closes
+a slow integral loop on the campus main meter (beyond the paper): R_eff = R* + c,
+ċ = (R* − R̂_delivered)/T, frozen while the commitment ramps and shortly after, clamped to
+± authority·R*, and released to 0 outside events.  Given the campus meter's list of buildings
+that do not follow (an operator override, bad readings), the others carry their share at once
+(``edge_agent/core/non_following.py``, beyond the paper).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from edge_agent.core.arrays import FloatArray
+from edge_agent.core.consensus import PlanReference
+from edge_agent.core.non_following import NonFollowing
+from edge_agent.core.recovery import Aggregate, RecoveryLeg
+from edge_agent.core.schedule import CommitmentSchedule
+from edge_agent.core.thermal import BuildingParameters
+
+
+@dataclass(frozen=True)
+class CampusAggregate:
+    """S_a, S_b of the campus as the planner's model knows it, and the leader's a_0, b_0."""
+
+    slope_capacity: float  # S_b = Σ 1/|b_i| [kW·s]
+    decay_capacity: float  # S_a = Σ |a_i|/|b_i| [kW]
+    leader_a: float
+    leader_b: float
+
+    @classmethod
+    def from_model(cls, model: BuildingParameters, leader: int,
+                   following: NDArray[np.bool_] | None = None) -> CampusAggregate:
+        """Sums over the buildings that follow (all, unless some saturate: saturation.py)."""
+        take = np.ones(len(model), dtype=bool) if following is None else following
+        return cls(slope_capacity=float(np.sum(model.flexibility[take])),
+                   decay_capacity=float(np.sum((np.abs(model.a) * model.flexibility)[take])),
+                   leader_a=float(model.a[leader]), leader_b=float(model.b[leader]))
+
+    def rate_for(self, commitment_kw: float, comfort_index: float) -> float:
+        return (commitment_kw - self.decay_capacity * (comfort_index - 0.5)) / self.slope_capacity
+
+    def advance(self, comfort_index: float, commitment_kw: float, step: float) -> float:
+        """Exact step of dε/dt = (R − S_a(ε − ½))/S_b with R held."""
+        equilibrium = 0.5 + commitment_kw / self.decay_capacity
+        return equilibrium + (comfort_index - equilibrium) * math.exp(
+            -step * self.decay_capacity / self.slope_capacity)
+
+
+@dataclass
+class CampusLoopState:
+    """The campus-meter loop's integral correction c and the event's metered baseline."""
+
+    correction_kw: float = 0.0
+    baseline_power_kw: float | None = None  # metered campus power when the event started
+    baseline_ambient: float = 0.0
+
+
+class TrajectoryGenerator:
+    """Steps the leader's reference (ε_ref, ξ_ref) along a schedule, one control period a call."""
+
+    def __init__(self, schedule: CommitmentSchedule, model: BuildingParameters, leader: int,
+                 step: float, campus_loop: bool = False, loop_time_constant: float = 600.0,
+                 loop_authority: float = 0.3, settle_s: float = 300.0,
+                 following: NDArray[np.bool_] | None = None,
+                 following_for: Callable[[CommitmentSchedule], NDArray[np.bool_]] | None = None
+                 ) -> None:
+        """``following``: the buildings that follow (default all); ``following_for``: how to
+        tell for each new schedule (edge_agent/core/saturation.py)."""
+        self.schedule = schedule
+        self._model, self._leader, self._following_for = model, leader, following_for
+        if following is None and following_for is not None:
+            following = following_for(schedule)
+        self.outside = NonFollowing(model, following, step)
+        self.aggregate = CampusAggregate.from_model(model, leader, self.outside.mask)
+        self.sensitivity_kw_per_degc = float(np.sum(
+            model.tcl_count / (model.cop * model.resistance)))
+        self.step_s = step
+        self.campus_loop = campus_loop
+        self.loop_time_constant = loop_time_constant
+        self.loop_authority = loop_authority
+        self.settle_s = settle_s
+        self.comfort_index = 0.5
+        self.loop = CampusLoopState()
+        self._previous_effective: float | None = None
+        self._previous_outside_kw = 0.0
+        self._rate = 0.0  # ξ_ref of the last reference
+        self.recovery = self._recovery_leg(schedule)
+
+    def _recovery_leg(self, schedule: CommitmentSchedule) -> RecoveryLeg:
+        agg = self.aggregate
+        return RecoveryLeg(schedule.recovery, Aggregate(agg.decay_capacity, agg.slope_capacity),
+                           schedule.peak_kw, schedule.end_s, schedule.changes[-1].ramp_s,
+                           ends_at_zero=schedule.changes[-1].level_kw == 0.0)
+
+    def replace_schedule(self, schedule: CommitmentSchedule) -> None:
+        """A newer plan takes over from the current state (no jump in ε_ref)."""
+        same_end = (schedule.end_s, schedule.recovery) == (self.schedule.end_s,
+                                                           self.schedule.recovery)
+        self.schedule = schedule
+        following = None if self._following_for is None else self._following_for(schedule)
+        if following is not None:
+            self.outside.base = following
+            self._sum_followers()
+        if not same_end or (following is not None and self.recovery.cap_kw is None):
+            self.recovery = self._recovery_leg(schedule)
+
+    def _sum_followers(self) -> None:
+        """S_a, S_b over who follows now; the recovery leg plans with the same sums."""
+        self.aggregate = agg = CampusAggregate.from_model(self._model, self._leader,
+                                                          self.outside.mask)
+        self.recovery.agg = Aggregate(agg.decay_capacity, agg.slope_capacity)
+
+    def _update_loop(self, t: float, commitment: float, campus_meter_kw: float | None,
+                     ambient: float) -> None:
+        loop = self.loop
+        if campus_meter_kw is None:
+            return
+        before_event = t < self.schedule.start_s
+        if before_event or loop.baseline_power_kw is None:
+            # the meter's pre-event reading is the baseline (day-of adjustment by the model's
+            # ambient sensitivity during the event)
+            loop.baseline_power_kw = campus_meter_kw
+            loop.baseline_ambient = ambient
+        if before_event:
+            return
+        baseline = loop.baseline_power_kw + self.sensitivity_kw_per_degc * (
+            ambient - loop.baseline_ambient)
+        delivered = baseline - campus_meter_kw
+        change = self.schedule.changes[self.schedule.change_index(t)]
+        settling = t < change.time_s + change.ramp_s + self.settle_s
+        # a recovery leg (negative commitment) is tracked on the meter too: its cap holds
+        if commitment == 0.0:
+            loop.correction_kw *= max(0.0, 1.0 - self.step_s / self.loop_time_constant)
+        elif not settling:
+            loop.correction_kw += self.step_s * (commitment - delivered) / self.loop_time_constant
+            bound = self.loop_authority * abs(commitment)
+            loop.correction_kw = min(max(loop.correction_kw, -bound), bound)
+
+    def reference(self, t: float, campus_meter_kw: float | None = None,
+                  ambient: float = 0.0, not_following: Mapping[int, float] | None = None,
+                  rejoining: Mapping[int, float] | None = None) -> PlanReference:
+        """The plan at time t; call once per control period, in time order.
+        ``not_following``: building index → metered kW of the buildings that said they do not
+        follow at this tick (the campus meter's list; None: unknown, as before);
+        ``rejoining``: those that follow again since shortly, with theirs."""
+        commitment = self.schedule.level_at(t)
+        planned = self.recovery.commitment(t, commitment, self.comfort_index)
+        if self.campus_loop:
+            self._update_loop(t, planned, campus_meter_kw, ambient)
+        effective = planned + self.loop.correction_kw
+        changed = self.outside.update(not_following, ambient, self.comfort_index, self._rate,
+                                      committing=planned != 0.0, rejoining=rejoining)
+        if changed:
+            self._sum_followers()
+        outside_kw = self.outside.delivered_kw  # what the non-followers deliver themselves
+        aggregate = self.aggregate
+        rate = aggregate.rate_for(effective - outside_kw, self.comfort_index)
+        effective_rate = self.schedule.rate_at(t) if self._previous_effective is None else \
+            (effective - self._previous_effective) / self.step_s
+        if not changed:  # the followers' part changes as the others' delivery does
+            effective_rate -= (outside_kw - self._previous_outside_kw) / self.step_s
+        acceleration = (effective_rate - aggregate.decay_capacity * rate) / \
+            aggregate.slope_capacity
+        reference = PlanReference(comfort_index=self.comfort_index, comfort_rate=rate,
+                                  input_effect=acceleration - aggregate.leader_a * rate,
+                                  commitment_kw=commitment)
+        self._previous_effective, self._previous_outside_kw, self._rate = \
+            effective, outside_kw, rate
+        self.comfort_index = float(aggregate.advance(self.comfort_index, effective - outside_kw,
+                                                     self.step_s))
+        return reference
+
+    @property
+    def model_ids(self) -> tuple[str, ...]:
+        return self._model.ids
+
+    @property
+    def effective_commitment_kw(self) -> float:
+        return (self._previous_effective or 0.0)
+
+
+def leader_trajectory(schedule: CommitmentSchedule, model: BuildingParameters, leader: int,
+                      times: FloatArray, following: NDArray[np.bool_] | None = None
+                      ) -> tuple[FloatArray, FloatArray]:
+    """(ε_ref, ξ_ref) of the open-loop plan at uniformly spaced ``times``."""
+    step = float(times[1] - times[0]) if len(times) > 1 else 1.0
+    generator = TrajectoryGenerator(schedule, model, leader, step, following=following)
+    comfort, rate = np.empty(len(times)), np.empty(len(times))
+    for k, t in enumerate(times):
+        ref = generator.reference(float(t))
+        comfort[k], rate[k] = ref.comfort_index, ref.comfort_rate
+    return comfort, rate

@@ -1,0 +1,87 @@
+"""``leader-console status``: the live campus, from the buildings' published states.
+
+    leader-console status            one snapshot
+    leader-console status --watch    refreshed in place until Ctrl-C
+    leader-console status --json     one snapshot as JSON
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from edge_agent.cli.args import add_campus_argument, add_zenoh_arguments, zenoh_options
+from edge_agent.cli.exit_codes import EXIT_NO_CAMPUS, EXIT_OK
+from edge_agent.config.campus import load_campus
+from leader_console.campus.link import console_session
+from leader_console.campus.status import campus_status, render_status
+from leader_console.cli.args import add_console_arguments
+from leader_console.decisions.adopt import adopt_leader_plan
+from leader_console.decisions.log import DecisionLog, default_log_path
+from leader_console.openadr.status import status_section
+from leader_console.openadr.store import default_store_path
+from leader_console.planning.counterfactual import CampusBaseline
+
+if TYPE_CHECKING:
+    Commands = argparse._SubParsersAction[argparse.ArgumentParser]
+
+
+def register(commands: Commands) -> None:
+    status = commands.add_parser(
+        "status", help="live view of the campus from the buildings' published states",
+        description="Each building's power, reduction, temperature, comfort index, liveness "
+                    "and rejected messages; campus total against baseline and commitment; the "
+                    "active plan; the OpenADR events of the VEN.")
+    add_campus_argument(status)
+    status.add_argument("--watch", action="store_true", help="refresh in place until Ctrl-C")
+    status.add_argument("--interval", type=float, default=1.0, metavar="S",
+                        help="seconds between refreshes of --watch (default 1)")
+    status.add_argument("--json", action="store_true", help="print one snapshot as JSON")
+    status.add_argument("--store", type=Path, default=None, metavar="FILE",
+                        help="the VEN store, for the OpenADR events (default: <campus>-ven"
+                             ".sqlite in the state directory)")
+    add_console_arguments(status)
+    add_zenoh_arguments(status)
+    status.set_defaults(run=run_status, command_parser=status)
+
+
+def run_status(args: argparse.Namespace) -> int:
+    config = load_campus(args.campus)
+    log = DecisionLog(args.log or default_log_path(config.name))
+    store = args.store or default_store_path(config.name)
+    baseline = CampusBaseline.from_config(config)
+    try:
+        with console_session(zenoh_options(args), config) as link:
+            if not link.wait_for_states(args.wait, config.ids if not args.watch else None) \
+                    and not link.view.states:
+                print(f"leader-console: no building state within {args.wait:g} s: is the "
+                      "campus running and reachable?", file=sys.stderr)
+                return EXIT_NO_CAMPUS
+            # a console started later learns the active plan from the leader (decisions/adopt)
+            adopt_leader_plan(link.session, config, link.decoder, log,
+                              link.view.leader_time_s or 0.0)
+            while True:
+                current = campus_status(config, link.view, baseline, link.decoder)
+                active = log.active(config.name, current["campus_time_s"] or 0.0)
+                current["active_plan"] = None if active is None else {
+                    "plan_version": active.plan_version,
+                    "schedule": active.schedule.describe(), "operator": active.operator,
+                    "acknowledged": active.acknowledged}
+                current["openadr_events"], openadr = status_section(store)
+                if args.json:
+                    print(json.dumps(current, indent=2))
+                    return EXIT_OK
+                text = render_status(current, None if active is None else
+                                     active.schedule.describe()) + openadr
+                if not args.watch:
+                    print(text)
+                    return EXIT_OK
+                sys.stdout.write("\x1b[H\x1b[2J" + text + "\n(Ctrl-C to stop watching)\n")
+                sys.stdout.flush()
+                time.sleep(args.interval)
+    except KeyboardInterrupt:
+        return EXIT_OK

@@ -1,0 +1,281 @@
+"""The manager's decisions against a running campus: start, revise, extend, stop, resend, history.
+
+Every decision follows the same path (``docs/architecture.md``, "The life of one event"):
+
+1. read the campus clock from the leader's published state and the active plan from the
+   durable decision log, after adopting the leader's accepted plan if it is newer
+   (``leader_console/decisions/adopt.py``);
+2. build the new schedule, preview it with the in-process simulator and check the ceiling
+   (an infeasible plan is refused, ``--yes`` or not, unless ``--override-ceiling``);
+3. ask for confirmation unless ``--yes``;
+4. append the decision to the log (fsync) *before* publishing, publish it as the next plan
+   version until the leader reports following it, then log the acknowledgment.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from edge_agent.cli.exit_codes import (
+    EXIT_INFEASIBLE,
+    EXIT_NO_ACK,
+    EXIT_NO_CAMPUS,
+    EXIT_OK,
+    EXIT_REFUSED,
+)
+from edge_agent.config.campus import CampusConfig
+from edge_agent.config.units import format_clock, parse_clock
+from edge_agent.core.schedule import CommitmentSchedule
+from edge_agent.net.session import ZenohOptions
+from leader_console.campus.link import console_session
+from leader_console.campus.publisher import PlanPublisher
+from leader_console.decisions.adopt import adopt_leader_plan
+from leader_console.decisions.log import (
+    Action,
+    Decision,
+    DecisionLog,
+    default_log_path,
+    operator_name,
+)
+from leader_console.planning.preview import fitted, preview, render
+from leader_console.settlement.predicted_credit import CreditChoice
+from leader_console.simulation.simulate import Campus
+
+
+class DecisionError(Exception):
+    """A decision that cannot be made as asked; the message is one line for the manager."""
+
+    def __init__(self, message: str, code: int = EXIT_REFUSED) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+@dataclass(frozen=True)
+class DecisionSettings:
+    """How the console decides: what the manager's flags say (``leader_console/cli/args.py``)."""
+
+    zenoh: ZenohOptions
+    log_path: Path | None = None  # None: the state directory's <campus>-decisions.jsonl
+    wait_s: float = 5.0  # for the leader's first state
+    ack_timeout_s: float = 10.0  # for the leader to follow the new version
+    yes: bool = False  # commit without asking
+    override_ceiling: bool = False
+    operator: str | None = None  # None: $USER
+    credit: CreditChoice | None = None  # the predicted credit beside the preview
+    quiet: bool = False  # --json: the preview goes to stderr, the result is one document
+
+    def log(self, campus: CampusConfig) -> DecisionLog:
+        return DecisionLog(self.log_path or default_log_path(campus.name))
+
+
+@dataclass(frozen=True)
+class ChangeRequest:
+    """``revise``/``extend``/``stop``: from ``at`` ("HH:MM" or None: now), to ``to`` kW or by
+    ``add`` kW more, ending at ``until`` (extend only), ramped over ``ramp_s``."""
+
+    at: str | None = None
+    to: float | None = None
+    add: float | None = None
+    until: str | None = None
+    ramp_s: float = 300.0
+
+
+@dataclass
+class Outcome:
+    """What a decision command did: its exit code and its result as data (``--json``)."""
+
+    code: int
+    result: dict[str, Any] = field(default_factory=dict)
+
+
+def _time(text: str | None, now: float, what: str) -> float:
+    if text is None or text == "now":
+        return now
+    when = parse_clock(text)
+    if when < now:
+        raise DecisionError(f"{what} {text} is already past (campus time is "
+                            f"{format_clock(now)})")
+    return when
+
+
+def _confirm(settings: DecisionSettings, question: str) -> bool:
+    if settings.yes:
+        return True
+    if not sys.stdin.isatty():
+        print("leader-console: not a terminal and no --yes: refusing to commit without "
+              "confirmation", file=sys.stderr)
+        return False
+    return input(f"{question} [y/N] ").strip().lower() in ("y", "yes")
+
+
+Request = Callable[[float], CommitmentSchedule]  # campus time now → the requested schedule
+
+
+def new_schedule(action: Action, change: ChangeRequest, active: Decision | None,
+                 now: float, requested: Request | None) -> CommitmentSchedule:
+    if action == "start":
+        if active is not None:
+            raise DecisionError(f"plan v{active.plan_version} is active until "
+                                f"{format_clock(active.schedule.end_s)}; use revise, extend "
+                                "or stop")
+        assert requested is not None
+        schedule = requested(now)
+        if schedule.start_s < now:
+            raise DecisionError(f"the event would start at {format_clock(schedule.start_s)}, "
+                                f"already past (campus time {format_clock(now)})")
+        return schedule
+    if active is None:
+        raise DecisionError("no active plan to change (see `leader-console history`); use "
+                            "start")
+    if requested is not None:  # an OpenADR answer: the VEN's combined plan (openadr/answer.py)
+        return requested(now)
+    schedule = active.schedule
+    at = _time(change.at, now, "--at")
+    if action == "revise":
+        assert change.to is not None
+        return schedule.with_change(at, change.to, change.ramp_s)
+    if action == "extend":
+        return _extended(schedule, change, at)
+    return schedule.with_change(at, 0.0, change.ramp_s)  # stop
+
+
+def _extended(schedule: CommitmentSchedule, change: ChangeRequest, at: float
+              ) -> CommitmentSchedule:
+    level = float(schedule.level_at(at)) + change.add if change.add is not None else change.to
+    if level is None:
+        raise DecisionError("extend needs --add or --to")
+    ending = [c for c in schedule.changes if c.level_kw == 0 and c.time_s > at]
+    end = parse_clock(change.until) if change.until else (ending[0].time_s if ending else None)
+    extended = CommitmentSchedule(changes=tuple(
+        c for c in schedule.with_change(at, level, change.ramp_s).changes
+        if not (c.level_kw == 0 and c.time_s > at)))
+    if end is not None:
+        if end <= at:
+            raise DecisionError("--until must be after --at")
+        extended = extended.with_change(end, 0.0, change.ramp_s)
+    return extended
+
+
+@contextmanager
+def leader_session(settings: DecisionSettings, config: CampusConfig
+                   ) -> Iterator[tuple[PlanPublisher, float] | None]:
+    """A console session's plan publisher and the campus time the leader last published; None
+    (after saying so) if no leader state arrives within ``wait_s``.  The leader's accepted
+    plan, if newer than the log's, is adopted into the log first."""
+    with console_session(settings.zenoh, config) as link:
+        if not link.wait_for_states(settings.wait_s):
+            print(f"leader-console: no state from the leader {config.leader} within "
+                  f"{settings.wait_s:g} s: is the campus running and reachable?",
+                  file=sys.stderr)
+            yield None
+        else:
+            now = link.view.leader_time_s or 0.0
+            adopt_leader_plan(link.session, config, link.decoder, settings.log(config), now)
+            yield PlanPublisher(link.session, link), now
+
+
+ChooseAction = Callable[[Decision | None, float], Action]  # by what runs now (OpenADR)
+
+
+def decide(action: Action | ChooseAction, settings: DecisionSettings, config: CampusConfig,
+           change: ChangeRequest = ChangeRequest(), requested: Request | None = None,
+           event_id: str | None = None, request: str | None = None) -> Outcome:
+    """Preview, check, confirm, log and publish one decision (the steps above)."""
+    try:
+        return _decide(action, settings, config, change, requested, event_id, request)
+    except DecisionError as exc:
+        print(f"leader-console: {exc}", file=sys.stderr)
+        return Outcome(exc.code, {"outcome": "refused", "reason": str(exc)})
+
+
+def _decide(action: Action | ChooseAction, settings: DecisionSettings, config: CampusConfig,
+            change: ChangeRequest, requested: Request | None, event_id: str | None,
+            request: str | None) -> Outcome:
+    log = settings.log(config)
+    with leader_session(settings, config) as connected:
+        if connected is None:
+            return Outcome(EXIT_NO_CAMPUS, {"outcome": "no-campus"})
+        publisher, now = connected
+        active = log.active(config.name, now)
+        if callable(action):
+            action = action(active, now)
+        campus = Campus.from_config(config)
+        # the default rebound cap, fitted to what the campus can draw, is what the leader gets
+        schedule = fitted(campus, new_schedule(action, change, active, now, requested))
+        credit = None if settings.credit is None else settings.credit.function()
+        result = preview(campus, schedule, credit=credit)
+        shown = sys.stderr if settings.quiet else sys.stdout
+        print(f"campus {config.name} at {format_clock(now)} — {action}", file=shown)
+        print(render(result), file=shown)
+        summary = {"action": action, "campus_time_s": now, "schedule": schedule.describe(),
+                   "preview": result.summary()}
+        if not result.feasible:
+            if not settings.override_ceiling:
+                print(f"leader-console: refused: {schedule.peak_kw:g} kW {result.reason}; "
+                      "--yes does not override this, --override-ceiling does", file=sys.stderr)
+                return Outcome(EXIT_INFEASIBLE, {"outcome": "infeasible", **summary})
+            print("WARNING: committing above the ceiling (--override-ceiling)", file=sys.stderr)
+        if not _confirm(settings, f"commit this as plan v{log.next_version(config.name)}?"):
+            return Outcome(EXIT_REFUSED, {"outcome": "not-confirmed", **summary})
+        decision = Decision(
+            campus=config.name, operator=settings.operator or operator_name(), action=action,
+            plan_version=log.next_version(config.name), wall_time_s=time.time(),
+            campus_time_s=now, schedule=schedule, request=request or " ".join(sys.argv[1:]),
+            preview=result.summary(), override_ceiling=settings.override_ceiling,
+            event_id=event_id)
+        log.append(decision)
+        acknowledged = publisher.commit(decision.plan_version, schedule, now,
+                                        settings.ack_timeout_s)
+        log.append(decision.model_copy(update={"acknowledged": acknowledged}))
+        summary |= {"plan_version": decision.plan_version, "accepted": acknowledged}
+        if not acknowledged:
+            print(f"leader-console: plan v{decision.plan_version} published but the leader "
+                  f"did not confirm it within {settings.ack_timeout_s:g} s", file=sys.stderr)
+            return Outcome(EXIT_NO_ACK, {"outcome": "not-acknowledged", **summary})
+        if not settings.quiet:
+            print(f"plan v{decision.plan_version} accepted by {config.leader}: "
+                  f"{schedule.describe()}")
+        return Outcome(EXIT_OK, {"outcome": "accepted", **summary})
+
+
+def resend(settings: DecisionSettings, config: CampusConfig) -> Outcome:
+    """Publish the active plan again, same version: for a leader that restarted mid-event
+    (it holds no plan until it hears one; one it already follows is ignored)."""
+    log = settings.log(config)
+    with leader_session(settings, config) as connected:
+        if connected is None:
+            return Outcome(EXIT_NO_CAMPUS, {"outcome": "no-campus"})
+        publisher, now = connected
+        active = log.active(config.name, now)
+        if active is None:
+            print("leader-console: no active plan to resend", file=sys.stderr)
+            return Outcome(EXIT_REFUSED, {"outcome": "no-active-plan"})
+        result = {"plan_version": active.plan_version, "schedule": active.schedule.describe()}
+        if not publisher.commit(active.plan_version, active.schedule, now,
+                                settings.ack_timeout_s):
+            print(f"leader-console: the leader did not confirm plan v{active.plan_version}",
+                  file=sys.stderr)
+            return Outcome(EXIT_NO_ACK, {"outcome": "not-acknowledged", **result})
+        if not settings.quiet:
+            print(f"plan v{active.plan_version} followed by {config.leader}: "
+                  f"{active.schedule.describe()}")
+        return Outcome(EXIT_OK, {"outcome": "accepted", **result})
+
+
+def history_lines(decisions: list[Decision]) -> list[str]:
+    """The decision log as the manager reads it: one line per decision."""
+    lines = []
+    for d in decisions:
+        ack = {None: "sent", True: "accepted", False: "NOT CONFIRMED"}[d.acknowledged]
+        who = f"from the leader {d.adopted_from}" if d.action == "adopt" else f"by {d.operator}"
+        when = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(d.wall_time_s))
+        lines.append(f"{when}  campus {format_clock(d.campus_time_s)}  v{d.plan_version:<3} "
+                     f"{d.action:<7} {ack:<13} {who}: {d.schedule.describe()}"
+                     + ("  [above the ceiling]" if d.override_ceiling else ""))
+    return lines

@@ -1,0 +1,52 @@
+"""The preview of an OpenADR event: the plan it would make with what runs, as ``plan`` shows it.
+
+The event is mapped to campus time, added to the events already opted in, merged with the
+running plan from now on, and previewed by :func:`leader_console.planning.preview.preview` (with the
+predicted credit when a meter history exists). The store keeps the summary (with the event's
+campus-time pieces, which every later answer reuses) and the rendered text.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from edge_agent.config.campus import CampusConfig
+from leader_console.decisions.decide import DecisionSettings
+from leader_console.openadr.answer import on_event_day, opted_in_terms
+from leader_console.openadr.plan import CampusTimeMap, Term, combined, merged
+from leader_console.openadr.store import EventRow, VenStore
+from leader_console.planning.preview import preview, render
+from leader_console.simulation.simulate import Campus
+
+
+def preview_event(settings: DecisionSettings, ramp_s: float, config: CampusConfig,
+                  campus: Campus, store_path: Path, row: EventRow, clock: CampusTimeMap) -> str:
+    """Preview ``row`` and store it; what to tell the manager."""
+    assert row.event is not None
+    store = VenStore(store_path)
+    try:
+        term = Term.of(row.event, clock)
+        others = opted_in_terms(store, leave_out=row.event_id)
+        now = clock.campus(time.time())
+        active = settings.log(config).active(config.name, now)
+        schedule = merged(None if active is None else active.schedule,
+                          combined([*others, term], ramp_s), now, ramp_s)
+        if schedule is None:
+            store.set_preview(row.event_id, row.modification_number,
+                              {"pieces": term.pieces, "feasible": True, "peak_kw": 0.0,
+                               "ceiling_kw": 0.0, "event_peak_kw": 0.0},
+                              "nothing left to commit")
+            return f"event {row.event_id} mod {row.modification_number}: nothing left to commit"
+        credit = on_event_day(settings, row).credit
+        result = preview(campus, schedule, credit=None if credit is None else credit.function())
+        summary = {**result.summary(), "pieces": term.pieces, "peak_kw": schedule.peak_kw,
+                   "event_peak_kw": row.event.peak_kw,
+                   "predicted_rms_error_kw": round(result.predicted_rms_error_kw, 2)}
+        store.set_preview(row.event_id, row.modification_number, summary, render(result))
+    finally:
+        store.close()
+    return (f"event {row.event_id} mod {row.modification_number} pending: plan peak "
+            f"{schedule.peak_kw:.1f} kW, ceiling {result.ceiling_kw:.1f} kW "
+            f"({'feasible' if result.feasible else 'NOT FEASIBLE'}), answer within "
+            f"{(row.deadline_s or time.time()) - time.time():.0f} s")

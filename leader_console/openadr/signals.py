@@ -1,0 +1,186 @@
+"""OpenADR 2.0b event signals → what the campus is asked to shed, in kW over wall-clock intervals.
+
+An ``oadrDistributeEvent`` (as openleadr parses it) is validated here, once, into a frozen
+:class:`OadrEvent`; anything we cannot honour is refused with a reason (:class:`EventRefusedError`)
+rather than guessed. Two signals are understood:
+
+* ``LOAD_DISPATCH``, type ``delta``: the change of load the utility asks for, in W/kW/MW
+  (``itemUnits``/``siScaleCode`` of the signal's measurement, kW if none is given). A
+  reduction is a negative delta (OpenADR's sign: the change of consumption); a positive delta
+  (consume more) is refused: the campus control sheds load only.
+* ``SIMPLE``, type ``level``: levels 0–3, mapped to kW by :class:`SignalConfig`.
+
+Times stay in wall-clock unix seconds here; :mod:`leader_console.openadr.plan` maps them to the
+campus clock.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from datetime import datetime, timedelta
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+SCALES = {"none": 1e-3, "k": 1.0, "M": 1e3}  # W × SCALES → kW (siScaleCode)
+SUPPORTED = {("LOAD_DISPATCH", "delta"), ("SIMPLE", "level")}
+
+
+class EventRefusedError(ValueError):
+    """An event the VEN cannot honour (the reason is sent to nobody but logged and stored)."""
+
+
+class SignalConfig(BaseModel):
+    """How ``SIMPLE`` levels map to kW of reduction (the utility's program defines them)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
+    simple_levels_kw: tuple[float, float, float, float] = (0.0, 100.0, 300.0, 500.0)
+
+    @field_validator("simple_levels_kw")
+    @classmethod
+    def _sane(cls, levels: tuple[float, ...]) -> tuple[float, ...]:
+        if any(not math.isfinite(x) or x < 0 for x in levels) or levels[0] != 0.0:
+            raise ValueError("levels must be finite, >= 0, and level 0 must be 0 kW")
+        return levels
+
+
+class RequestInterval(BaseModel):
+    """One interval of the event: from ``start_s`` for ``duration_s``, shed ``reduce_kw``."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    start_s: float  # unix
+    duration_s: float = Field(gt=0)
+    payload: float  # as sent (delta in the signal's unit, or the SIMPLE level)
+    reduce_kw: float = Field(ge=0)
+
+    @property
+    def end_s(self) -> float:
+        return self.start_s + self.duration_s
+
+
+class OadrEvent(BaseModel):
+    """What the VEN keeps of one modification of one event."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    event_id: str = Field(min_length=1)
+    modification_number: int = Field(ge=0)
+    status: Literal["none", "far", "near", "active", "completed", "cancelled"]
+    signal_name: str
+    signal_type: str
+    intervals: tuple[RequestInterval, ...]
+    start_s: float  # unix, of the active period
+    duration_s: float = Field(ge=0)
+    response_required: bool
+    market_context: str = ""
+
+    @property
+    def end_s(self) -> float:
+        return self.start_s + self.duration_s
+
+    @property
+    def peak_kw(self) -> float:
+        return max((i.reduce_kw for i in self.intervals), default=0.0)
+
+    def describe(self) -> str:
+        levels = ", ".join(f"{i.reduce_kw:g} kW for {i.duration_s:g} s" for i in self.intervals)
+        return (f"event {self.event_id} mod {self.modification_number} {self.signal_name}/"
+                f"{self.signal_type} ({self.status}): {levels}")
+
+
+def _seconds(value: Any, where: str) -> float:
+    if isinstance(value, timedelta):
+        return value.total_seconds()
+    raise EventRefusedError(f"{where}: expected a duration, got {value!r}")
+
+
+def _unix(value: Any, where: str) -> float:
+    if isinstance(value, datetime) and value.tzinfo is not None:
+        return value.timestamp()
+    raise EventRefusedError(f"{where}: expected a time with a time zone, got {value!r}")
+
+
+def _kw_per_unit(signal: dict[str, Any]) -> float:
+    """kW per unit of a LOAD_DISPATCH payload, from the signal's measurement (kW if none)."""
+    measurement = signal.get("measurement") or {}
+    if not measurement:
+        return 1.0
+    unit = measurement.get("unit") if isinstance(measurement, dict) else None
+    scale = measurement.get("scale", "none") if isinstance(measurement, dict) else None
+    if unit != "W" or scale not in SCALES:
+        raise EventRefusedError(f"event_signals[0].measurement: power in W with scale none/k/M "
+                           f"expected, got unit {unit!r} scale {scale!r}")
+    return SCALES[scale]
+
+
+def _reduction(name: str, payload: float, per_unit: float, config: SignalConfig,
+               where: str) -> float:
+    if name == "SIMPLE":
+        if payload not in (0, 1, 2, 3):
+            raise EventRefusedError(f"{where}: SIMPLE level must be 0, 1, 2 or 3, got {payload!r}")
+        return config.simple_levels_kw[int(payload)]
+    if payload > 0:
+        raise EventRefusedError(f"{where}: LOAD_DISPATCH delta {payload:g} asks for more load; "
+                           "this VEN only sheds (a reduction is a negative delta)")
+    return -payload * per_unit
+
+
+def parse_event(raw: dict[str, Any], config: SignalConfig) -> OadrEvent:
+    """The event as openleadr parsed it → :class:`OadrEvent`, or :class:`EventRefusedError`."""
+    try:
+        descriptor = raw["event_descriptor"]
+        event_id = str(descriptor["event_id"])
+        modification = int(descriptor["modification_number"])
+        signals = raw["event_signals"]
+        if isinstance(signals, dict):
+            signals = signals.get("event_signals", [])
+        period = raw["active_period"]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise EventRefusedError(f"malformed event: missing or bad {exc}") from None
+    if len(signals) != 1:
+        raise EventRefusedError(f"event_signals: exactly one signal supported, got {len(signals)}")
+    signal = signals[0]
+    name, kind = signal.get("signal_name"), signal.get("signal_type")
+    if (name, kind) not in SUPPORTED:
+        raise EventRefusedError(f"event_signals[0]: signal {name}/{kind} not supported (only "
+                           + ", ".join(f"{n}/{t}" for n, t in sorted(SUPPORTED)) + ")")
+    per_unit = _kw_per_unit(signal) if name == "LOAD_DISPATCH" else 1.0
+    intervals = []
+    for k, interval in enumerate(signal.get("intervals") or []):
+        where = f"event_signals[0].intervals[{k}]"
+        payload = interval.get("signal_payload")
+        if not isinstance(payload, int | float) or isinstance(payload, bool) \
+                or not math.isfinite(payload):
+            raise EventRefusedError(f"{where}.signal_payload: a finite number expected, "
+                               f"got {payload!r}")
+        duration = _seconds(interval.get("duration"), f"{where}.duration")
+        if duration <= 0:
+            raise EventRefusedError(f"{where}.duration: must be positive, got {duration:g} s")
+        intervals.append(RequestInterval(
+            start_s=_unix(interval.get("dtstart"), f"{where}.dtstart"), duration_s=duration,
+            payload=float(payload), reduce_kw=_reduction(name, payload, per_unit, config, where)))
+    if not intervals:
+        raise EventRefusedError("event_signals[0].intervals: no intervals")
+    for a, b in itertools.pairwise(intervals):
+        if b.start_s < a.end_s - 1e-6:
+            raise EventRefusedError("event_signals[0].intervals: overlapping or out of order")
+    status = str(descriptor.get("event_status", "none"))
+    try:
+        return OadrEvent(
+            event_id=event_id, modification_number=modification, status=status,
+            signal_name=name, signal_type=kind, intervals=tuple(intervals),
+            start_s=_unix(period.get("dtstart"), "active_period.dtstart"),
+            duration_s=_seconds(period.get("duration"), "active_period.duration"),
+            response_required=raw.get("response_required", "always") == "always",
+            market_context=str(descriptor.get("market_context", "")))
+    except ValueError as exc:  # pydantic's ValidationError names the field
+        raise EventRefusedError(f"malformed event: {exc}"[:400]) from None
+
+
+def response_deadline(event: OadrEvent, now_s: float, before_s: float = 0.0) -> float:
+    """When the VEN must have answered (unix s): the event's start less ``before_s``; for a
+    modification of a running event, its next interval edge after ``now_s`` (less
+    ``before_s``); ``now_s`` if none is left."""
+    edges = sorted({t for i in event.intervals for t in (i.start_s, i.end_s)
+                    if t - before_s > now_s})
+    return float(edges[0] if edges else now_s) - float(before_s)

@@ -1,0 +1,253 @@
+"""The VEN's durable store: every OpenADR event it received, every answer, every report.
+
+One SQLite file per campus (``<campus>-ven.sqlite`` beside the decision log), WAL mode so that
+``leader-console status``/``respond``/``settle`` read and write it while the VEN runs, schema
+versioned with ``PRAGMA user_version``. Each write is its own committed transaction, so a
+crash loses nothing already acknowledged.
+
+* ``events``: one row per (event id, modification number): the event as validated, when it
+  arrived, its response deadline, its status (``pending``, ``opted-in``, ``opted-out``,
+  ``refused``, ``cancelled``, ``superseded``), the preview the decision is based on, or why it
+  was refused.
+* ``responses``: every answer (opt in/out, the kW committed, who: the manager's name,
+  ``policy`` or ``ven``; whether automatic; the plan version it became) and whether the VTN
+  has been told (``sent_s``) or why not yet (``error``).
+* ``reports``: every report the VTN asked for, ``pending`` until sent, ``sent``, or
+  ``unsent`` with the reason.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from edge_agent.config.state import state_file
+from leader_console.openadr.signals import OadrEvent
+
+SCHEMA_VERSION = 1
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS events (
+    event_id TEXT NOT NULL, modification_number INTEGER NOT NULL, received_s REAL NOT NULL,
+    request_id TEXT, status TEXT NOT NULL, deadline_s REAL, event_json TEXT,
+    refused_reason TEXT, preview_json TEXT, preview_text TEXT,
+    PRIMARY KEY (event_id, modification_number));
+CREATE TABLE IF NOT EXISTS responses (
+    id INTEGER PRIMARY KEY AUTOINCREMENT, event_id TEXT NOT NULL,
+    modification_number INTEGER NOT NULL, opt_type TEXT NOT NULL, commit_kw REAL,
+    who TEXT NOT NULL, automatic INTEGER NOT NULL, reason TEXT NOT NULL, plan_version INTEGER,
+    decided_s REAL NOT NULL, sent_s REAL, error TEXT);
+CREATE TABLE IF NOT EXISTS reports (
+    id INTEGER PRIMARY KEY AUTOINCREMENT, report_request_id TEXT NOT NULL,
+    created_s REAL NOT NULL, payload_json TEXT NOT NULL, state TEXT NOT NULL,
+    reason TEXT, attempts INTEGER NOT NULL DEFAULT 0, sent_s REAL);
+"""
+
+
+@dataclass(frozen=True)
+class Response:
+    id: int
+    event_id: str
+    modification_number: int
+    opt_type: str  # optIn / optOut
+    commit_kw: float | None
+    who: str
+    automatic: bool
+    reason: str
+    plan_version: int | None
+    decided_s: float
+    sent_s: float | None
+    error: str | None
+
+
+@dataclass(frozen=True)
+class EventRow:
+    event_id: str
+    modification_number: int
+    received_s: float
+    request_id: str | None
+    status: str
+    deadline_s: float | None
+    event: OadrEvent | None  # None if it could not be read at all
+    refused_reason: str | None
+    preview: dict[str, Any] | None
+    preview_text: str | None
+
+    def display_status(self, now_s: float) -> str:
+        """``active``/``completed`` for an opted-in event by the wall clock, else its status."""
+        if self.status == "opted-in" and self.event is not None:
+            if now_s >= self.event.end_s:
+                return "completed"
+            if now_s >= self.event.start_s:
+                return "active"
+        return self.status
+
+
+@dataclass(frozen=True)
+class Report:
+    id: int
+    report_request_id: str
+    created_s: float
+    payload: dict[str, Any]
+    state: str
+    reason: str | None
+    attempts: int
+
+
+class VenStore:
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._db = sqlite3.connect(path, timeout=10.0, isolation_level=None,
+                                   check_same_thread=False)
+        self._db.row_factory = sqlite3.Row
+        self._db.execute("PRAGMA journal_mode=WAL")
+        version = self._db.execute("PRAGMA user_version").fetchone()[0]
+        if version not in (0, SCHEMA_VERSION):
+            raise ValueError(f"{path}: VEN store schema {version}, this version reads "
+                             f"{SCHEMA_VERSION}")
+        self._db.executescript(_SCHEMA)
+        self._db.execute(f"PRAGMA user_version={SCHEMA_VERSION}")
+
+    def close(self) -> None:
+        self._db.close()
+
+    # events -----------------------------------------------------------------------------
+    def record_event(self, event_id: str, modification_number: int, *, event: OadrEvent | None,
+                     request_id: str | None, status: str, deadline_s: float | None = None,
+                     refused_reason: str | None = None, received_s: float | None = None
+                     ) -> bool:
+        """Store a modification once; False if it was already there (a repeated delivery).
+        Older pending modifications of the same event become ``superseded``."""
+        with self._db:
+            self._db.execute("BEGIN IMMEDIATE")
+            if self._db.execute("SELECT 1 FROM events WHERE event_id=? AND "
+                                "modification_number=?", (event_id, modification_number)
+                                ).fetchone():
+                return False
+            self._db.execute(
+                "UPDATE events SET status='superseded' WHERE event_id=? AND status='pending' "
+                "AND modification_number<?", (event_id, modification_number))
+            self._db.execute(
+                "INSERT INTO events (event_id, modification_number, received_s, request_id, "
+                "status, deadline_s, event_json, refused_reason) VALUES (?,?,?,?,?,?,?,?)",
+                (event_id, modification_number, time.time() if received_s is None else
+                 received_s, request_id, status, deadline_s,
+                 None if event is None else event.model_dump_json(), refused_reason))
+        return True
+
+    def set_preview(self, event_id: str, modification_number: int, summary: dict[str, Any],
+                    text: str) -> None:
+        self._db.execute("UPDATE events SET preview_json=?, preview_text=? WHERE event_id=? "
+                         "AND modification_number=?",
+                         (json.dumps(summary), text, event_id, modification_number))
+
+    def set_status(self, event_id: str, modification_number: int, status: str) -> None:
+        self._db.execute("UPDATE events SET status=? WHERE event_id=? AND "
+                         "modification_number=?", (status, event_id, modification_number))
+
+    def _row(self, r: sqlite3.Row) -> EventRow:
+        return EventRow(
+            event_id=r["event_id"], modification_number=r["modification_number"],
+            received_s=r["received_s"], request_id=r["request_id"], status=r["status"],
+            deadline_s=r["deadline_s"],
+            event=None if r["event_json"] is None else
+            OadrEvent.model_validate_json(r["event_json"]),
+            refused_reason=r["refused_reason"],
+            preview=None if r["preview_json"] is None else json.loads(r["preview_json"]),
+            preview_text=r["preview_text"])
+
+    def events(self, latest_only: bool = True) -> list[EventRow]:
+        """Every event in order of arrival (its latest modification, or all of them)."""
+        rows = self._db.execute("SELECT * FROM events ORDER BY received_s, modification_number"
+                                ).fetchall()
+        out = [self._row(r) for r in rows]
+        if not latest_only:
+            return out
+        latest: dict[str, EventRow] = {}
+        for row in out:
+            if row.event_id not in latest or \
+                    row.modification_number > latest[row.event_id].modification_number:
+                latest[row.event_id] = row
+        return sorted(latest.values(), key=lambda r: r.received_s)
+
+    def event(self, event_id: str, modification_number: int | None = None) -> EventRow | None:
+        rows = [r for r in self.events(latest_only=False) if r.event_id == event_id
+                and (modification_number is None or r.modification_number == modification_number)]
+        return rows[-1] if rows else None
+
+    def accepted(self, event_id: str) -> tuple[EventRow, Response] | None:
+        """The latest modification of an event the campus is opted in to, with its answer."""
+        for row in reversed(self.events(latest_only=False)):
+            if row.event_id == event_id and row.status == "opted-in":
+                answer = self.response(event_id, row.modification_number)
+                if answer is not None:
+                    return row, answer
+        return None
+
+    # responses --------------------------------------------------------------------------
+    def add_response(self, event_id: str, modification_number: int, opt_type: str, *,
+                     who: str, automatic: bool, reason: str, commit_kw: float | None = None,
+                     plan_version: int | None = None, status: str | None = None) -> int:
+        """Record an answer (and the event's new status) in one transaction."""
+        with self._db:
+            self._db.execute("BEGIN IMMEDIATE")
+            cursor = self._db.execute(
+                "INSERT INTO responses (event_id, modification_number, opt_type, commit_kw, who,"
+                " automatic, reason, plan_version, decided_s) VALUES (?,?,?,?,?,?,?,?,?)",
+                (event_id, modification_number, opt_type, commit_kw, who, int(automatic),
+                 reason, plan_version, time.time()))
+            if status is not None:
+                self._db.execute("UPDATE events SET status=? WHERE event_id=? AND "
+                                 "modification_number=?", (status, event_id,
+                                                           modification_number))
+        return int(cursor.lastrowid or 0)
+
+    @staticmethod
+    def _response(r: sqlite3.Row) -> Response:
+        fields = dict(r)
+        fields["automatic"] = bool(fields["automatic"])
+        return Response(**fields)
+
+    def response(self, event_id: str, modification_number: int) -> Response | None:
+        r = self._db.execute("SELECT * FROM responses WHERE event_id=? AND "
+                             "modification_number=? ORDER BY id DESC LIMIT 1",
+                             (event_id, modification_number)).fetchone()
+        return None if r is None else self._response(r)
+
+    def responses(self, unsent_only: bool = False) -> list[Response]:
+        where = " WHERE sent_s IS NULL" if unsent_only else ""
+        return [self._response(r) for r in
+                self._db.execute(f"SELECT * FROM responses{where} ORDER BY id").fetchall()]
+
+    def mark_response(self, response_id: int, sent_s: float | None, error: str | None) -> None:
+        self._db.execute("UPDATE responses SET sent_s=?, error=? WHERE id=?",
+                         (sent_s, error, response_id))
+
+    # reports ----------------------------------------------------------------------------
+    def add_report(self, report_request_id: str, payload: dict[str, Any]) -> int:
+        cursor = self._db.execute(
+            "INSERT INTO reports (report_request_id, created_s, payload_json, state) "
+            "VALUES (?,?,?,'pending')", (report_request_id, time.time(), json.dumps(payload)))
+        return int(cursor.lastrowid or 0)
+
+    def reports(self, state: str | None = None) -> list[Report]:
+        rows = self._db.execute("SELECT * FROM reports" + (" WHERE state=?" if state else "")
+                                + " ORDER BY id", (state,) if state else ()).fetchall()
+        return [Report(id=r["id"], report_request_id=r["report_request_id"],
+                       created_s=r["created_s"], payload=json.loads(r["payload_json"]),
+                       state=r["state"], reason=r["reason"], attempts=r["attempts"])
+                for r in rows]
+
+    def mark_report(self, report_id: int, state: str, reason: str | None = None) -> None:
+        self._db.execute("UPDATE reports SET state=?, reason=?, attempts=attempts+1, "
+                         "sent_s=CASE WHEN ?='sent' THEN ? ELSE sent_s END WHERE id=?",
+                         (state, reason, state, time.time(), report_id))
+
+
+def default_store_path(campus: str) -> Path:
+    """``<campus>-ven.sqlite`` in the state directory (edge_agent/config/state.py)."""
+    return state_file(campus, "ven.sqlite")

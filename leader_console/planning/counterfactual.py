@@ -1,0 +1,31 @@
+"""The campus's model baseline: each building's power that holds its setpoint at the campus
+ambient (as the agents show theirs), and its sum: what status, the recorder and the launcher
+compare the campus power with."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from edge_agent.config.campus import CampusConfig
+from edge_agent.core.arrays import FloatArray
+from edge_agent.core.thermal import AmbientProfile, BuildingParameters
+
+
+@dataclass(frozen=True)
+class CampusBaseline:
+    params: BuildingParameters
+    ambient: AmbientProfile
+
+    @classmethod
+    def from_config(cls, campus: CampusConfig) -> CampusBaseline:
+        return cls(BuildingParameters.from_config(campus.buildings),
+                   AmbientProfile.from_config(campus.ambient))
+
+    def per_building_kw(self, t: float) -> FloatArray:
+        """(n,) at campus time ``t``."""
+        return np.asarray(self.params.baseline_power(float(self.ambient(t))), dtype=np.float64)
+
+    def total_kw(self, t: float) -> float:
+        return float(np.sum(self.per_building_kw(t)))

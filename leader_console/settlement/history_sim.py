@@ -1,0 +1,175 @@
+"""A simulated multi-day meter history with a known counterfactual, for baselines and tests.
+
+Each day gets its own weather: the campus file's ambient profile with the afternoon raised or
+lowered so that the day's peak is drawn around the profile's (normal, ``peak_std_c``, seeded);
+the night stays as in the profile.  The campus load of a day without an event is the thermal
+model's baseline power, eq. (1) at θ = θset, ``n(θamb − θset)/(ηR)`` per building, clipped to
+0 … n·rated, summed over the buildings (each 1-min interval at its mid-minute ambient), times
+a multiplicative noise that stands for what the model does not know (occupancy, equipment):
+a day-level factor, a slow AR(1) term and white noise; a weekend day (when included) draws
+``weekend_factor`` of that (fewer occupants: lower internal gains, which the thermal model of
+the paper does not have).
+
+On the event day the event itself is run by the in-process simulator (the same observer and
+controller code the buildings run) at that day's ambient; the metered load during the
+simulated span is the noisy no-event load minus the reduction the simulator delivered (its
+rebound included).  The true counterfactual — the noisy no-event load of the event day — is
+stored in the history's ``simulated_counterfactual`` table, so each baseline's error is
+measurable.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as dt
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from edge_agent.core.arrays import FloatArray
+from edge_agent.core.modes import DEFAULT_MODE
+from edge_agent.core.schedule import CommitmentSchedule
+from edge_agent.core.thermal import AmbientProfile
+from edge_agent.meter.history import INTERVAL_S, Interval, MeterHistory, midnight
+from leader_console.simulation.simulate import Campus, SimulationOptions, simulate
+
+MINUTES = 1440
+
+
+@dataclass(frozen=True)
+class HistoryOptions:
+    days: int = 11  # ending with the event day
+    event_day: dt.date = dt.date(2026, 7, 15)
+    weekends: bool = False  # False: business days only (N weekdays); True: N calendar days
+    weekend_factor: float = 0.85  # weekend load / weekday load (fewer people, lower gains)
+    peak_std_c: float = 1.0  # day-to-day spread of the daily peak ambient
+    event_peak_offset_c: float | None = 0.0  # the event day's peak − profile's; None: drawn
+    day_noise: float = 0.01  # std of the day-level load factor
+    slow_noise: float = 0.01  # std of the AR(1) term
+    slow_time_constant_s: float = 1800.0
+    white_noise: float = 0.005
+    seed: int = 0
+    mode: str | None = None  # estimation mode of the event day (None: the default)
+
+
+@dataclass(frozen=True)
+class SimulatedHistory:
+    days: tuple[dt.date, ...]
+    peak_c: dict[dt.date, float]
+    event_day: dt.date
+    metered_kw: FloatArray  # (days, 1440)
+    counterfactual_kw: FloatArray  # (1440,) the event day without the event
+    ambient_c: FloatArray  # (days, 1440)
+
+
+def history_days(options: HistoryOptions) -> tuple[dt.date, ...]:
+    days: list[dt.date] = []
+    d = options.event_day
+    while len(days) < options.days:
+        if options.weekends or d.weekday() < 5:
+            days.append(d)
+        d -= dt.timedelta(days=1)
+    return tuple(reversed(days))
+
+
+def day_ambient(profile: AmbientProfile, peak_c: float) -> AmbientProfile:
+    """The profile with its warm part scaled so that its maximum is ``peak_c``: each point
+    moves by (peak − max)·w, w = (θ − min)/(max − min), so the coldest point stays."""
+    low, high = float(profile.temperatures.min()), float(profile.temperatures.max())
+    weight = (profile.temperatures - low) / (high - low) if high > low else \
+        np.ones_like(profile.temperatures)
+    return AmbientProfile(profile.times.copy(), profile.temperatures + (peak_c - high) * weight)
+
+
+def no_event_load(campus: Campus, ambient: AmbientProfile) -> tuple[FloatArray, FloatArray]:
+    """(campus kW, ambient °C) of each minute of a day without an event (mid-minute)."""
+    mid = (np.arange(MINUTES, dtype=np.float64) + 0.5) * INTERVAL_S
+    theta = ambient(mid)
+    params = campus.params
+    power = np.clip(params.baseline_power(theta[:, None]), 0.0, params.max_power)
+    return power.sum(axis=1), theta
+
+
+def load_noise(options: HistoryOptions, rng: np.random.Generator) -> FloatArray:
+    """(1440,) multiplicative factor of one day."""
+    phi = np.exp(-INTERVAL_S / options.slow_time_constant_s)
+    shocks = rng.standard_normal(MINUTES) * options.slow_noise * np.sqrt(1 - phi * phi)
+    slow = np.empty(MINUTES)
+    slow[0] = rng.standard_normal() * options.slow_noise
+    for k in range(1, MINUTES):
+        slow[k] = phi * slow[k - 1] + shocks[k]
+    day = rng.standard_normal() * options.day_noise
+    return np.asarray((1 + day) * (1 + slow) * (1 + options.white_noise
+                                                * rng.standard_normal(MINUTES)))
+
+
+def event_reduction(campus: Campus, schedule: CommitmentSchedule, mode: str | None
+                    ) -> FloatArray:
+    """(1440,) campus reduction below the model's no-event load that the simulator delivers
+    (zero outside the simulated span), 1-min means."""
+    options = SimulationOptions(mode=mode or DEFAULT_MODE, sensor_noise=0.0, quantization=0.0,
+                                lead_s=900.0, tail_s=3600.0)
+    result = simulate(campus, schedule, options)
+    h = float(result.time[1] - result.time[0])
+    base = np.clip(campus.params.baseline_power(campus.ambient(result.time)[:, None]), 0.0,
+                   campus.params.max_power).sum(axis=1)
+    reduction = base - result.power.sum(axis=1)
+    minute = np.floor(result.time / INTERVAL_S).astype(np.intp)
+    inside = (minute >= 0) & (minute < MINUTES)
+    total = np.bincount(minute[inside], weights=reduction[inside] * h, minlength=MINUTES)
+    covered = np.bincount(minute[inside], weights=np.full(inside.sum(), h), minlength=MINUTES)
+    # only whole simulated minutes: a partial first or last minute counts as no reduction
+    return np.where(covered >= INTERVAL_S - 1e-6, total / np.maximum(covered, 1e-9), 0.0)
+
+
+def simulate_history(campus: Campus, schedule: CommitmentSchedule, options: HistoryOptions,
+                     progress: Callable[[float], None] | None = None) -> SimulatedHistory:
+    rng = np.random.default_rng(options.seed)
+    days = history_days(options)
+    profile_peak = float(campus.ambient.temperatures.max())
+    metered, ambient, peaks = [], [], {}
+    counterfactual = np.zeros(MINUTES)
+    for k, d in enumerate(days):
+        peak = profile_peak + options.peak_std_c * rng.standard_normal()
+        if d == options.event_day and options.event_peak_offset_c is not None:
+            peak = profile_peak + options.event_peak_offset_c
+        peaks[d] = peak
+        weather = day_ambient(campus.ambient, peak)
+        load, theta = no_event_load(campus, weather)
+        load = load * load_noise(options, rng) * (options.weekend_factor
+                                                  if d.weekday() >= 5 else 1.0)
+        if d == options.event_day:
+            counterfactual = load.copy()
+            day_campus = dataclasses.replace(campus, ambient=weather)
+            load = load - event_reduction(day_campus, schedule, options.mode)
+        metered.append(load)
+        ambient.append(theta)
+        if progress is not None:
+            progress((k + 1) / len(days))
+    return SimulatedHistory(days=days, peak_c=peaks, event_day=options.event_day,
+                            metered_kw=np.array(metered), counterfactual_kw=counterfactual,
+                            ambient_c=np.array(ambient))
+
+
+def write_history(history: MeterHistory, sim: SimulatedHistory, step_s: float,
+                  progress: Callable[[float], None] | None = None) -> int:
+    """Store a simulated history (one transaction per day); returns the intervals written."""
+    samples = round(INTERVAL_S / step_s)
+    written = 0
+    for k, (d, kw, theta) in enumerate(zip(sim.days, sim.metered_kw, sim.ambient_c,
+                                           strict=True)):
+        if progress is not None:
+            progress(k / len(sim.days))
+        start = midnight(d)
+        written += history.extend(
+            Interval(start_s=start + INTERVAL_S * m, mean_kw=float(kw[m]),
+                     energy_kwh=float(kw[m]) * INTERVAL_S / 3600.0, samples=samples,
+                     complete=True, ambient_c=float(theta[m])) for m in range(MINUTES))
+    start = midnight(sim.event_day)
+    history.store_counterfactual(start + INTERVAL_S * np.arange(MINUTES, dtype=np.float64),
+                                 sim.counterfactual_kw)
+    history.mark_event_day(sim.event_day, "simulated DR event")
+    if progress is not None:
+        progress(1.0)
+    return written

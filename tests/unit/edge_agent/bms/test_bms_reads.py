@@ -1,0 +1,61 @@
+"""Which BACnet properties a tick reads (edge_agent/bms/reads.py): the priority array every 4th
+tick while following and every tick while not, and an override seen between two of its reads
+as the actuator's present value differing from our write."""
+
+from __future__ import annotations
+
+import asyncio
+from typing import Any
+
+from test_points import VALID
+
+from edge_agent.bms.device_io import DeviceError
+from edge_agent.bms.points import parse_points
+from edge_agent.bms.reads import PRIORITY_ARRAY_EVERY, TickReads, float32
+
+SETPOINT = "analog-value,1"
+
+
+class Recorder:
+    """Stands in for the BACnet client's two read calls; records what was asked."""
+
+    def __init__(self) -> None:
+        self.asked: list[list[tuple[str, str]]] = []
+
+    async def read_multiple(self, pairs: list[tuple[str, str]]) -> list[Any]:
+        self.asked.append(list(pairs))
+        return [25.0] * len(pairs)
+
+
+def reads() -> TickReads:
+    return TickReads(parse_points(VALID), ["analog-input,1"], ["analog-input,1"])
+
+
+def test_priority_array_every_fourth_tick_while_following_every_tick_while_not() -> None:
+    tick = reads()
+    tick.multiple = True
+    client = Recorder()
+    for following in [True] * (2 * PRIORITY_ARRAY_EVERY) + [False] * 3:
+        asyncio.run(tick.run(client, following))  # type: ignore[arg-type]
+    with_array = [(SETPOINT, "priority-array") in pairs for pairs in client.asked]
+    assert with_array == [False, False, False, True] * 2 + [True] * 3
+    assert all((SETPOINT, "present-value") in pairs for pairs in client.asked)
+    assert client.asked[0][:2] == [("analog-input,1", "present-value"),
+                                   ("analog-input,1", "status-flags")]
+
+
+def test_our_write_masked_is_an_override() -> None:
+    tick = reads()
+    ours = 25.1  # not exact in float32: the device answers the Real it stored
+    assert not tick.masked({(SETPOINT, "present-value"): float32(ours)}, ours)
+    assert tick.masked({(SETPOINT, "present-value"): 26.0}, ours)  # an operator's value
+    assert not tick.masked({(SETPOINT, "present-value"): 26.0}, None)  # we do not write
+    assert not tick.masked({(SETPOINT, "present-value"): DeviceError("timeout", "x")}, ours)
+    assert not tick.masked({}, ours)
+
+
+def test_priority_array_slots_or_its_error() -> None:
+    tick = reads()
+    assert tick.slots({}) is None  # not read this tick
+    error = tick.slots({(SETPOINT, "priority-array"): [object()] * 3})
+    assert isinstance(error, DeviceError) and error.reason == "bad-value"  # 3 slots, not 16

@@ -1,0 +1,149 @@
+"""A building that stops following mid-event: the leader's trajectory lets the others carry its
+share at once, without a jump, and takes it back at the building's ramp limit when it rejoins
+(edge_agent/core/non_following.py); the wire change that carries who follows (v2, v1 still read)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from edge_agent.core.schedule import CommitmentSchedule
+from edge_agent.core.trajectory import TrajectoryGenerator
+from edge_agent.meter.campus_meter import REJOIN_TICKS, FollowingWatch
+from edge_agent.net.wire import BuildingState, CampusMeter, Decoder, PowerReading
+from leader_console.simulation.simulate import Campus
+
+H = 5.0
+T16 = 16 * 3600.0
+SCHEDULE = CommitmentSchedule.request(300.0, T16, 3600.0, ramp_s=300.0)
+AMBIENT = 32.0
+B3 = 3
+
+
+def generator_at(campus: Campus, t_end: float) -> tuple[TrajectoryGenerator, float]:
+    generator = TrajectoryGenerator(SCHEDULE, campus.params, 0, H)
+    t = T16 - 60.0
+    while t < t_end:
+        generator.reference(t, ambient=AMBIENT)
+        t += H
+    return generator, t
+
+
+def test_a_building_holding_its_share_changes_nothing(campus: Campus) -> None:
+    """Left out while it still delivers its model share: ε_ref and ξ_ref do not move."""
+    model = campus.params
+    counted, t = generator_at(campus, T16 + 1200.0)
+    alone, _ = generator_at(campus, T16 + 1200.0)
+    share = float(model.reduction_for_state(counted.comfort_index, counted._rate)[B3])
+    power = float(model.baseline_power(AMBIENT)[B3]) - share
+    for _ in range(3):
+        with_out = counted.reference(t, ambient=AMBIENT, not_following={B3: power})
+        plain = alone.reference(t, ambient=AMBIENT)
+        t += H
+        assert list(counted.outside.reductions) == [B3]
+        assert_allclose(with_out.comfort_index, plain.comfort_index, atol=1e-8)
+        assert_allclose(with_out.comfort_rate, plain.comfort_rate, rtol=1e-2)
+
+
+def test_a_building_back_at_baseline_is_carried_by_the_others(campus: Campus) -> None:
+    model = campus.params
+    generator, t = generator_at(campus, T16 + 1200.0)
+    baseline = float(model.baseline_power(AMBIENT)[B3])
+    before = generator.aggregate.slope_capacity
+    for delivered in (0.0, -15.0):  # at its baseline, then rebounding above it
+        ref = generator.reference(t, ambient=AMBIENT, not_following={B3: baseline - delivered})
+        t += H
+        followers = np.arange(len(model)) != B3
+        carried = model.reduction_for_state(ref.comfort_index, ref.comfort_rate)[followers]
+        assert_allclose(carried.sum() + delivered, 300.0, rtol=1e-9)
+        assert generator.aggregate.slope_capacity < before
+
+
+def test_a_rejoining_building_takes_its_share_back_at_its_ramp_limit(campus: Campus) -> None:
+    model = campus.params
+    generator, t = generator_at(campus, T16 + 1200.0)
+    baseline = float(model.baseline_power(AMBIENT)[B3])
+    generator.reference(t, ambient=AMBIENT, not_following={B3: baseline})
+    t += H
+    steps = 0
+    seen = []
+    while generator.outside.reductions:  # following again: not in the meter's list
+        seen.append(generator.outside.reductions[B3])
+        generator.reference(t, ambient=AMBIENT, not_following={})
+        t += H
+        steps += 1
+        assert steps < 100
+    step_kw = float(model.ramp_limit[B3]) * H
+    assert_allclose(np.diff(seen), step_kw, rtol=1e-9)  # ū·h a tick, from 0 up to its share
+    share = float(model.reduction_for_state(generator.comfort_index, generator._rate)[B3])
+    assert steps == pytest.approx(share / step_kw, abs=1.5)
+    assert generator.aggregate.slope_capacity == pytest.approx(model.flexibility.sum())
+
+
+def test_nothing_is_redistributed_outside_an_event(campus: Campus) -> None:
+    generator = TrajectoryGenerator(SCHEDULE, campus.params, 0, H)
+    ref = generator.reference(T16 - 600.0, ambient=AMBIENT, not_following={B3: 0.0})
+    assert not generator.outside.reductions and ref.comfort_rate == 0.0
+
+
+def test_the_wire_says_who_follows_and_still_reads_v1() -> None:
+    reading = PowerReading(sender="B3", seq=0, tick=4, campus_time_s=60.0, wall_time_s=1.0,
+                           power_kw=80.0, following=False)
+    assert json.loads(reading.encode())["schema_version"] == 2
+    decoded = Decoder().decode(reading.encode(), PowerReading, "k", expected_sender="B3")
+    assert decoded is not None and decoded.following is False
+    old = {k: v for k, v in json.loads(reading.encode()).items() if k != "following"}
+    v1 = Decoder().decode(json.dumps({**old, "schema_version": 1}).encode(), PowerReading, "k")
+    assert v1 is not None and v1.following is True  # an older sender follows
+    meter = {"schema_version": 1, "sender": "meter", "seq": 0, "tick": 0, "campus_time_s": 0.0,
+             "wall_time_s": 1.0, "kind": "meter", "power_kw": 900.0, "buildings": 6,
+             "complete": True}
+    old_meter = Decoder().decode(json.dumps(meter).encode(), CampusMeter, "m")
+    assert old_meter is not None and old_meter.not_following == {}
+    decoder = Decoder()
+    for bad in ({**meter, "schema_version": 3},):
+        assert decoder.decode(json.dumps(bad).encode(), CampusMeter, "m") is None
+    state = json.loads(BuildingState(
+        sender="B1", seq=0, tick=0, campus_time_s=0.0, wall_time_s=1.0, comfort_index=0.5,
+        comfort_rate=0.0, input_effect=0.0, temperature_c=24.0, power_kw=100.0,
+        ramp_kw_per_s=0.0, measured_comfort_index=0.5).encode())
+    assert decoder.decode(json.dumps({**state, "schema_version": 2}).encode(), BuildingState,
+                          "s") is None
+    assert decoder.counts()["version"] == 2
+    with pytest.raises(ValueError, match="schema_version 2 of BuildingState"):
+        BuildingState.model_validate({**state, "schema_version": 2})
+
+
+def test_a_rejoining_building_is_counted_by_its_meter_until_its_share_is_back(
+        campus: Campus) -> None:
+    model = campus.params
+    generator, t = generator_at(campus, T16 + 1200.0)
+    baseline = float(model.baseline_power(AMBIENT)[B3])
+    generator.reference(t, ambient=AMBIENT, not_following={B3: baseline})
+    t += H
+    for delivered in (-17.0, -5.0, 10.0):  # following again, rebounding first
+        ref = generator.reference(t, ambient=AMBIENT, not_following={},
+                                  rejoining={B3: baseline - delivered})
+        t += H
+        assert generator.outside.reductions == {B3: pytest.approx(delivered)}
+        followers = np.arange(len(model)) != B3
+        carried = model.reduction_for_state(ref.comfort_index, ref.comfort_rate)[followers]
+        assert_allclose(carried.sum() + delivered, 300.0, rtol=1e-9)
+    share = float(model.reduction_for_state(generator.comfort_index, generator._rate)[B3])
+    generator.reference(t, ambient=AMBIENT, not_following={},
+                        rejoining={B3: baseline - share})
+    assert not generator.outside.reductions  # its share is back: summed again
+
+
+def test_the_meter_lists_who_does_not_follow_and_who_rejoined_lately() -> None:
+    watch = FollowingWatch()
+    follows = {"B2": (150.0, True), "B3": (80.0, True)}
+    assert watch.lists(0, follows) == ({}, {})
+    assert watch.lists(1, {**follows, "B3": (85.0, False)}) == ({"B3": 85.0}, {})
+    assert watch.lists(2, {**follows, "B3": (90.0, True)}) == ({}, {"B3": 90.0})
+    assert watch.lists(2 + REJOIN_TICKS - 1, follows) == ({}, {"B3": 80.0})
+    assert watch.lists(2 + REJOIN_TICKS, follows) == ({}, {})
+    assert watch.lists(99, {"B2": None, "B3": (80.0, True)}) == ({}, {})

@@ -1,0 +1,18 @@
+"""The Zenoh key space of a campus."""
+
+from __future__ import annotations
+
+import pytest
+
+from edge_agent.net import keys
+
+
+def test_key_space() -> None:
+    assert keys.building_state("ucr-campus", "B1") == "dr/ucr-campus/building/B1/state"
+    assert keys.building_alive("ucr-campus", "B1") == "dr/ucr-campus/building/B1/alive"
+    assert keys.leader_plan("ucr-campus") == "dr/ucr-campus/leader/plan"
+    assert keys.campus_meter("ucr-campus") == "dr/ucr-campus/meter/campus"
+    assert keys.building_of("dr/ucr-campus/building/B4/power") == "B4"
+    assert keys.building_of("dr/ucr-campus/leader/plan") is None
+    with pytest.raises(ValueError, match="key chunk"):
+        keys.building_state("ucr-campus", "B1/**")

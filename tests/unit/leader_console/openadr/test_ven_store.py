@@ -1,0 +1,80 @@
+"""The VEN store: a real SQLite file, durable across reopening, read while written."""
+
+from __future__ import annotations
+
+import sqlite3
+from datetime import UTC, datetime, timedelta
+from pathlib import Path
+
+import pytest
+
+from leader_console.openadr.signals import OadrEvent, RequestInterval
+from leader_console.openadr.store import VenStore
+
+T0 = datetime(2026, 7, 1, 23, 0, tzinfo=UTC).timestamp()
+
+
+def event(mod: int, kw: float = 300.0) -> OadrEvent:
+    return OadrEvent(event_id="E1", modification_number=mod, status="far",
+                     signal_name="LOAD_DISPATCH", signal_type="delta",
+                     intervals=(RequestInterval(start_s=T0, duration_s=3600.0, payload=-kw,
+                                                reduce_kw=kw),),
+                     start_s=T0, duration_s=3600.0, response_required=True)
+
+
+def test_events_answers_and_reports_survive_reopening(tmp_path: Path) -> None:
+    path = tmp_path / "campus-ven.sqlite"
+    store = VenStore(path)
+    assert store.record_event("E1", 0, event=event(0), request_id="r0", status="pending",
+                              deadline_s=T0)
+    assert not store.record_event("E1", 0, event=event(0), request_id="r0", status="pending")
+    store.set_preview("E1", 0, {"ceiling_kw": 567.9, "pieces": [[1.0, 2.0, 300.0]]}, "text")
+    reader = VenStore(path)  # another process reading while the VEN writes
+    assert reader.event("E1") is not None and reader.event("E1").preview["ceiling_kw"] == 567.9
+    store.add_response("E1", 0, "optIn", who="alice", automatic=False, reason="manager",
+                       commit_kw=250.0, plan_version=3, status="opted-in")
+    assert store.record_event("E1", 1, event=event(1, 100.0), request_id="r1",
+                              status="pending")
+    report = store.add_report("rr1", {"intervals": [["2026-07-01T23:00:00+00:00", "r", 1.0]]})
+    store.close()
+    reader.close()
+
+    again = VenStore(path)
+    latest = again.event("E1")
+    assert latest is not None and latest.modification_number == 1 and latest.status == "pending"
+    accepted = again.accepted("E1")
+    assert accepted is not None and accepted[0].modification_number == 0
+    assert accepted[1].commit_kw == 250.0 and accepted[1].who == "alice"
+    assert accepted[1].plan_version == 3 and not accepted[1].automatic
+    assert [r.id for r in again.responses(unsent_only=True)] == [1]
+    again.mark_response(1, 123.0, None)
+    assert again.responses(unsent_only=True) == []
+    again.mark_report(report, "unsent", "older than 3600 s")
+    assert [(r.state, r.reason, r.attempts) for r in again.reports()] == [
+        ("unsent", "older than 3600 s", 1)]
+    assert latest.display_status(T0 - 1) == "pending"
+    assert accepted[0].display_status(T0 + 10) == "active"
+    assert accepted[0].display_status(T0 + 4000) == "completed"
+    again.close()
+    db = sqlite3.connect(path)
+    assert db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+    assert db.execute("PRAGMA user_version").fetchone()[0] == 1
+
+
+def test_a_newer_modification_supersedes_a_pending_one(tmp_path: Path) -> None:
+    store = VenStore(tmp_path / "s.sqlite")
+    store.record_event("E1", 0, event=event(0), request_id=None, status="pending")
+    store.record_event("E1", 1, event=event(1), request_id=None, status="pending")
+    assert [r.status for r in store.events(latest_only=False)] == ["superseded", "pending"]
+    assert store.accepted("E1") is None
+
+
+def test_a_store_of_a_newer_schema_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "s.sqlite"
+    VenStore(path).close()
+    db = sqlite3.connect(path)
+    db.execute("PRAGMA user_version=9")
+    db.close()
+    with pytest.raises(ValueError, match="schema 9"):
+        VenStore(path)
+    assert timedelta(0) == timedelta(0)

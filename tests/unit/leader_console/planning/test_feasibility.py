@@ -1,0 +1,33 @@
+"""The feasibility ceiling of a schedule."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.testing import assert_allclose
+
+from edge_agent.config.units import parse_clock
+from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule
+from edge_agent.core.trajectory import leader_trajectory
+from leader_console.planning.feasibility import feasibility
+from leader_console.simulation.simulate import Campus
+
+T16 = parse_clock("16:00")
+
+
+def test_feasibility_ceiling(campus: Campus) -> None:
+    model, ambient = campus.params, campus.ambient
+    c = SCENARIOS["C"][1]
+    check = feasibility(c, model, 0, ambient)
+    # docs/design.md, campus facts: roughly 500–570 kW
+    assert check.feasible and 500 < check.ceiling_kw < 570
+    too_much = CommitmentSchedule.request(700.0, T16, 3600.0)
+    refused = feasibility(too_much, model, 0, ambient)
+    assert not refused.feasible
+    assert refused.binding_building == "B1" and refused.binding_limit == "zero power"
+    # at the ceiling, the binding building's required power touches zero
+    at_ceiling = too_much.scaled(refused.ceiling_kw / 700.0)
+    times = np.arange(at_ceiling.start_s, at_ceiling.end_s + 3600.0, 30.0)
+    comfort, rate = leader_trajectory(at_ceiling, model, 0, times)
+    need = model.baseline_power(ambient(times)[:, None]) - model.reduction_for_state(
+        comfort[:, None], rate[:, None])
+    assert_allclose(need.min(), 0.0, atol=1e-6 * refused.ceiling_kw)

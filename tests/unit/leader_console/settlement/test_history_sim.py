@@ -1,0 +1,91 @@
+"""The simulated multi-day history: weather per day, the event, the stored counterfactual."""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as dt
+from pathlib import Path
+
+import numpy as np
+from numpy.testing import assert_allclose
+
+from edge_agent.core.schedule import SCENARIOS
+from edge_agent.meter.history import MeterHistory, midnight
+from leader_console.settlement.history_sim import (
+    HistoryOptions,
+    day_ambient,
+    history_days,
+    no_event_load,
+    simulate_history,
+    write_history,
+)
+from leader_console.simulation.simulate import Campus
+
+EVENT_DAY = dt.date(2026, 7, 15)
+
+
+def test_history_days_are_business_days_ending_with_the_event() -> None:
+    days = history_days(HistoryOptions(days=11, event_day=EVENT_DAY))
+    assert days[-1] == EVENT_DAY and len(days) == 11
+    assert all(d.weekday() < 5 for d in days) and days[0] == dt.date(2026, 7, 1)
+    calendar = history_days(HistoryOptions(days=11, event_day=EVENT_DAY, weekends=True))
+    assert calendar[0] == dt.date(2026, 7, 5)
+
+
+def test_day_ambient_moves_the_peak_and_keeps_the_coldest_point(campus: Campus) -> None:
+    hot = day_ambient(campus.ambient, 33.0)
+    assert_allclose(hot.temperatures.max(), 33.0)
+    assert_allclose(hot.temperatures.min(), campus.ambient.temperatures.min())
+
+
+def test_no_event_load_is_the_models_clipped_baseline_power(campus: Campus) -> None:
+    load, theta = no_event_load(campus, campus.ambient)
+    minute = 16 * 60  # 16:00–16:01 at 30 °C: Σ n(θ − θset)/(ηR) over Table 1
+    expected = sum(n * (30.0 - s) / (2.5 * r) for n, s, r in
+                   [(100, 25, 1.5), (80, 23, 1.25), (100, 24, 1.25), (70, 25, 1.0),
+                    (80, 24, 1.0), (100, 23, 1.4)])
+    assert_allclose(theta[minute], 30.0)
+    assert_allclose(load[minute], expected, rtol=1e-9)
+    assert load.min() == 0.0  # a cool night: no cooling, never negative
+
+
+def test_event_day_is_the_counterfactual_minus_the_simulated_reduction(campus: Campus) -> None:
+    _, schedule = SCENARIOS["A"]  # 300 kW 16:00–17:00, 5 min ramps
+    quiet = HistoryOptions(days=3, event_day=EVENT_DAY, day_noise=0.0, slow_noise=0.0,
+                           white_noise=0.0, peak_std_c=0.0)
+    sim = simulate_history(campus, schedule, quiet)
+    truth, metered = sim.counterfactual_kw, sim.metered_kw[-1]
+    reduction = truth - metered
+    assert_allclose(reduction[:15 * 60 + 45], 0.0, atol=1e-9)  # before the simulated span
+    settled = reduction[16 * 60 + 10:17 * 60]
+    assert abs(settled.mean() - 300.0) < 0.02 * 300.0
+    # without noise or weather spread every day is the same day
+    assert_allclose(sim.metered_kw[0], truth, rtol=1e-12)
+    noisy = simulate_history(campus, schedule, dataclasses.replace(quiet, seed=1,
+                                                                   day_noise=0.01))
+    assert not np.allclose(noisy.metered_kw[0], noisy.metered_kw[1])
+
+
+def test_written_history_holds_the_days_and_the_truth(campus: Campus, tmp_path: Path) -> None:
+    _, schedule = SCENARIOS["A"]
+    sim = simulate_history(campus, schedule, HistoryOptions(days=4, event_day=EVENT_DAY))
+    path = tmp_path / "h.sqlite"
+    with MeterHistory(path) as history:
+        assert write_history(history, sim, 5.0) == 4 * 1440
+    with MeterHistory(path, readonly=True) as history:
+        start = midnight(EVENT_DAY)
+        rows = history.read(start + 16 * 3600.0, start + 16 * 3600.0 + 60.0)
+        assert rows[0].samples == 12 and rows[0].complete and rows[0].ambient_c is not None
+        assert_allclose(rows[0].mean_kw, sim.metered_kw[-1][16 * 60])
+        truth = history.counterfactual(start, start + 86400.0)
+        assert_allclose(truth.mean_kw, sim.counterfactual_kw)
+        assert history.event_days() == {EVENT_DAY: "simulated DR event"}
+
+
+def test_weekend_days_draw_less_when_included(campus: Campus) -> None:
+    _, schedule = SCENARIOS["A"]
+    quiet = HistoryOptions(days=7, event_day=EVENT_DAY, weekends=True, day_noise=0.0,
+                           slow_noise=0.0, white_noise=0.0, peak_std_c=0.0)
+    sim = simulate_history(campus, schedule, quiet)
+    saturday = sim.days.index(dt.date(2026, 7, 11))
+    assert_allclose(sim.metered_kw[saturday], 0.85 * sim.metered_kw[saturday - 1])
