@@ -1,26 +1,14 @@
 """Start a whole local campus with one command: router, campus meter, one agent per building.
 
-    python deploy/launch.py                       # Scenario A, 60x faster than real time
-    python deploy/launch.py --time-scale 200 --scenario B --mode meter
-    python deploy/launch.py --plant virtual-bms   # each agent drives a virtual BMS over
-                                                  # BACnet/IP and Modbus TCP (docs/integrator.md)
+    campus-launch                                  # Scenario A, 60x faster than real time
+    campus-launch --time-scale 200 --scenario B --mode meter
+    campus-launch --plant virtual-bms              # a virtual BMS per building, BACnet and Modbus
+    campus-launch --open-viewer --rrd-dir runs/A   # the Rerun dashboard, its recordings in runs/A
 
-Every building runs as its own ``edge-agent`` process over Zenoh (clients of a Python router on
-127.0.0.1); the leader follows the scenario's schedule.  The launcher prints progress from the
-buildings' published states and, at the end, the campus reduction against the commitment.
-Ctrl-C or SIGTERM stops every process it started (by PID), then it exits.
-
-Dashboard (Rerun)::
-
-    python deploy/launch.py --open-viewer --rrd-dir runs/A   # window, else web on loopback
-    python deploy/launch.py --serve-web --rrd-dir runs/A     # web viewer, prints its address
-
-``--rrd-dir DIR``: every agent writes ``DIR/<building>.rrd`` and the console side (campus power
-vs baseline vs commitment, plan versions, the blueprint) ``DIR/console.rrd``; at the end they
-are merged into ``DIR/campus.rrd``.  ``--viewer URL`` streams to a running viewer;
-``--open-viewer`` starts the rerun-sdk wheel's native viewer where a display exists ($DISPLAY)
-and otherwise, like ``--serve-web``, the web viewer on 127.0.0.1 (free ports, address printed).
-The viewer is a child like the others: stopped by PID at the end.
+Every building is its own edge-agent process, a client of a router on 127.0.0.1; the launcher
+commits the scenario, prints progress from the buildings' states and, at the end, the campus
+reduction against the commitment.  Ctrl-C or SIGTERM stops every process it started, by PID.
+Virtual BMS: docs/integrator.md, "The virtual BMS"; dashboard: docs/design.md, "The dashboard".
 """
 
 from __future__ import annotations
@@ -45,6 +33,7 @@ from deploy.virtual_bms.campus import (
     plan_campus,
     start_all,
 )
+from edge_agent.cli.args import add_version_argument
 from edge_agent.cli.lifecycle import install_stop_handlers, stop_by_pid
 from edge_agent.config.campus import DEFAULT_CAMPUS, CampusConfig, load_campus
 from edge_agent.config.units import format_clock
@@ -56,7 +45,7 @@ from edge_agent.net.session import ZenohOptions, close_session, free_port, open_
 from leader_console.campus.link import CampusLink
 from leader_console.campus.recorder import CampusRecorder
 from leader_console.decisions.log import DecisionLog
-from leader_console.planning.counterfactual import CampusBaseline
+from leader_console.planning.counterfactual import CampusCounterfactual
 from leader_console.simulation.recording import campus_blueprint, merge_recordings
 from leader_console.simulation.records import assemble
 from leader_console.simulation.simulate import LEAD_S, TAIL_S
@@ -188,8 +177,9 @@ def commit_via_console(args: argparse.Namespace, campus_args: list[str], endpoin
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(description=__doc__,
+    parser = argparse.ArgumentParser(prog="campus-launch", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_version_argument(parser)
     parser.add_argument("--campus", type=Path, default=DEFAULT_CAMPUS)
     parser.add_argument("--scenario", choices=sorted(SCENARIOS), default="A")
     parser.add_argument("--mode", choices=list(MODES), default=DEFAULT_MODE,
@@ -302,7 +292,7 @@ def start_processes(args: argparse.Namespace, run: Run, launcher: Launcher,
 def watch(args: argparse.Namespace, run: Run, agents: dict[str, subprocess.Popen[bytes]],
           link: CampusLink, stop: threading.Event) -> None:
     """Progress lines from the buildings' newest states until the agents are done."""
-    baseline = CampusBaseline.from_config(run.campus)
+    baseline = CampusCounterfactual.from_config(run.campus)
     while not stop.wait(args.progress):
         if all(p.poll() is not None for p in agents.values()):
             break

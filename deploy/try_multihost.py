@@ -28,6 +28,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from deploy.netns_lab import LabError, NetnsLab
+from edge_agent.cli.args import add_version_argument
 from edge_agent.cli.lifecycle import stop_by_pid
 from edge_agent.config.campus import DEFAULT_CAMPUS, load_campus
 from edge_agent.config.units import format_clock
@@ -109,8 +110,9 @@ def dashboards_sent(log: str) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__,
+    parser = argparse.ArgumentParser(prog="python -m deploy.try_multihost", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_version_argument(parser)
     parser.add_argument("--campus", type=Path, default=DEFAULT_CAMPUS)
     parser.add_argument("--time-scale", type=float, default=50.0, metavar="K")
     parser.add_argument("--keep", type=Path, metavar="DIR",

@@ -1,9 +1,9 @@
 """One building's edge agent: its plant, its :class:`ConsensusCore`, its Zenoh session.
 
 Tick k of the campus clock (campus time start + k·h) does what one step of
-``leader_console.simulation.simulate.simulate`` does for this building (:mod:`edge_agent.tick`), so that a
-distributed campus is the in-process simulation when every message arrives in time.  The agent
-is the fixed-rate loop over its collaborators: the Zenoh link (:mod:`edge_agent.link`), the
+``leader_console.simulation.simulate.simulate`` does for this building (:mod:`edge_agent.tick`), so
+that a distributed campus is the in-process simulation when every message arrives in time.  The
+agent is the fixed-rate loop over its collaborators: the Zenoh link (:mod:`edge_agent.link`), the
 tick, the leader's reference (:mod:`edge_agent.leader`, B0 only), the JSONL record
 (:class:`~edge_agent.tick_record.TickRecord` per line) and, with a
 :class:`~edge_agent.dashboard.stream.DashboardStream`, the dashboard feed (non-blocking; never
@@ -19,7 +19,7 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO
+from typing import IO, TYPE_CHECKING
 
 import zenoh
 
@@ -35,8 +35,6 @@ from edge_agent.core.modes import get_mode
 from edge_agent.core.schedule import CommitmentSchedule
 from edge_agent.core.thermal import BuildingParameters
 from edge_agent.core.trajectory import TrajectoryGenerator
-from edge_agent.dashboard.stream import DashboardStream
-from edge_agent.dashboard_feed import DashboardFeed
 from edge_agent.leader import IDLE_SCHEDULE, LeaderReference
 from edge_agent.leader_checkpoint import LeaderCheckpointFile
 from edge_agent.link import AgentLink
@@ -46,6 +44,9 @@ from edge_agent.reading_guard import GuardSettings, ReadingGuard, nominal_readin
 from edge_agent.tick import ControlTick
 from edge_agent.tick_record import TickRecord
 
+if TYPE_CHECKING:  # only with --rrd/--viewer, imported where used
+    from edge_agent.dashboard.stream import DashboardStream
+    from edge_agent.dashboard_feed import DashboardFeed
 
 @dataclass(frozen=True)
 class AgentSettings:
@@ -113,8 +114,11 @@ class EdgeAgent:
                                           nominal=lambda ambient: nominal_reading(model, ambient))
         self.tick = ControlTick(building, self.model, self.core, plant, self.link, leader,
                                 self._deadline, observer_file, self.reading_guard)
-        self.dashboard = None if dashboard is None else DashboardFeed(dashboard, self.model,
-                                                                      self.log)
+        self.dashboard: DashboardFeed | None = None
+        if dashboard is not None:
+            # measured lazy import: rerun costs every agent ~67 MB and ~0.7 s
+            from edge_agent.dashboard_feed import DashboardFeed
+            self.dashboard = DashboardFeed(dashboard, self.model, self.log)
         self.ticks_done = 0
 
     @property

@@ -1,26 +1,10 @@
 """What an agent does with a reading it cannot trust (beyond the paper), for any plant.
 
-Every tick the agent passes the plant's :class:`~edge_agent.plant.simulated.Measurement` through a
-:class:`ReadingGuard` before anything else sees it.  A reading is *bad*, counted under its
-reason, when
-
-- the plant flags it (``Measurement.fault``: ``override``, ``unreachable``, ``timeout``,
-  ``bad-value``, ``device-error``, ...),
-- a value is not finite (``non-finite``),
-- it is outside its physical range (``range``): room temperature −50…80 °C, power
-  0…1.2·n·rated,
-- it moved more since the last good reading than is physically plausible (``jump``):
-  more than ``max_temperature_step_c`` or ``max_power_step_kw`` per period elapsed,
-- it has not changed, bit for bit, for ``stuck_periods`` periods (``stuck``; off by default: a
-  noise-free simulated sensor or a meter at a limit is legitimately constant).  Turn it on
-  for noisy field sensors, whose readings always move.
-
-A bad reading never reaches the observer: the last good reading is held instead for at most
-``hold_periods`` periods; after that (at once for an operator's ``override``) the building
-stops following: it publishes ``following = 0`` (its out-neighbours drop it), and its actuator
-goes back to the BMS (``Plant.release``).  It rejoins after ``rejoin_periods`` good readings
-in a row; the plant re-seeds its power reference from the meter then.  The comfort guard keeps
-running throughout, on the last good temperature.
+Every tick the plant's :class:`~edge_agent.plant.base.Measurement` passes a :class:`ReadingGuard`
+before anything else sees it.  A bad reading (flagged by the plant, not finite, out of range,
+jumping or stuck) never reaches the observer: the last good one is held for a few periods, then
+the building stops following and its actuator goes back to the BMS until enough good readings
+in a row (docs/failsafe.md, "Bad readings").
 """
 
 from __future__ import annotations
@@ -58,7 +42,7 @@ class GuardVerdict:
 
 
 class ReadingGuard:
-    """Judges each reading; holds, releases and rejoins (see the module's doc)."""
+    """Judges each reading; holds, releases and rejoins (docs/failsafe.md, "Bad readings")."""
 
     def __init__(self, max_power_kw: float, settings: GuardSettings | None = None,
                  nominal: Callable[[float], Measurement] | None = None) -> None:
@@ -152,7 +136,7 @@ def nominal_reading(model: BuildingParameters, ambient_c: float) -> Measurement:
     """Before any good reading: the setpoint and the model's baseline power."""
     setpoint = float(model.setpoint[0])
     ambient_c = ambient_c if math.isfinite(ambient_c) else setpoint
-    power = float(np.clip(model.baseline_power(ambient_c)[0], 0.0, model.max_power[0]))
+    power = float(np.clip(model.counterfactual_power(ambient_c)[0], 0.0, model.max_power[0]))
     return Measurement(setpoint, power, ambient_c)
 
 
@@ -164,6 +148,6 @@ def release_ramp(model: BuildingParameters, result: StepResult, reading: Measure
     limit = float(model.ramp_limit[0])
     if int(result.guard[0]) != 0:
         return float(result.guard[0]) * limit
-    baseline = float(model.baseline_power(reading.ambient_c)[0])
+    baseline = float(model.counterfactual_power(reading.ambient_c)[0])
     return float(saturate(np.array([(baseline - reading.power_kw) / step_s]),
                           np.array([limit]))[0])

@@ -143,7 +143,7 @@ class ControlTick:
             building=self.building, tick=k, time_s=t, temperature_c=reading.temperature_c,
             true_temperature_c=self.plant.true_temperature(), power_kw=reading.power_kw,
             ambient_c=reading.ambient_c,
-            counterfactual_kw=float(self.model.baseline_power(reading.ambient_c)[0]),
+            counterfactual_kw=float(self.model.counterfactual_power(reading.ambient_c)[0]),
             ramp_kw_per_s=ramp, shared=tuple(shared),
             consensus_estimate=(float(estimate[0]), float(estimate[1])),
             own_state=(float(own[0]), float(own[1])), comfort_index=measured_comfort,

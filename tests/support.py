@@ -131,7 +131,8 @@ def run_campus(procs: Processes, campus: CampusConfig, record_dir: Path, mode: s
         procs.start("meter", [PY, "-m", "edge_agent.cli.meter", *common, "--zenoh-mode",
                               "client", "--connect", connect_for("meter")], prefix_for("meter"))
     for building in campus.ids:
-        command = [PY, "-m", "edge_agent.cli.agent", *common, "--building", building, "--mode", mode,
+        command = [PY, "-m", "edge_agent.cli.agent", *common, "--building", building, "--mode",
+                   mode,
                    "--zenoh-mode", "client", "--connect", connect_for(building),
                    "--record", str(record_dir / f"{building}.jsonl"), *agent_args(building)]
         if building == campus.leader:

@@ -1,35 +1,13 @@
-"""Test CA, certificates and zenoh configurations of the campus's secure profile (openssl).
+"""Test CA, certificates and Zenoh configurations of the campus's secure profile (openssl).
 
-    python deploy/secure/make_certs.py --out /etc/campus-dr/tls --campus deploy/campus.toml \\
-        --host campus-router.local --host 10.0.0.1
+    campus-certs --out /etc/campus-dr/tls --host campus-router.local        # one router
+    campus-certs --out /etc/campus-dr/tls --router 10.0.0.1 --router 10.0.0.2  # two, meshed
 
-makes in ``--out``:
-
-- ``ca.pem``/``ca.key``: a test certificate authority (EC P-256, 10 years; keep the key
-  offline, or use your organisation's CA and only the per-host steps);
-- ``<id>.pem``/``<id>.key`` with common name ``<id>``: the router (``router``, a server
-  certificate for ``localhost``, 127.0.0.1 and every ``--host``), the console (``console``),
-  the campus meter (``meter``) and every building of the campus file (``B0`` … ``B5``), each a
-  client certificate;
-- ``router.json5``: TLS listener with mutual authentication and the access control of
-  ``deploy/secure/router.json5`` rendered for the campus's buildings;
-- ``<id>.json5``: each identity's client configuration (its certificate and key, the CA).
-
-Two (or more) routers, meshed, for a campus that survives losing one::
-
-    python deploy/secure/make_certs.py --out /etc/campus-dr/tls \
-        --router 10.0.0.1 --router 10.0.0.2
-
-makes ``router-1``/``router-2`` certificates (each for its address) and ``router-1.json5``,
-``router-2.json5``: each listens on its port (7447 unless ``HOST:PORT``), connects to the
-other, and applies the same access control (the routers may relay each other's traffic); every
-client configuration lists both routers, so a client whose router dies reconnects to the other.
-
-The router trusts only certificates of ``ca.pem``; its access control tells identities by their
-certificate's common name: only ``console`` may put ``dr/*/leader/plan``, only ``meter``
-``dr/*/meter/campus``, only building X ``dr/*/building/X/**`` (and its liveliness token); only
-the campus's leader may answer on ``dr/*/leader/accepted`` (its accepted plan) and only
-``console`` may ask it.
+Makes in --out the CA and, for every identity (the router or routers, console, meter, each
+building of the campus file; common name = its id), a certificate, its key and its mTLS Zenoh
+configuration, the routers' with the access control.  What each file is for:
+docs/deploy.md, "3. Certificates and configurations"; the access control: docs/failsafe.md,
+"Intruders".
 """
 
 from __future__ import annotations
@@ -43,6 +21,7 @@ import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
+from edge_agent.cli.args import add_version_argument
 from edge_agent.config.campus import DEFAULT_CAMPUS, load_campus
 
 DAYS = 3650
@@ -236,8 +215,9 @@ def write_mesh(out: Path, campus_ids: list[str], identities: list[str], routers:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__,
+    parser = argparse.ArgumentParser(prog="campus-certs", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_version_argument(parser)
     parser.add_argument("--out", type=Path, required=True, metavar="DIR")
     parser.add_argument("--campus", type=Path, default=DEFAULT_CAMPUS, metavar="FILE")
     parser.add_argument("--router", action="append", default=[], metavar="HOST[:PORT]",

@@ -1,10 +1,10 @@
 """The BMS side of a local campus: one virtual BMS per building, and each agent's point list.
 
 Used by ``deploy/launch.py --plant virtual-bms`` and by the tests: pick free loopback ports
-(BACnet/IP over UDP, Modbus over TCP), render each building's point list into the run
-directory, start one ``deploy/virtual_bms/device.py`` per building on the run's campus clock and wait
-for each one's ``READY`` line.  Starting and stopping stay with the caller (its own process
-table, stopped by PID).
+(BACnet/IP over UDP, Modbus over TCP), render each building's point list into the run directory,
+start one ``deploy/virtual_bms/device.py`` per building on the run's campus clock and wait for each
+one's ``READY`` line.  Starting and stopping stay with the caller (its own process table, stopped
+by PID).
 """
 
 from __future__ import annotations

@@ -16,7 +16,6 @@ from bacpypes3.primitivedata import Null, ObjectIdentifier, Real
 from pymodbus.client import AsyncModbusTcpClient
 
 
-
 class BacnetClient:
     """A BACnet/IP client on its own loopback UDP port (``async with``)."""
 

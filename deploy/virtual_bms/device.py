@@ -1,25 +1,12 @@
 """A virtual building management system (BMS): one building over BACnet/IP and Modbus TCP.
 
-    python deploy/virtual_bms/device.py --building B3 --bacnet-address 127.0.0.1/32:47813 \\
-        --device-instance 3003 --modbus-port 15023 --time-scale 60 --epoch 1760000000 \\
-        --start 15:45
+    virtual-bms --building B3 --bacnet-address 127.0.0.1/32:47813 --device-instance 3003 \\
+        --modbus-port 15023 --time-scale 60 --epoch 1760000000 --start 15:45
 
-The building is eq. (1) of its campus-file row under its own local thermostat
-(``bms_physics``): the TCL fleet's power follows the *effective* zone setpoint, never a power
-command.  It runs on the campus clock (``--time-scale``, ``--epoch``, ``--start`` as every other
-process of a run) and exposes what a real BMS would (docs/integrator.md):
-
-- BACnet/IP device ``--device-instance`` at ``--bacnet-address`` (bacpypes3):
-  ``analog-input,1`` zone temperature; ``analog-value,1`` the commandable zone setpoint
-  (16-slot priority array, relinquish default = the building's own setpoint);
-  ``analog-value,2`` the commandable DR heartbeat; ``analog-input,10`` building power [kW];
-- Modbus TCP at 127.0.0.1:``--modbus-port``, unit 1: building power in kW as FLOAT32 at input
-  registers 0–1 (big-endian bytes, ``--word-order`` big or little).
-
-The heartbeat watchdog: while the setpoint's slot ``--dr-priority`` is occupied and the
-heartbeat's value has not changed for ``--heartbeat-timeout`` wall seconds, the BMS writes Null
-into that slot of the setpoint and of the heartbeat and logs one line.  Prints ``READY`` on
-stdout once both servers listen; SIGTERM/SIGINT stop it cleanly.
+The building is eq. (1) of its campus-file row under its own thermostat, on the campus clock of
+the run: its power follows the effective zone setpoint, never a power command.  A heartbeat
+watchdog releases the DR priority when the agent falls silent.  Prints READY once both servers
+listen; SIGTERM/SIGINT stop it.  Objects, physics, watchdog: docs/integrator.md, "The virtual BMS".
 """
 
 from __future__ import annotations
@@ -45,6 +32,7 @@ from pymodbus.simulator import DataType, SimData, SimDevice
 
 from deploy.virtual_bms.physics import ThermostatBuilding
 from deploy.virtual_bms.watchdog import HeartbeatWatchdog
+from edge_agent.cli.args import add_version_argument
 from edge_agent.clock.campus_clock import CampusClock
 from edge_agent.config.campus import DEFAULT_CAMPUS, ConfigError, load_campus
 from edge_agent.core.thermal import AmbientProfile, BuildingParameters
@@ -198,8 +186,9 @@ async def run(args: argparse.Namespace) -> None:
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(description=__doc__,
+    p = argparse.ArgumentParser(prog="virtual-bms", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_version_argument(p)
     p.add_argument("--campus", type=Path, default=DEFAULT_CAMPUS, metavar="FILE")
     p.add_argument("--building", required=True, metavar="ID")
     p.add_argument("--bacnet-address", required=True, metavar="ADDR",

@@ -91,7 +91,7 @@ class ThermostatBuilding:
 
     def baseline_kw(self, time_s: float | None = None) -> float:
         t = self.time_s if time_s is None else time_s
-        return float(self.params.baseline_power(float(self.ambient(t)))[0])
+        return float(self.params.counterfactual_power(float(self.ambient(t)))[0])
 
     def demand_kw(self, setpoint_c: float) -> float:
         """What the thermostat asks of the fleet now, before its limits."""

@@ -1,7 +1,7 @@
 """The point list (TOML) of a virtual BMS, rendered for the ports of one run.
 
-``deploy/points/example.toml`` is the template for a real building; this renders the same
-schema (``edge_agent.bms.points`` validates it) for a ``deploy/virtual_bms/device.py`` on loopback, so the
+``deploy/points/example.toml`` is the template for a real building; this renders the same schema
+(``edge_agent.bms.points`` validates it) for a ``deploy/virtual_bms/device.py`` on loopback, so the
 launcher and the tests point each agent at its own building's device.
 """
 
@@ -80,7 +80,7 @@ units = "kW"
     else:
         raise ValueError(f"power_via must be 'modbus' or 'bacnet'; got {power_via!r}")
     rate = MAX_RATE if not fahrenheit else "1.8 degF/min"
-    return f"""# Point list of {building.id}: a virtual BMS (deploy/virtual_bms/device.py) on loopback.
+    return f"""# Point list of {building.id}: a virtual BMS (deploy/virtual_bms/device.py).
 schema_version = 1
 building = "{building.id}"
 

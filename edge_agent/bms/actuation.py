@@ -1,41 +1,11 @@
 """From the controller's power ramp to a point a BMS understands (beyond the paper).
 
 The consensus controller (eq. 13–15) commands a ramp u_i = dP_i/dt; no BMS has a kW/s point.
-The agent turns it into an actuator value in two stages:
-
-1. :class:`PowerReference` integrates the ramp into a power reference,
-   P_ref(t + h) = clip(P_ref(t) + u·h, 0, n·rated), seeded from the *metered* power whenever
-   the building starts or rejoins (bumpless: at that instant the BMS runs its own schedule and
-   the meter is what it produces).
-2. A local loop moves the actuator so that the metered power follows P_ref:
-
-   - ``setpoint-offset`` (:func:`setpoint_offset_loop`): a PI on e = P_meter − P_ref producing
-     a zone-setpoint offset Δθ_sp = K_p·e + (K_p/T_i)∫e dt (too much power → warmer setpoint →
-     less cooling), clamped to ±max_offset and rate-limited to max_rate.
-   - ``demand-limit`` (:func:`demand_limit_loop`): limit % = 100·P_ref/(n·rated) (feedforward:
-     a fleet at its limit draws the limit) plus a PI trim on e = P_ref − P_meter
-     (K_p = ½·100/(n·rated) % per kW) that removes what the feedforward gets wrong (part load,
-     a fleet that never reaches its limit), clamped to [min_limit, max_limit] and rate-limited.
-
-Anti-windup (:class:`RateLimitedPI`, conditional integration): while the clamp or the rate
-limit cuts the output short in the direction the error pushes it, the integral holds.  The
-integral thus never runs beyond the actuator's reach: the output leaves a limit in the first
-period after the error changes sign, and moves at exactly ``max_rate`` while it is rate-limited
-(tests/unit/test_actuation.py checks this, the rate limit, the clamp and the zero steady-state
-error against analytic results).
-
-Gains (overridable per point list: ``gain``, ``integral_time``), as a commissioning bump test
-would set them: a BMS thermostat sheds K_f kW per °C of setpoint *at once* (its proportional
-band), far more than the steady-state n/(ηR) of eq. (1) at rest that the room reaches hours
-later.  K_p = ½/K_f removes half of a power error per period, and T_i = 10 s (two periods) the
-rest.  Without a measured K_f the default assumes a proportional band as wide as the comfort
-band, K_f = n·rated/(2Δθ).  (Tuned on n/(ηR) instead, the loop gain on a thermostat building
-is 3…9 and the power limit-cycles at the ramp limit around the reference; on a building whose
-power follows its setpoint like a first-order lag, these gains also settle faster than a
-slower PI: tests/unit/test_actuation.py.)
-
-The consensus layer never sees any of this: it reads the metered power, as with the simulated
-plant.
+:class:`PowerReference` integrates the ramp into a power reference seeded from the metered power,
+and a :class:`LocalLoop` (a :class:`RateLimitedPI`) moves a setpoint offset or a demand limit so
+that the meter follows it.  The consensus layer never sees any of this: it reads the metered
+power, as with the simulated plant (docs/integrator.md, "From the controller's ramp to a BMS
+point", for the loops, their gains and the anti-windup).
 """
 
 from __future__ import annotations
@@ -73,7 +43,12 @@ class PowerReference:
 
 @dataclass
 class RateLimitedPI:
-    """y = rate_limit(clip(ff + K_p·e + I)), I' = K_p·e/T_i, with anti-windup (module doc)."""
+    """y = rate_limit(clip(ff + K_p·e + I)), I' = K_p·e/T_i, with anti-windup.
+
+    Conditional integration: while the clamp or the rate limit cuts the output short in the
+    direction the error pushes it, the integral holds, so it never runs beyond the actuator's
+    reach (docs/integrator.md, "From the controller's ramp to a BMS point").
+    """
 
     gain: float  # K_p, output units per error unit
     integral_time_s: float  # T_i
@@ -107,7 +82,7 @@ def proportional_band_sensitivity(max_power_kw: float, tolerance_c: float) -> fl
 
 
 def setpoint_offset_loop(actuator: Actuator, sensitivity_kw_per_c: float) -> RateLimitedPI:
-    """PI from e = P_meter − P_ref [kW] to a setpoint offset [°C] (see the module's doc);
+    """PI from e = P_meter − P_ref [kW] to a setpoint offset [°C], K_p = ½/K_f by default;
     ``sensitivity_kw_per_c``: K_f, the kW the building sheds at once per °C of setpoint."""
     assert actuator.max_offset is not None and actuator.max_rate is not None
     gain = actuator.gain if actuator.gain is not None else 0.5 / sensitivity_kw_per_c

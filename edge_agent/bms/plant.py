@@ -1,26 +1,10 @@
-"""A real building behind its BMS: the :class:`~edge_agent.plant.simulated.Plant` of a point list.
+"""A real building behind its BMS: the :class:`~edge_agent.plant.base.Plant` of a point list.
 
-Every tick, ``read`` does in one bounded round (all requests concurrently, on the plant's
-:class:`~edge_agent.bms.connection.BmsConnection`): write the heartbeat counter, read the zone
-temperatures (weighted mean, °C), the power meter (kW), the actuator's priority array and the
-status flags of the BACnet inputs that have them (fault → ``sensor-fault``; out of service or
-overridden → ``stale``: the value is not the sensor's).  Which BACnet properties a tick reads,
-in how many requests, and how an override is seen from them: :mod:`edge_agent.bms.reads` (the
-agent's CPU per tick is mostly per request and per priority array).
-``command_ramp`` turns the controller's ramp into the actuator's value through the local loop of
-:mod:`edge_agent.bms.actuation` and writes it at the configured priority, and only there.
-
-Safety (docs/integrator.md):
-
-- at start: every declared unit is checked against the object's ``units`` property (a
-  mismatch is a :class:`~edge_agent.bms.points.PointsError` naming the point), and a write of ours
-  left in the priority array by a crash is relinquished (logged);
-- an operator's write at a *higher* priority (a lower number) than ours is an override: the
-  reading carries ``fault="override"``, the agent stops following and the plant stops writing
-  (``release``), until the slot is released;
-- any failed, timed-out or non-finite read is reported in ``Measurement.fault``;
-- ``release`` and ``close`` write Null at our priority (the BMS is back on its own schedule);
-  ``close`` also relinquishes the heartbeat, so the BMS's watchdog sees the agent gone.
+Every tick :meth:`BmsPlant.read` writes the heartbeat and reads the zones, the meter, the
+actuator and the inputs' status flags in one bounded round; :meth:`BmsPlant.command_ramp` turns
+the controller's ramp into the actuator's value (:mod:`edge_agent.bms.actuation`) and writes it
+at the configured priority, and only there.  An operator's override, readings that fail and
+every exit give the actuator back to the BMS (docs/integrator.md, "Safety behaviours").
 """
 
 from __future__ import annotations
@@ -209,6 +193,10 @@ class BmsPlant:
         return read[:-1], read[-1], override, [answers[-1], *flags]
 
     def read(self, campus_time_s: float) -> Measurement:
+        """One bounded round, all requests at once: the heartbeat write, the zones (weighted
+        mean, °C), the meter (kW), the actuator (which properties: :mod:`edge_agent.bms.reads`)
+        and the status flags (fault → ``sensor-fault``; out of service or overridden →
+        ``stale``); any failure, non-finite value or override is ``Measurement.fault``."""
         ambient = float(self.ambient(campus_time_s))
         try:
             zones, power, override, others = self._call(self._read_all())
@@ -246,6 +234,7 @@ class BmsPlant:
         return any(v is not None for v in slots[:self.actuator.priority - 1])
 
     def command_ramp(self, ramp_kw_per_s: float, campus_time_s: float, step_s: float) -> None:
+        """The local loop's value for ``ramp_kw_per_s``, written at our priority only."""
         if self.last_power_kw is None:
             return  # no meter reading yet: nothing to follow from
         try:

@@ -1,24 +1,11 @@
-"""One control step of a set of buildings: estimate δ_i, then the consensus controller.
-
-The own-meter observer (:mod:`edge_agent.core.power_observer`), the comfort guard
-(:mod:`edge_agent.core.comfort_guard`) and the open-loop baseline (:mod:`edge_agent.core.open_loop`) are
-collaborators with their own state; :meth:`ConsensusCore.checkpoint` and
-:meth:`ConsensusCore.restore` are what a restarted agent saves and resumes from.
+"""One control step of a set of buildings: estimate δ_i (eq. 10–12), then control (eq. 13–15).
 
 The same object runs the whole campus inside the simulator and one building inside an edge
-agent; it only ever sees its own buildings' measurements, what its in-neighbours published
-(one row per in-edge) and, for the leader, the manager's plan.
-
-What a building publishes for its neighbours (``SHARED_COLUMNS``):
-  comfort_index   ε it shares: measured (paper, sta, fd) or estimated ε̂ (meter modes)
-  comfort_rate    ξ̂ (meter modes; 0 otherwise — the paper's buildings do not know it)
-  input_effect    b_i·u_i of the ramp it commands for the coming step [1/s²], the known part
-                  of ξ̇_i = a_i ξ_i + b_i u_i (read by modes with ``known_input`` or
-                  ``feedforward``: the receiver integrates it over the same step, one period
-                  later, which is exactly when it was applied)
-  following       1 while the building tracks the leader, 0 while it does not (isolated from
-                  every source, or overridden by its comfort guard): its out-neighbours then
-                  drop it from their consensus error like a stale neighbour
+agent; it only ever sees its own buildings' measurements, what its in-neighbours published (one
+row of ``SHARED_COLUMNS`` per in-edge) and, for the leader, the manager's plan.  The own-power
+observer, the comfort guard and the open-loop baseline are collaborators with their own state;
+:meth:`ConsensusCore.checkpoint` and :meth:`ConsensusCore.restore` are what a restarted agent
+saves and resumes from (docs/design.md, "One implementation, two hosts").
 """
 
 from __future__ import annotations
@@ -47,6 +34,8 @@ from edge_agent.core.saturation import thresholds as saturation_thresholds
 from edge_agent.core.saturation import update as update_saturation
 from edge_agent.core.thermal import BuildingParameters
 
+# what a building publishes for its neighbours, one row per building (docs/design.md, "One
+# implementation, two hosts", says what each column is)
 SHARED_COLUMNS = ("comfort_index", "comfort_rate", "input_effect", "following")
 COMFORT, RATE, INPUT_EFFECT, FOLLOWING = 0, 1, 2, 3
 
@@ -133,8 +122,9 @@ class ConsensusCore:
         self._sta = sta_implicit if mode.discretization == "implicit" else sta_explicit
         self._control = control_implicit if mode.discretization == "implicit" \
             else control_explicit
-        self.power_observer = PowerObserver(model, control.step, control.meter_observer_time_constant,
-                                   sensor_quantization)
+        self.power_observer = PowerObserver(model, control.step,
+                                            control.meter_observer_time_constant,
+                                            sensor_quantization)
         self.guard = ComfortGuard(model)
         self.open_loop = OpenLoopBaseline(model, campus_size, control.step)
         self._lowpass = control.step / (control.lowpass_time_constant + control.step)
@@ -286,8 +276,8 @@ class ConsensusCore:
         """Power that holds the setpoint: ξ̂ = 0 at ε = ½ (with the meter observer's bias ŵ
         where there is one), else the model's n(θamb − θset)/(ηR)."""
         if self.mode.estimator == "meter":
-            return self.power_observer.baseline_power(ambient)
-        return np.asarray(self.model.baseline_power(ambient), dtype=np.float64)
+            return self.power_observer.counterfactual_power(ambient)
+        return np.asarray(self.model.counterfactual_power(ambient), dtype=np.float64)
 
     def _feedback(self, edges: InEdges, neighbours: FloatArray, plan: PlanReference
                   ) -> FloatArray:

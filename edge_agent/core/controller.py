@@ -2,26 +2,10 @@
 
     v̂_i = −K_i δ̂_i − ρ_i sgn(K_i δ̂_i),      u_i = sat_ū(v̂_i)                 (eq. 14, 13)
 
-Gains are designed in normalized form from physical quantities (docs/design.md, "Facts of the
-campus": raw gains span 1e-7 … 1e6).  With d_i the in-degree of building i (leader pinning
-included), the consensus error obeys δ̇_i2 = a_i δ_i2 + b_i d_i u_i + (neighbours' inputs), so
-
-    K_i = [ω_f ω_s, ω_f + ω_s + a_i] / (b_i d_i)
-
-places the poles of each building's own loop at −ω_f and −ω_s.  The fast pole (τ_ξ = 1 min)
-aligns comfort *rates*, which is what carries the commitment; the slow one (τ_ε = 30 min) aligns
-comfort *levels*.  A fast level loop would turn every 10⁻⁴ of comfort-index noise or bias between
-neighbours into tens of kW (closing Δε in τ needs Δξ = Δε/τ, i.e. ΔP = Δε/(τ|b|)).  For a graph
-without cycles among the followers, L + D0 is triangular and these are exactly the eigenvalues
-of the closed loop 𝒜 of eq. (20) (tests check it).  ρ_i is a fraction of ū_i, which keeps
-ρ_max < min ū_i (eq. 16).
-
-Discretization of sgn(K_i δ̂_i): ``explicit`` evaluates it at the current estimate (it flips
-every sample in sliding); ``implicit`` selects s ∈ sgn(σ⁺) for the predicted σ⁺ = K_i δ̂_i⁺
-one step ahead, in closed form
-
-    σ⁺ = σ_free − h k2 ρ s,  σ_free = (1 − h k2) σ + h (K1 + K2 a) δ̂2,
-    s = clip(σ_free/(h k2 ρ), −1, 1),   k2 = ω_f + ω_s + a.
+K_i = [ω_f ω_s, ω_f + ω_s + a_i]/(b_i d_i), in normalized form, puts each building's poles at
+−ω_f and −ω_s; ρ_i is a fraction of ū_i (eq. 16).  The sign term is evaluated ``explicit`` (as
+published) or ``implicit`` (one step ahead, in closed form): docs/design.md, "The paper's
+method" and "Beyond the paper", items 1 and 4.
 """
 
 from __future__ import annotations
@@ -73,7 +57,8 @@ def control_explicit(gains: ControllerGains, estimate: FloatArray, a: FloatArray
 
 def control_implicit(gains: ControllerGains, estimate: FloatArray, a: FloatArray, step: float
                      ) -> FloatArray:
-    """eq. (14) with the implicit selection of sgn(Kδ̂) (module docstring); not saturated."""
+    """eq. (14) with the implicit selection of sgn(Kδ̂), s = clip(σ_free/(h k2 ρ), −1, 1) for
+    the predicted σ⁺ (docs/design.md, "Beyond the paper", item 1); not saturated."""
     sigma = sliding_variable(gains, estimate)
     k2 = gains.normalized_rate_gain
     free = (1.0 - step * k2) * sigma + step * (gains.gain[:, 0] + gains.gain[:, 1] * a) \

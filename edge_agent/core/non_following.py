@@ -1,35 +1,11 @@
 """Buildings that stop following mid-event: the others carry their share at once (beyond the paper).
 
-A building whose own control has the actuator (an operator override at a higher priority, or
-readings its agent cannot trust: ``edge_agent/reading_guard.py``) no longer delivers the share
-the leader's trajectory counts on.  Without this module only the campus-meter loop (a 10 min
-integral, ``trajectory.py``) would make it up.  The building says so in its ``PowerReading``
-(``following = false``); the campus meter lists those buildings with their metered power in its
-``CampusMeter`` of the same tick (``edge_agent/net/wire.py``, schema v2), and the leader then
-
-- sums S_a, S_b over the buildings that still follow (``CampusAggregate.from_model`` with the
-  mask, as for saturated buildings), and
-- takes what each non-follower j still delivers off the commitment the followers must meet,
-  D_j = P_base,j(θamb) − P_j (its metered reduction below its model baseline, eq. 1 at its
-  setpoint; negative while it rebounds):
-
-      ξ0 = (R_eff − Σ D_j − S_a'(ε0 − ½)) / S_b'.
-
-While j still delivers its model share (ξ0 + |a_j|(ε0 − ½))/|b_j|, the switch moves neither
-ε_ref nor ξ_ref (the followers' part of the sum is what it was); from then on the followers pick
-up, tick by tick, whatever j stops delivering: an override that holds j where DR had it costs
-nothing, one that sends j back to its own schedule is carried by the others within their ramp
-limits.
-
-When j follows again it is not put back into the sum at once (its share would drop onto the
-others before j has taken it up, and its first minutes may rebound): the meter lists it as
-rejoining for two minutes with its power, and the followers keep carrying whatever its metered
-D_j lacks of its model share; j re-enters the sum when its D_j is within one tick of its ramp
-limit ū_j of that share, without a jump for the same reason.  Once the meter no longer lists
-it (or without a meter reading of it), its D_j is taken to move towards its share at ū_j, the
-fastest its controller can.  All this only while the plan commits (R ≠ 0: the event and its
-recovery); outside events nothing is redistributed.  Buildings already out of the plan
-(saturated, ``saturation.py``) are not counted twice.
+A building whose own control has the actuator (an operator override, or readings its agent
+cannot trust) says so in its power reading, and the campus meter lists it with its metered
+power.  The leader then sums S_a, S_b over the buildings that still follow and takes what each
+non-follower j still delivers, D_j, off their commitment, ξ0 = (R_eff − Σ D_j − S_a'(ε0 − ½))/S_b';
+a building that follows again is summed once its D_j is back at its share (docs/design.md,
+"Beyond the paper", item 10).
 """
 
 from __future__ import annotations
@@ -84,7 +60,7 @@ class NonFollowing:
     def _next(self, reported: Mapping[int, float], rejoining: Mapping[int, float],
               ambient: float, comfort_index: float, comfort_rate: float) -> dict[int, float]:
         model = self.model
-        baseline = model.baseline_power(ambient)
+        baseline = model.counterfactual_power(ambient)
         out = {j: float(baseline[j] - p) for j, p in reported.items() if self.base[j]}
         returning = [j for j in self.reductions if j not in out]
         if returning:

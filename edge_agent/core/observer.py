@@ -1,25 +1,11 @@
 """Super-twisting sliding-mode observer of the consensus error, eq. (11)–(12).
 
-    d δ̂/dt = A_i δ̂ + ℓ_i(e_y) [+ B_i U_i],   e_y = y^δ − C δ̂,
-    ℓ_i(e) = (κ1 |e|^½ sgn e,  κ2 sgn e)
+    d δ̂/dt = A_i δ̂ + ℓ_i(e_y) [+ B_i U_i],  e_y = y^δ − C δ̂,  ℓ_i(e) = (κ1|e|^½ sgn e, κ2 sgn e)
 
-with A_i = [[0, 1], [0, a_i]].  The bracketed known-input term is *not* in the paper: with it
-the building's own ramp (and its neighbours' published ramps) stop being an unknown input of
-the observer (docs/design.md, "Beyond the paper").
-
-Two discretizations with step h:
-
-explicit (forward Euler, what a direct coding of eq. 11 gives): the sign terms are evaluated at
-the old error, so near the sliding set they flip every sample.
-
-implicit (set-valued, backward Euler on the sign terms): sgn is the set-valued sign and the new
-output error σ = e_y⁺ solves
-
-    w = σ + h κ1 |σ|^½ sgn σ + h² c κ2 s,   s ∈ sgn σ,   c = 1/(1 − h a)
-
-with w the error predicted without injection.  Its closed form: if |w| ≤ h² c κ2 then σ = 0 and
-s = w/(h² c κ2) (exact sliding, no chattering); otherwise s = sgn w and
-√|σ| = (−h κ1 + √(h²κ1² + 4(|w| − h² c κ2)))/2.
+with A_i = [[0, 1], [0, a_i]]; the bracketed known input is not in the paper.  Two
+discretizations with step h: ``explicit`` (forward Euler, as published) and ``implicit``
+(backward Euler with the set-valued sign, in closed form): docs/design.md, "Beyond the paper",
+items 1 and 2.
 """
 
 from __future__ import annotations
@@ -63,7 +49,8 @@ def sta_explicit(estimate: FloatArray, output: FloatArray, a: FloatArray, gains:
 
 def sta_implicit(estimate: FloatArray, output: FloatArray, a: FloatArray, gains: ObserverGains,
                  step: float, known_input: FloatArray | float = 0.0) -> FloatArray:
-    """One implicit (set-valued) step of eq. (11); see the module docstring for the closed form."""
+    """One implicit (set-valued) step of eq. (11) in closed form: σ = 0 if |w| ≤ h²cκ2, else a
+    quadratic in √|σ| (docs/design.md, "Beyond the paper", item 1)."""
     h = step
     c = 1.0 / (1.0 - h * a)
     rate_free = estimate[:, 1] + h * np.asarray(known_input)

@@ -69,7 +69,7 @@ class PowerObserver:
         self.samples += 1
         return self.comfort_estimate, a * self.comfort_estimate + known + self.bias
 
-    def baseline_power(self, ambient: FloatArray | float) -> FloatArray:
+    def counterfactual_power(self, ambient: FloatArray | float) -> FloatArray:
         """Power that holds the setpoint as the observer sees it: ξ̂ = 0 at ε = ½."""
         model = self.model
         return np.asarray(-(model.a * 0.5 + model.r(ambient) + self.bias) / model.b)

@@ -1,31 +1,11 @@
 """Recovery after a DR event: bring comfort back under a rebound cap (beyond the paper).
 
-When the last stage of a plan ends, the rooms are warmer than before the event (ε0 above ½)
-and drift back only over R·C (7–19 h for Table 1).  A thermostat would snap back to setpoint at
-full power, a rebound peak that utilities penalise.  Instead the leader's trajectory continues
-with a *negative* commitment R = −cap (the campus draws ``cap`` kW above its baseline) until its
-comfort index is back where it was before the event, and the consensus takes every building with
-it, each by its share 1/|b_i|/S_b, exactly as during the event.
-
-The leader's aggregate ODE (docs/design.md, "The leader's trajectory": eq. (3)–(4) of the
-paper summed over buildings that share one comfort state), x = ε0 − ½,
-
-    dx/dt = (R − S_a x)/S_b,      τ = S_b/S_a,
-
-has closed-form solutions for each leg of the recovery law
-
-    R(s) = max(−cap·min(1, s/T), (S_a − S_b/T)·x)           s = time since the event ended
-
-- ramp-in (0 ≤ s ≤ T, R = −cap·s/T, linear forcing):
-      x(s) = x0 e^{−s/τ} − (cap/(S_b T))·(τ s − τ²(1 − e^{−s/τ}));
-- hold (R = −cap): x(s) = x∞ + (x_r − x∞) e^{−s/τ}, x∞ = −cap/S_a, so the time from x_r to x is
-      τ ln((x_r + cap/S_a)/(x + cap/S_a));
-- terminal (R = (S_a − S_b/T)x, i.e. ξ0 = −x/T): x decays as e^{−s/T} and the power returns to
-  baseline smoothly; it takes over at x_s = cap/(S_b/T − S_a).
-
-T is the ramp of the plan's last change (at least MIN_RAMP_S).  ``time_to_comfort`` adds the
-legs until x ≤ tolerance; ``cap_for_time`` inverts it by bisection (it decreases strictly with
-the cap).  Everything here is pure and vectorized over caps where it says so.
+A thermostat would snap back to setpoint at full power after the event, a rebound peak that
+utilities penalise.  Instead the leader's commitment continues as
+R(s) = max(−cap·min(1, s/T), (S_a − S_b/T)(ε0 − ½)), the campus drawing at most ``cap`` kW above
+its baseline, until its comfort index is back where it was before the event.  Each leg of the
+leader's aggregate of eq. (3)–(4) under this law has a closed form (docs/design.md, "Beyond the
+paper", item 8).  Everything here is pure and vectorized over caps where it says so.
 """
 
 from __future__ import annotations
@@ -43,7 +23,7 @@ from edge_agent.core.arrays import FloatArray
 # repays its comfort debt in about 1.3 times the event's length (Scenarios A and C).
 DEFAULT_CAP_FRACTION = 0.5
 DEFAULT_TOLERANCE = 0.01  # |ε_i − ε_i,pre| counted as "back": 1 % of the band, 0.02–0.06 °C
-MIN_RAMP_S = 60.0
+MIN_RAMP_S = 60.0  # T, the ramp of the plan's last change, is at least this
 # The leader holds (1 − margin)·cap: consensus transients and meter noise stay below the cap.
 TRACKING_MARGIN = 0.02
 
@@ -140,7 +120,7 @@ def energy_paid_back_kj(x0: float, cap: float, ramp_s: float, agg: Aggregate) ->
 def cap_for_time(x0: float, within_s: float, ramp_s: float, tolerance: float,
                  agg: Aggregate, upper_kw: float = 1e5) -> float:
     """The smallest cap that brings x within ``tolerance`` by ``within_s`` (inf if none ≤
-    ``upper_kw`` does)."""
+    ``upper_kw`` does), by bisection: the time to comfort decreases strictly with the cap."""
     if x0 <= tolerance:
         return 0.0
     if float(time_to_comfort(x0, upper_kw, ramp_s, tolerance, agg)) > within_s:

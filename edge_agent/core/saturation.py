@@ -31,7 +31,7 @@ RELEASE_FRACTION = 0.98
 
 def saturated(model: BuildingParameters, ambient: FloatArray | float) -> BoolArray:
     """Per building: its baseline at this ambient is at or above its rated power."""
-    return np.asarray(model.baseline_power(ambient) >= model.max_power, dtype=bool)
+    return np.asarray(model.counterfactual_power(ambient) >= model.max_power, dtype=bool)
 
 
 def thresholds(model: BuildingParameters) -> tuple[FloatArray, FloatArray]:

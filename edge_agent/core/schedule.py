@@ -31,7 +31,7 @@ class Change(BaseModel):
 class CommitmentSchedule(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     changes: tuple[Change, ...] = Field(min_length=1)
-    # after the last change, comfort is brought back under a rebound cap (edge_agent/core/recovery.py)
+    # after the last change, comfort is brought back under a rebound cap (core/recovery.py)
     recovery: RecoveryChoice = RecoveryChoice()
 
     @model_validator(mode="after")

@@ -103,7 +103,7 @@ class BuildingParameters:
         """eq. (4): ξ = a ε + b P + r."""
         return self.a * comfort_index + self.b * power + self.r(ambient)
 
-    def baseline_power(self, ambient: FloatArray | float) -> FloatArray:
+    def counterfactual_power(self, ambient: FloatArray | float) -> FloatArray:
         """Power that holds θ = θset at this ambient (ξ = 0 at ε = ½): n(θamb − θset)/(ηR)."""
         return self.tcl_count * (np.asarray(ambient) - self.setpoint) / (self.cop * self.resistance)
 
@@ -158,7 +158,7 @@ class ThermalPlant:
     @classmethod
     def at_setpoint(cls, params: BuildingParameters, ambient: float) -> ThermalPlant:
         """Steady state at the setpoint: θ = θset, P = baseline (clipped to what it can draw)."""
-        power = np.clip(params.baseline_power(ambient), 0.0, params.max_power)
+        power = np.clip(params.counterfactual_power(ambient), 0.0, params.max_power)
         return cls(params, params.setpoint.copy(), power)
 
     def step(self, ramp: FloatArray, ambient_mid: FloatArray | float, step: float) -> FloatArray:

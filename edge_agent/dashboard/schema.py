@@ -1,28 +1,8 @@
 """The dashboard's schema: Rerun entity paths, the snapshots logged into them, their styles.
 
-Entity paths (declared here once; the console's offline recording uses the same ones)::
-
-    campus/<building>/comfort/measured        ε from the measured temperature
-    campus/<building>/comfort/estimate        ε as the agent shares it (own state)
-    campus/<building>/comfort/true            ε of the true plant (offline simulation only)
-    campus/<building>/temperature             °C
-    campus/<building>/band/low|high           θset ∓ Δθ, °C
-    campus/<building>/power                   kW, metered
-    campus/<building>/baseline                kW, counterfactual (day-of baseline)
-    campus/<building>/ramp                    kW/s, commanded u
-    campus/<building>/consensus/error/comfort|rate      δ (true, NaN when unknown)
-    campus/<building>/consensus/estimate/comfort|rate   δ̂ the controller used
-    campus/<building>/observer/error/comfort|rate       δ − δ̂ (NaN when unknown)
-    campus/<building>/neighbours/<id>/alive   1 live, 0 silent
-    campus/<building>/events                  TextLog
-    campus/power, campus/baseline, campus/reduction, campus/commitment,
-    campus/effective_commitment               kW (console)
-    campus/plan/comfort, campus/plan/rate     leader reference (ε_ref, ξ_ref)
-    campus/events                             TextLog of plan versions and decisions
-
-All of it on one duration timeline, ``campus_time``: seconds after midnight of the campus day.
-All processes of one campus run use the same application id and recording id, so one viewer
-(or one merged ``.rrd``) shows the whole campus.  :mod:`edge_agent.dashboard.stream` sends them.
+Declared here once: every agent's live stream (:mod:`edge_agent.dashboard.stream`), the console's
+and its offline recording use the same paths, on one timeline and with one application id, so
+that one viewer (or one merged ``.rrd``) shows the whole campus (docs/design.md, "The dashboard").
 """
 
 from __future__ import annotations

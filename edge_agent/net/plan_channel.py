@@ -1,27 +1,10 @@
-"""The leader's plan over Zenoh's own means for durable data (``zenoh.ext``).
+"""The leader's plan over Zenoh's own means for durable data (``zenoh.ext``), and its answer.
 
-The console publishes plans with an ``AdvancedPublisher`` that caches the newest one, sends a
-heartbeat (its sequence number, once a second) and announces itself (publisher detection: a
-liveliness token under ``<key>/@adv/pub/…``).  The leader subscribes with an
-``AdvancedSubscriber`` that asks every publisher, present or joining later, for its cached
-plan (history) and re-asks when a heartbeat shows it missed one (recovery).  So a leader that
-(re)starts while a console is running gets the active plan without anyone resending it, and a
-plan lost on the way (a router failing over) is recovered.  A console that has exited takes its
-cache with it: what survives every restart is the leader's own checkpoint
-(``edge_agent/leader_checkpoint.py``).
-
-Both sessions need ``timestamping/enabled`` (the cache orders samples by their timestamps):
-:class:`edge_agent.net.session.ZenohOptions` sets it on every session.  The access control of the
-secure profile lets only ``console`` publish, cache and announce on the plan's keys
-(``deploy/secure/make_certs.py``).
-
-The other way, the leader answers queries on ``dr/<campus>/leader/accepted`` with the plan it
-follows (:class:`edge_agent.net.wire.AcceptedPlan`): a console started later, on another host or
-with an empty decision log, asks it for the active plan and the version to continue from
-(``leader_console/decisions/adopt.py``).  A queryable rather than a second cache: the answer is
-what the leader follows at the moment of asking, nothing flows while no console asks, and
-"no answer within the timeout" is a definite outcome.  Only the leader may declare it and
-reply, only ``console`` may ask.
+The console's advanced publisher caches the newest plan and announces itself; the leader's
+advanced subscriber asks every publisher, present or joining later, for its cached plan
+(history) and asks again when a heartbeat shows it missed one (missed-sample repair, zenoh.ext's
+``RecoveryConfig``).  The leader's queryable on ``dr/<campus>/leader/accepted`` tells a console
+the plan it follows.  Why, and who may use which key: docs/keys.md, "Plans" and "Accepted plan".
 """
 
 from __future__ import annotations

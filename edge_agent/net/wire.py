@@ -88,8 +88,8 @@ class BuildingState(Envelope):
     """What a building publishes for its out-neighbours after its control step of ``tick``.
 
     ``comfort_index``, ``comfort_rate``, ``input_effect`` are its row of
-    :data:`edge_agent.core.consensus.SHARED_COLUMNS`; the rest are its measurements (for monitors and
-    records, not read by other buildings' observers).
+    :data:`edge_agent.core.consensus.SHARED_COLUMNS`; the rest are its measurements (for
+    monitors and records, not read by other buildings' observers).
     """
 
     kind: Literal["state"] = "state"

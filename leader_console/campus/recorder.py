@@ -26,7 +26,7 @@ from edge_agent.dashboard.stream import DashboardStream
 from edge_agent.net.wire import BuildingState, CampusMeter
 from leader_console.campus.health import HostHealth
 from leader_console.campus.link import CampusLink
-from leader_console.planning.counterfactual import CampusBaseline
+from leader_console.planning.counterfactual import CampusCounterfactual
 
 LATE_TICKS = 8  # a tick still missing buildings this many ticks later is shown as it is
 LATE_REPORT_S = 300.0  # campus s between text events about lost or late states
@@ -42,7 +42,7 @@ class CampusRecorder:
         self.stream = stream
         self.schedule = schedule
         self.label = label
-        self.baseline = CampusBaseline.from_config(campus)
+        self.baseline = CampusCounterfactual.from_config(campus)
         self._ticks: dict[int, dict[str, BuildingState]] = {}
         self._meter: dict[int, CampusMeter] = {}  # complete readings of ticks not yet logged
         self._latest: dict[str, BuildingState] = {}

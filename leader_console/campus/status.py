@@ -15,7 +15,7 @@ from edge_agent.config.campus import CampusConfig
 from edge_agent.config.units import format_clock
 from edge_agent.net.wire import Decoder
 from leader_console.campus.link import CampusView
-from leader_console.planning.counterfactual import CampusBaseline
+from leader_console.planning.counterfactual import CampusCounterfactual
 
 
 @dataclass(frozen=True)
@@ -46,7 +46,7 @@ def _senders(decoder: Decoder | None) -> tuple[dict[str, float], dict[str, str],
     return decoder.clock.offsets(), dict(decoder.campus.mismatched), decoder.clock.warn_s
 
 
-def campus_status(campus: CampusConfig, view: CampusView, model: CampusBaseline,
+def campus_status(campus: CampusConfig, view: CampusView, model: CampusCounterfactual,
                   decoder: Decoder | None = None) -> dict[str, Any]:
     """Status as plain data: per building, the campus total against baseline and commitment;
     with the console's ``decoder``, each sender's clock offset and campus-file mismatch."""

@@ -158,8 +158,8 @@ def run_simulate(args: argparse.Namespace) -> int:
         campus = synthetic_campus(args.synthetic, args.seed, base=config)
         reference = Campus.from_config(config)
         ambient = float(campus.ambient(schedule.start_s))
-        factor = float(campus.params.baseline_power(ambient).sum()
-                       / reference.params.baseline_power(ambient).sum())
+        factor = float(campus.params.counterfactual_power(ambient).sum()
+                       / reference.params.counterfactual_power(ambient).sum())
         ceiling = feasibility(schedule.scaled(factor), campus.params, campus.leader,
                               campus.ambient).ceiling_kw
         if schedule.peak_kw * factor > ceiling:  # random campuses are often less flexible

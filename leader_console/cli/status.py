@@ -24,7 +24,7 @@ from leader_console.decisions.adopt import adopt_leader_plan
 from leader_console.decisions.log import DecisionLog, default_log_path
 from leader_console.openadr.status import status_section
 from leader_console.openadr.store import default_store_path
-from leader_console.planning.counterfactual import CampusBaseline
+from leader_console.planning.counterfactual import CampusCounterfactual
 
 if TYPE_CHECKING:
     Commands = argparse._SubParsersAction[argparse.ArgumentParser]
@@ -53,7 +53,7 @@ def run_status(args: argparse.Namespace) -> int:
     config = load_campus(args.campus)
     log = DecisionLog(args.log or default_log_path(config.name))
     store = args.store or default_store_path(config.name)
-    baseline = CampusBaseline.from_config(config)
+    baseline = CampusCounterfactual.from_config(config)
     try:
         with console_session(zenoh_options(args), config) as link:
             if not link.wait_for_states(args.wait, config.ids if not args.watch else None) \

@@ -1,11 +1,11 @@
 """Answering an OpenADR event: the manager's ``respond``, the policy's and the VEN's answers.
 
 Every opt-in (and every change an answer makes to what runs) goes through the console's one
-decision path, :func:`leader_console.decisions.decide.decide`: preview, ceiling check
-(refused above the ceiling unless ``--override-ceiling``), confirmation, the decision log (with the event id),
-publish until the leader confirms. The action is what ``start``/``revise``/``extend``/``stop``
-would be for the same change: ``start`` if nothing runs, ``extend`` if the new plan asks more
-or longer (Scenario C, or a modification upwards), ``stop`` if nothing is asked any more (a
+decision path, :func:`leader_console.decisions.decide.decide`: preview, ceiling check (refused
+above the ceiling unless ``--override-ceiling``), confirmation, the decision log (with the event
+id), publish until the leader confirms. The action is what ``start``/``revise``/``extend``/``stop``
+would be for the same change: ``start`` if nothing runs, ``extend`` if the new plan asks more or
+longer (Scenario C, or a modification upwards), ``stop`` if nothing is asked any more (a
 cancellation), else ``revise`` (Scenario B). Only then is the answer stored for the VEN to send
 (``oadrCreatedEvent``), so the utility hears "optIn" only for what the leader follows.
 """

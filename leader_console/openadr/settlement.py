@@ -18,6 +18,7 @@ import numpy as np
 
 from edge_agent.core.arrays import FloatArray
 from edge_agent.meter.history import day_of, midnight
+from leader_console.openadr.store import VenStore
 from leader_console.settlement.baseline import BaselineError, EventWindow
 
 
@@ -26,7 +27,6 @@ def ven_event(store_path: Path, event_id: str) -> tuple[EventWindow, Any, str]:
     if not store_path.exists():
         raise BaselineError(f"no VEN store at {store_path}: give the event as DATE "
                             "HH:MM-HH:MM, or --ven-store FILE")
-    from leader_console.openadr.store import VenStore
     store = VenStore(store_path)
     try:
         row = store.event(event_id)

@@ -1,6 +1,7 @@
-"""The campus's model baseline: each building's power that holds its setpoint at the campus
+"""The model's counterfactual: each building's power that holds its setpoint at the campus
 ambient (as the agents show theirs), and its sum: what status, the recorder and the launcher
-compare the campus power with."""
+compare the campus power with (the utility's settlement baseline is another thing:
+``leader_console/settlement/baseline.py``)."""
 
 from __future__ import annotations
 
@@ -14,18 +15,19 @@ from edge_agent.core.thermal import AmbientProfile, BuildingParameters
 
 
 @dataclass(frozen=True)
-class CampusBaseline:
+class CampusCounterfactual:
     params: BuildingParameters
     ambient: AmbientProfile
 
     @classmethod
-    def from_config(cls, campus: CampusConfig) -> CampusBaseline:
+    def from_config(cls, campus: CampusConfig) -> CampusCounterfactual:
         return cls(BuildingParameters.from_config(campus.buildings),
                    AmbientProfile.from_config(campus.ambient))
 
     def per_building_kw(self, t: float) -> FloatArray:
         """(n,) at campus time ``t``."""
-        return np.asarray(self.params.baseline_power(float(self.ambient(t))), dtype=np.float64)
+        power = self.params.counterfactual_power(float(self.ambient(t)))
+        return np.asarray(power, dtype=np.float64)
 
     def total_kw(self, t: float) -> float:
         return float(np.sum(self.per_building_kw(t)))

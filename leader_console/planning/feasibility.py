@@ -67,7 +67,7 @@ def feasibility(schedule: CommitmentSchedule, model: BuildingParameters, leader:
     comfort, rate = leader_trajectory(unit, model, leader, times, following)
     reduction = model.reduction_for_state(comfort[:, None], rate[:, None])  # (T, n) per unit
     reduction = np.where(following, reduction, 0.0)
-    baseline = model.baseline_power(ambient(times)[:, None])
+    baseline = model.counterfactual_power(ambient(times)[:, None])
     reduction_rate = np.gradient(reduction, step, axis=0)
     with np.errstate(divide="ignore", invalid="ignore"):
         limits = {

@@ -70,7 +70,7 @@ class Preview(_Frozen):
     predicted_rms_error_kw: float
     computed_in_s: float
     recovery: RecoveryPreview = RecoveryPreview(enabled=False)
-    # the settlement method on the meter history (leader_console/settlement/predicted_credit.py), if any
+    # the settlement method on the meter history (settlement/predicted_credit.py), if any
     credit: CreditPrediction | None = None
 
     within_ceiling: bool = True

@@ -87,7 +87,7 @@ def no_event_load(campus: Campus, ambient: AmbientProfile) -> tuple[FloatArray, 
     mid = (np.arange(MINUTES, dtype=np.float64) + 0.5) * INTERVAL_S
     theta = ambient(mid)
     params = campus.params
-    power = np.clip(params.baseline_power(theta[:, None]), 0.0, params.max_power)
+    power = np.clip(params.counterfactual_power(theta[:, None]), 0.0, params.max_power)
     return power.sum(axis=1), theta
 
 
@@ -112,7 +112,7 @@ def event_reduction(campus: Campus, schedule: CommitmentSchedule, mode: str | No
                                 lead_s=900.0, tail_s=3600.0)
     result = simulate(campus, schedule, options)
     h = float(result.time[1] - result.time[0])
-    base = np.clip(campus.params.baseline_power(campus.ambient(result.time)[:, None]), 0.0,
+    base = np.clip(campus.params.counterfactual_power(campus.ambient(result.time)[:, None]), 0.0,
                    campus.params.max_power).sum(axis=1)
     reduction = base - result.power.sum(axis=1)
     minute = np.floor(result.time / INTERVAL_S).astype(np.intp)

@@ -31,7 +31,12 @@ from leader_console.settlement.baseline import (
     lookback,
 )
 from leader_console.settlement.history_sim import no_event_load
-from leader_console.simulation.simulate import Campus, SimulationResult
+from leader_console.simulation.simulate import (
+    Campus,
+    SimulationOptions,
+    SimulationResult,
+    simulate,
+)
 
 
 class CreditPrediction(BaseModel):
@@ -131,7 +136,6 @@ def predicted_credit(history: MeterHistory, schedule: CommitmentSchedule, day: d
                      campus: Campus, method: str = "caiso-10in10") -> float | None:
     """Mean credited reduction [kW] the settlement method predicts for ``schedule`` on ``day``
     (the preview's noise-free simulation of the campus), None if it cannot be computed."""
-    from leader_console.simulation.simulate import SimulationOptions, simulate
     result = simulate(campus, schedule, SimulationOptions(sensor_noise=0.0, quantization=0.0,
                                                           lead_s=600.0, tail_s=900.0))
     return credit_prediction(history, schedule, day, method, campus, result).credited_kw

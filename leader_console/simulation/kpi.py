@@ -100,7 +100,8 @@ def sign_reversals(ramp: FloatArray) -> FloatArray:
 
 def event_kpis(result: Any, scenario: str = "custom", settle_s: float = SETTLE_S
                ) -> dict[str, Any]:
-    """All KPIs of a :class:`~leader_console.simulation.simulate.SimulationResult` as plain JSON types."""
+    """All KPIs of a :class:`~leader_console.simulation.simulate.SimulationResult` as plain
+    JSON types."""
     time = result.time
     schedule: CommitmentSchedule = result.schedule
     params = result.campus.params

@@ -107,7 +107,7 @@ def _largest_cap(model: BuildingParameters, agg: Aggregate, x0: float, ambient: 
     linear in x, so x = x0 and x = 0 bound it; the ambient is the warmest of the recovery.
     """
     window = np.linspace(end_s, end_s + max(duration_s, 1.0), 32)
-    baseline = model.baseline_power(float(np.max(ambient(window))))
+    baseline = model.counterfactual_power(float(np.max(ambient(window))))
     headroom = model.max_power - baseline
     extra = np.maximum(x0 * (agg.decay / agg.slope - np.abs(model.a)), 0.0) * model.flexibility
     with np.errstate(divide="ignore"):
@@ -221,7 +221,7 @@ def snap_back(result: Any, tolerance: float | None = None, horizon_s: float = 4 
     above, back_at = np.empty(len(times)), None
     cooling = np.ones(len(params), dtype=bool)
     for j, t in enumerate(times):
-        baseline = params.baseline_power(float(campus.ambient(t)))
+        baseline = params.counterfactual_power(float(campus.ambient(t)))
         above[j] = float((plant.power - baseline).sum())
         cooling &= plant.temperature > params.setpoint
         target = np.where(cooling, params.max_power, np.clip(baseline, 0.0, params.max_power))

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
+from rerun.chunk import RrdReader
 
 from edge_agent.config.units import format_clock
 from edge_agent.core.arrays import FloatArray
@@ -209,7 +210,6 @@ def read_scalar_series(path: str | os.PathLike[str], recording_id: str | None = 
                        ) -> dict[str, tuple[FloatArray, FloatArray]]:
     """Every temporal scalar entity of an ``.rrd`` file, read with Rerun's own reader:
     entity path (no leading '/') → (campus time s, values), sorted by time."""
-    from rerun.chunk import RrdReader
 
     with warnings.catch_warnings():  # agents' and live viewers' files have no footer: fine here
         warnings.filterwarnings("ignore", message=".*no footer.*")

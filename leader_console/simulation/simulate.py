@@ -1,9 +1,9 @@
 """The whole campus in one process, faster than real time.
 
-Each step: the sensors read the true plant, the leader's trajectory generator gives the plan,
-the :class:`~edge_agent.core.consensus.ConsensusCore` (the same code an edge agent runs for one building)
-computes every building's ramp from its own measurements and what its in-neighbours published
-one step earlier (as over a network), and the plant integrates.
+Each step: the sensors read the true plant, the leader's trajectory generator gives the plan, the
+:class:`~edge_agent.core.consensus.ConsensusCore` (the same code an edge agent runs for one
+building) computes every building's ramp from its own measurements and what its in-neighbours
+published one step earlier (as over a network), and the plant integrates.
 """
 
 from __future__ import annotations
@@ -264,7 +264,7 @@ def simulate(campus: Campus, schedule: CommitmentSchedule,
         power=trace.power, ramp=trace.ramp, comfort_index=comfort, comfort_rate=rate,
         consensus_estimate=trace.delta_hat, reference=trace.reference,
         commitment=trace.commitment, effective_commitment=trace.effective,
-        counterfactual=truth.baseline_power(ambient[:, None]), guard=trace.guard,
+        counterfactual=truth.counterfactual_power(ambient[:, None]), guard=trace.guard,
         isolated=trace.isolated, wall_time_s=time.perf_counter() - started)
 
 

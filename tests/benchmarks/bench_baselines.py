@@ -3,17 +3,17 @@
     python tests/benchmarks/bench_baselines.py            # 5 seeds per case
     python tests/benchmarks/bench_baselines.py --seeds 2  # quicker
 
-Each run writes an 11-business-day meter history (``leader_console.settlement.history_sim``: the thermal
-model's baseline power at each day's ambient, the daily peak drawn around the campus
+Each run writes an 11-business-day meter history (``leader_console.settlement.history_sim``: the
+thermal model's baseline power at each day's ambient, the daily peak drawn around the campus
 profile's 30 °C with 1 °C spread, plus load noise; on the event day Scenario A — 300 kW,
 16:00–17:00 — run by the in-process simulator) to a real SQLite file, computes each method's
-baseline of 16:00–17:00 from that file, and compares it with the event day's true no-event
-load (stored beside the history).  Two cases: an event day like its neighbours (peak at the
-profile's), and a hotter event day (+3 °C).  Columns: error of the mean baseline over the
-event hours (% of the true counterfactual; mean, and the worst |error| over the seeds), the
-RMS of the per-interval (1-min) error, and the credited reduction (baseline − metered) beside
-the true one, and the day-of adjustment (CAISO: the ratio, capped to 0.8 … 1.2; PJM: kW
-added).  Exit status 1 if CAISO 10-in-10 misses 5 % on the day like its neighbours.
+baseline of 16:00–17:00 from that file, and compares it with the event day's true no-event load
+(stored beside the history).  Two cases: an event day like its neighbours (peak at the profile's),
+and a hotter event day (+3 °C).  Columns: error of the mean baseline over the event hours (% of the
+true counterfactual; mean, and the worst |error| over the seeds), the RMS of the per-interval
+(1-min) error, and the credited reduction (baseline − metered) beside the true one, and the day-of
+adjustment (CAISO: the ratio, capped to 0.8 … 1.2; PJM: kW added).  Exit status 1 if CAISO 10-in-10
+misses 5 % on the day like its neighbours.
 """
 
 from __future__ import annotations

@@ -81,7 +81,7 @@ def protocol_round_trips(directory: Path, ticks: int) -> None:
     directory.mkdir(parents=True, exist_ok=True)
     with processes(directory) as procs:
         bacnet, modbus = free_udp_port(), free_port()
-        process = procs.start("bms-B3", [PY, str(VIRTUAL_BMS), "--building", "B3",
+        process = procs.start("bms-B3", [*VIRTUAL_BMS, "--building", "B3",
                                          "--bacnet-address", f"127.0.0.1/32:{bacnet}",
                                          "--device-instance", "3003", "--modbus-port",
                                          str(modbus), "--time-scale", "60", "--start", "16:00"],

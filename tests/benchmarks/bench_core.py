@@ -4,15 +4,14 @@
     python tests/benchmarks/bench_core.py --quick    # 2 conditions, one speed repeat
 
 (i) Accuracy.  One table per scenario (A, B, C of the paper); rows are the modes of
-``edge_agent.core.modes.MODES``, columns the RMS commitment error [kW] (and % of the scenario's peak
-commitment) outside the settling windows (``leader_console.simulation.kpi``) under five sensor / model
-conditions, then the comfort spread max and the input sign reversals per hour under the
-reference condition (noise 0.01 °C).  Explicit modes (forward Euler on the sign terms or a
-finite difference: ``discretization == "explicit"``, except ``open-loop``, which integrates
-nothing) run at step 1 s, since they are inaccurate at the campus's 5 s; the others at the
-campus file's step.  Each cell is the mean over ``--seeds`` seeds (default 3; 1 with
-``--quick``) of the noise and model-error draws; a deterministic condition (no noise, no
-model error) runs once.
+``edge_agent.core.modes.MODES``, columns the RMS commitment error [kW] (and % of the scenario's
+peak commitment) outside the settling windows (``leader_console.simulation.kpi``) under five sensor
+/ model conditions, then the comfort spread max and the input sign reversals per hour under the
+reference condition (noise 0.01 °C).  Explicit modes (forward Euler on the sign terms or a finite
+difference: ``discretization == "explicit"``, except ``open-loop``, which integrates nothing) run
+at step 1 s, since they are inaccurate at the campus's 5 s; the others at the campus file's step.
+Each cell is the mean over ``--seeds`` seeds (default 3; 1 with ``--quick``) of the noise and
+model-error draws; a deterministic condition (no noise, no model error) runs once.
 
 (ii) Speed.  Wall time of ``simulate()`` for the 6-building campus over Scenario C at the
 default mode's step, and for a synthetic campus of 1000 buildings; best of a few repeats,

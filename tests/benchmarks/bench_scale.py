@@ -3,14 +3,14 @@
     sudo .venv/bin/python tests/benchmarks/bench_scale.py                 # 100 agents, ~8 min
     sudo .venv/bin/python tests/benchmarks/bench_scale.py --agents 40 --duration 120
 
-A synthetic campus (``leader_console.simulation.synthetic``: Table 1-like buildings, a random spanning tree
-rooted at B0 plus 20 % extra edges) is written as a campus TOML file and run as one
-``edge-agent`` process per building, spread round-robin over ``--hosts`` agent namespaces of
-one LAN (``deploy/netns_lab.py``), every agent a client of two meshed routers (each in its own
-namespace) with the secure profile (``make_certs.py --router`` ×2: mTLS and the access control
-of N buildings), the campus meter on an operations host.  The leader follows a small
-commitment from the first minute (``--schedule``).  At the stated time scale (default 1: real
-time, the campus file's 5 s step) it prints:
+A synthetic campus (``leader_console.simulation.synthetic``: Table 1-like buildings, a random
+spanning tree rooted at B0 plus 20 % extra edges) is written as a campus TOML file and run as one
+``edge-agent`` process per building, spread round-robin over ``--hosts`` agent namespaces of one
+LAN (``deploy/netns_lab.py``), every agent a client of two meshed routers (each in its own
+namespace) with the secure profile (``make_certs.py --router`` ×2: mTLS and the access control of N
+buildings), the campus meter on an operations host.  The leader follows a small commitment from the
+first minute (``--schedule``).  At the stated time scale (default 1: real time, the campus file's 5
+s step) it prints:
 
 - late inputs: an in-neighbour's state (or, at the leader, the campus meter) that is not of the
   previous tick when the control update runs, per tick and as % of all inputs (target < 0.1 %);
@@ -55,7 +55,7 @@ def campus_toml(campus: Campus, base_file: Path) -> str:
     ``base_file``'s (the synthetic campus's are the default campus's)."""
     p = campus.params
     lines = ["schema_version = 1", f'name = "{campus.name}"',
-             'description = "synthetic campus (leader_console.simulation.synthetic) for bench_scale"',
+             'description = "synthetic campus (simulation/synthetic.py) for bench_scale"',
              f'leader = "{p.ids[campus.graph.leader]}"', ""]
     for i, b in enumerate(p.ids):
         lines += ["[[buildings]]", f'id = "{b}"', f"cop = {p.cop[i]:g}",

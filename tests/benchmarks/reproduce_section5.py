@@ -130,7 +130,7 @@ def compute_rows(simulated: bool = True) -> list[tuple[str, str, str]]:
     small = Campus.from_config(load_campus(ROOT / "deploy" / "campus-small-capacitance.toml"))
     rows: list[tuple[str, str, str]] = []
 
-    base = campus.params.baseline_power(30.0).sum()
+    base = campus.params.counterfactual_power(30.0).sum()
     rows.append(("campus draws about 1 MW (Sec. V-C)", "about 1 MW",
                  f"{base:.0f} kW at 30 °C ambient"))
     for name in "ABC":

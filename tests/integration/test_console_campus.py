@@ -70,8 +70,8 @@ def test_console_drives_scenarios_a_b_c(tmp_path: Path) -> None:
         start_router(procs, [endpoint])
         procs.start("meter", [PY, "-m", "edge_agent.cli.meter", *common, *zenoh])
         for building in campus_config.ids:
-            procs.start(building, [PY, "-m", "edge_agent.cli.agent", *common, "--building", building,
-                                   "--mode", DEFAULT_MODE, *zenoh,
+            procs.start(building, [PY, "-m", "edge_agent.cli.agent", *common, "--building",
+                                   building, "--mode", DEFAULT_MODE, *zenoh,
                                    "--record", str(tmp_path / f"{building}.jsonl")])
         until("15:16")
 

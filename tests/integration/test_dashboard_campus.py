@@ -209,7 +209,7 @@ def test_launcher_serves_the_web_viewer_and_leaves_the_campus_recording(
     ambient = AmbientProfile.from_config(campus_config.ambient)
     _, baseline = _series(series, d.CAMPUS_BASELINE)
     assert_allclose(baseline[shown],
-                    [float(np.sum(params.baseline_power(float(ambient(x))))) for x in t])
+                    [float(np.sum(params.counterfactual_power(float(ambient(x))))) for x in t])
     print(f"launcher dashboard: {known.mean():.1%} of the campus points known, "
           f"{len(t)} of {len(grid)} ticks shown")
     events = _campus_events(merged)

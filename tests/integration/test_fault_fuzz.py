@@ -205,8 +205,8 @@ def run_pair(tmp: Path, campus: CampusConfig, attack: bool) -> dict[str, Any]:
         start_router(procs, [endpoint])
         for building in ("B0", "B1"):
             extra = ["--schedule", str(schedule_file)] if building == "B0" else []
-            procs.start(building, [PY, "-m", "edge_agent.cli.agent", "--building", building, *common,
-                                   *extra, "--record", str(tmp / f"{building}.jsonl")])
+            procs.start(building, [PY, "-m", "edge_agent.cli.agent", "--building", building,
+                                   *common, *extra, "--record", str(tmp / f"{building}.jsonl")])
         console = zenoh.open(ZenohOptions(mode="client", connect=[endpoint]).build())
         attacker = Attacker(endpoint, campus.name, plan) if attack else None
         try:

@@ -1,4 +1,4 @@
-"""The systemd units parse: ``systemd-analyze verify`` on each, paths pointed at this checkout.
+"""The systemd units parse: ``systemd-analyze verify`` on each, pointed at this venv's scripts.
 
 systemd older than 254 does not know ``RestartSteps``/``RestartMaxDelaySec`` and says so (the
 units document it); anything else it reports fails the test."""
@@ -17,7 +17,8 @@ pytestmark = pytest.mark.integration
 
 UNITS = {"edge-agent@.service": "edge-agent@B1.service",
          "campus-dr-router@.service": "campus-dr-router@router-1.service",
-         "campus-dr-meter.service": "campus-dr-meter.service"}
+         "campus-dr-meter.service": "campus-dr-meter.service",
+         "campus-dr-ven.service": "campus-dr-ven.service"}
 KNOWN_NEWER = ("Unknown key 'RestartSteps'", "Unknown key 'RestartMaxDelaySec'")
 
 
@@ -26,7 +27,7 @@ KNOWN_NEWER = ("Unknown key 'RestartSteps'", "Unknown key 'RestartMaxDelaySec'")
 def test_unit_verifies(tmp_path: Path, unit: str) -> None:
     venv = Path(sys.executable).parent.parent
     text = (ROOT / "deploy" / "systemd" / unit).read_text()
-    text = text.replace("/opt/campus-dr/.venv", str(venv)).replace("/opt/campus-dr", str(ROOT))
+    text = text.replace("/opt/campus-dr/venv", str(venv))
     (tmp_path / unit).write_text(text)
     result = subprocess.run(["systemd-analyze", "verify", "--man=no", UNITS[unit]],
                             cwd=tmp_path, capture_output=True, text=True, timeout=60,
@@ -34,4 +35,7 @@ def test_unit_verifies(tmp_path: Path, unit: str) -> None:
     problems = [line for line in (result.stdout + result.stderr).splitlines()
                 if line.strip() and not any(k in line for k in KNOWN_NEWER)]
     assert not problems, problems
-    assert "Type=notify" in text and "WatchdogSec=" in text and "Restart=on-failure" in text
+    if unit == "campus-dr-ven.service":  # an asyncio service: restarted whatever ended it
+        assert "Restart=always" in text and "StateDirectory=campus-dr" in text
+    else:
+        assert "Type=notify" in text and "WatchdogSec=" in text and "Restart=on-failure" in text

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 from pymodbus.client import AsyncModbusTcpClient
-from support import PY, Processes, processes
+from support import Processes, processes
 
 from deploy.virtual_bms.campus import VIRTUAL_BMS, free_udp_port, ready
 from deploy.virtual_bms.clients import BacnetClient, read_float32
@@ -30,7 +30,7 @@ SCALE = 60.0
 
 def start_bms(procs: Processes, building: str, *extra: str) -> tuple[int, int]:
     bacnet, modbus = free_udp_port(), free_port()
-    command = [PY, str(VIRTUAL_BMS), "--building", building,
+    command = [*VIRTUAL_BMS, "--building", building,
                "--bacnet-address", f"127.0.0.1/32:{bacnet}", "--device-instance", "3003",
                "--modbus-port", str(modbus), "--time-scale", repr(SCALE), "--start", "16:00",
                "--heartbeat-timeout", repr(TIMEOUT_S), *extra]
@@ -150,7 +150,7 @@ def test_fahrenheit_and_little_word_order(tmp_path: Path) -> None:
 
 
 def test_unknown_building_is_a_one_line_error(tmp_path: Path) -> None:
-    result = subprocess.run([PY, str(VIRTUAL_BMS), "--building", "B9", "--bacnet-address",
+    result = subprocess.run([*VIRTUAL_BMS, "--building", "B9", "--bacnet-address",
                              "127.0.0.1/32:1", "--device-instance", "1", "--modbus-port", "1"],
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 2

@@ -1,6 +1,7 @@
 """A user without a checkout: build the wheel, install it into a fresh venv with the lock's pins,
 and run the console and the agent from a directory outside the repository on the embedded
-default campus (issue: a non-editable install had no default campus)."""
+default campus (issue: a non-editable install had no default campus); every program is an
+installed script with ``--version`` and ``--help``."""
 
 from __future__ import annotations
 
@@ -15,6 +16,11 @@ import pytest
 pytestmark = pytest.mark.integration
 
 ROOT = Path(__file__).resolve().parents[2]
+# each installed program, and a flag its --help must show
+PROGRAMS = {"edge-agent": "--building", "campus-meter": "--history",
+            "campus-router": "--listen", "leader-console": "respond",
+            "virtual-bms": "--bacnet-address", "campus-launch": "--plant",
+            "campus-certs": "--router"}
 
 
 def run(command: list[str], cwd: Path, timeout: float = 600.0) -> subprocess.CompletedProcess[str]:
@@ -49,6 +55,11 @@ def test_the_installed_wheel_runs_on_its_embedded_campus(tmp_path: Path) -> None
 
     help_text = run([str(bin_dir / "edge-agent"), "--help"], elsewhere).stdout
     assert "--building" in help_text
+    # every long-running program is an installed script: no file of a checkout is run
+    for program, flag in PROGRAMS.items():
+        version = run([str(bin_dir / program), "--version"], elsewhere).stdout
+        assert version.startswith(f"{program} (campus-dr) 0."), version
+        assert flag in run([str(bin_dir / program), "--help"], elsewhere).stdout, program
     # the default campus is the package's own file, not a path into a checkout
     installed = run([str(python), "-c", "from edge_agent.config.campus import DEFAULT_CAMPUS, "
                      "load_campus; print(DEFAULT_CAMPUS); print(load_campus().name)"],

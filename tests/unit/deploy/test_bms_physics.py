@@ -1,4 +1,5 @@
-"""The virtual BMS's building (deploy/virtual_bms/physics.py) and watchdog against analytic results."""
+"""The virtual BMS's building (deploy/virtual_bms/physics.py) and watchdog against analytic
+results."""
 
 from __future__ import annotations
 

@@ -117,7 +117,7 @@ def test_release_ramp_guard_first_then_back_to_baseline(campus_config: CampusCon
     reading = Measurement(29.0, 100.0, 30.0)
     assert release_ramp(model, result(1), reading, 5.0) == limit
     assert release_ramp(model, result(-1), reading, 5.0) == -limit
-    baseline = float(model.baseline_power(30.0)[0])
+    baseline = float(model.counterfactual_power(30.0)[0])
     near = Measurement(25.0, baseline - 1.0, 30.0)
     assert release_ramp(model, result(0), near, 5.0) == pytest.approx(1.0 / 5.0)
     assert release_ramp(model, result(0), Measurement(25.0, 0.0, 30.0), 5.0) == limit

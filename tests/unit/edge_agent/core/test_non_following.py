@@ -38,7 +38,7 @@ def test_a_building_holding_its_share_changes_nothing(campus: Campus) -> None:
     counted, t = generator_at(campus, T16 + 1200.0)
     alone, _ = generator_at(campus, T16 + 1200.0)
     share = float(model.reduction_for_state(counted.comfort_index, counted._rate)[B3])
-    power = float(model.baseline_power(AMBIENT)[B3]) - share
+    power = float(model.counterfactual_power(AMBIENT)[B3]) - share
     for _ in range(3):
         with_out = counted.reference(t, ambient=AMBIENT, not_following={B3: power})
         plain = alone.reference(t, ambient=AMBIENT)
@@ -51,7 +51,7 @@ def test_a_building_holding_its_share_changes_nothing(campus: Campus) -> None:
 def test_a_building_back_at_baseline_is_carried_by_the_others(campus: Campus) -> None:
     model = campus.params
     generator, t = generator_at(campus, T16 + 1200.0)
-    baseline = float(model.baseline_power(AMBIENT)[B3])
+    baseline = float(model.counterfactual_power(AMBIENT)[B3])
     before = generator.aggregate.slope_capacity
     for delivered in (0.0, -15.0):  # at its baseline, then rebounding above it
         ref = generator.reference(t, ambient=AMBIENT, not_following={B3: baseline - delivered})
@@ -65,7 +65,7 @@ def test_a_building_back_at_baseline_is_carried_by_the_others(campus: Campus) ->
 def test_a_rejoining_building_takes_its_share_back_at_its_ramp_limit(campus: Campus) -> None:
     model = campus.params
     generator, t = generator_at(campus, T16 + 1200.0)
-    baseline = float(model.baseline_power(AMBIENT)[B3])
+    baseline = float(model.counterfactual_power(AMBIENT)[B3])
     generator.reference(t, ambient=AMBIENT, not_following={B3: baseline})
     t += H
     steps = 0
@@ -121,7 +121,7 @@ def test_a_rejoining_building_is_counted_by_its_meter_until_its_share_is_back(
         campus: Campus) -> None:
     model = campus.params
     generator, t = generator_at(campus, T16 + 1200.0)
-    baseline = float(model.baseline_power(AMBIENT)[B3])
+    baseline = float(model.counterfactual_power(AMBIENT)[B3])
     generator.reference(t, ambient=AMBIENT, not_following={B3: baseline})
     t += H
     for delivered in (-17.0, -5.0, 10.0):  # following again, rebounding first

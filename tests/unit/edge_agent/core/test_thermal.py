@@ -26,7 +26,7 @@ def test_coefficient_magnitudes_in_si(campus: Campus) -> None:
 
 
 def test_campus_draws_about_one_megawatt_at_30_degc(campus: Campus) -> None:
-    baseline = campus.params.baseline_power(30.0)
+    baseline = campus.params.counterfactual_power(30.0)
     assert 950 < baseline.sum() < 1100
     # n(θamb − θset)/(ηR), B0: 100·5/(2.5·1.5)
     assert_allclose(baseline[0], 100 * 5 / (2.5 * 1.5))
@@ -54,7 +54,7 @@ def test_free_response_is_exponential(campus: Campus) -> None:
 
 def test_comfort_rate_is_the_derivative_of_the_comfort_index(campus: Campus) -> None:
     p = campus.params
-    power = 0.8 * p.baseline_power(29.0)
+    power = 0.8 * p.counterfactual_power(29.0)
     plant = ThermalPlant(p, p.setpoint + 0.3, power)
     eps0 = p.comfort_index(plant.temperature)
     xi = p.comfort_rate(eps0, power, 29.0)  # eq. (4)
@@ -77,7 +77,7 @@ def test_reduction_mapping_of_a_shared_state(campus: Campus) -> None:
     eps, xi = 0.52, 8e-6
     reduction = p.reduction_for_state(eps, xi)
     for ambient in (27.0, 31.0):
-        power = p.baseline_power(ambient) - reduction
+        power = p.counterfactual_power(ambient) - reduction
         assert_allclose(p.comfort_rate(np.full(6, eps), power, ambient), xi, rtol=1e-9)
 
 

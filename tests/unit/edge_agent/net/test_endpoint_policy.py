@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from edge_agent.net.endpoint_policy import endpoint_host, plain_remote
 from edge_agent.cli.args import add_zenoh_arguments, zenoh_options
+from edge_agent.net.endpoint_policy import endpoint_host, plain_remote
 
 ROOT = Path(__file__).resolve().parents[4]
 

@@ -12,7 +12,7 @@ from edge_agent.config.campus import CampusConfig
 from edge_agent.net.wire import BuildingState, Decoder
 from leader_console.campus.link import CampusView
 from leader_console.campus.status import campus_status, render_status
-from leader_console.planning.counterfactual import CampusBaseline
+from leader_console.planning.counterfactual import CampusCounterfactual
 
 KEY = "dr/c/building/B3/state"
 
@@ -47,7 +47,7 @@ def test_status_notes_show_the_fault(campus_config: CampusConfig, fault: str | N
     view.arrived["B3"] = time.time()
     view.alive.add("B3")
     text = render_status(campus_status(campus_config, view,
-                                       CampusBaseline.from_config(campus_config)), None)
+                                       CampusCounterfactual.from_config(campus_config)), None)
     line = next(row for row in text.splitlines() if row.startswith("B3 "))
     if note is None:
         assert "OVERRIDE" not in line and "HOLDING" not in line.upper()

@@ -9,7 +9,7 @@ from edge_agent.net.wire import BuildingState, Decoder
 from leader_console.campus.health import HostHealth
 from leader_console.campus.link import CampusView
 from leader_console.campus.status import campus_status, render_status
-from leader_console.planning.counterfactual import CampusBaseline
+from leader_console.planning.counterfactual import CampusCounterfactual
 
 OURS, THEIRS = "0123456789abcdef", "fedcba9876543210"
 
@@ -41,7 +41,7 @@ def test_clock_and_campus_events_and_status_notes() -> None:
     assert len(events) == 2 and events[0].startswith("clock of B2 off by +0.")
     assert events[1].startswith(f"B3 runs another campus file (digest {THEIRS}")
     assert health.events() == []  # once, on the change
-    status = campus_status(campus, view, CampusBaseline.from_config(campus), decoder)
+    status = campus_status(campus, view, CampusCounterfactual.from_config(campus), decoder)
     rows = {r["building"]: r for r in status["buildings"]}
     assert rows["B2"]["clock_flagged"] and 0.5 < rows["B2"]["clock_offset_s"] <= 0.6
     assert not rows["B1"]["clock_flagged"] and rows["B3"]["other_campus_digest"] == THEIRS

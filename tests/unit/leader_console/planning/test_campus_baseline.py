@@ -6,11 +6,11 @@ import numpy as np
 from numpy.testing import assert_allclose
 
 from edge_agent.config.campus import CampusConfig
-from leader_console.planning.counterfactual import CampusBaseline
+from leader_console.planning.counterfactual import CampusCounterfactual
 
 
 def test_baseline_is_n_times_the_setpoint_gap_over_eta_r(campus_config: CampusConfig) -> None:
-    baseline = CampusBaseline.from_config(campus_config)
+    baseline = CampusCounterfactual.from_config(campus_config)
     t = 57600.0
     ambient = float(baseline.ambient(t))
     p = baseline.params

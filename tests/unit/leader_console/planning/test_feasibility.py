@@ -28,6 +28,6 @@ def test_feasibility_ceiling(campus: Campus) -> None:
     at_ceiling = too_much.scaled(refused.ceiling_kw / 700.0)
     times = np.arange(at_ceiling.start_s, at_ceiling.end_s + 3600.0, 30.0)
     comfort, rate = leader_trajectory(at_ceiling, model, 0, times)
-    need = model.baseline_power(ambient(times)[:, None]) - model.reduction_for_state(
+    need = model.counterfactual_power(ambient(times)[:, None]) - model.reduction_for_state(
         comfort[:, None], rate[:, None])
     assert_allclose(need.min(), 0.0, atol=1e-6 * refused.ceiling_kw)
