@@ -14,7 +14,7 @@ from leader_console.simulation.simulate import Campus, SimulationOptions, Simula
 
 def run(campus: Campus, scenario: str, **options: Any) -> tuple[SimulationResult, dict[str, Any]]:
     # the leader still recovers after the event; simulating only its first 30 min keeps these
-    # tests quick (tests/unit/leader_console/simulation/test_rebound.py follows the recovery to its end)
+    # tests quick (simulation/test_rebound.py follows the recovery to its end)
     options.setdefault("follow_recovery", False)
     result = simulate(campus, SCENARIOS[scenario][1], SimulationOptions(**options))
     return result, event_kpis(result, scenario)
