@@ -36,7 +36,6 @@ from deploy.virtual_bms.campus import (
 from edge_agent.cli.args import add_version_argument
 from edge_agent.cli.lifecycle import install_stop_handlers, stop_by_pid
 from edge_agent.config.campus import DEFAULT_CAMPUS, CampusConfig, load_campus
-from edge_agent.config.units import format_clock
 from edge_agent.core.modes import DEFAULT_MODE, MODES, get_mode
 from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule
 from edge_agent.dashboard.schema import APPLICATION_ID
@@ -235,7 +234,11 @@ class Run:
 
 def plan_run(args: argparse.Namespace) -> Run:
     campus = load_campus(args.campus)
-    description, schedule = SCENARIOS[args.scenario]
+    # the scenario on today's local date of the campus: the virtual clock starts LEAD_S before
+    calendar = campus.calendar
+    scenario = SCENARIOS[args.scenario]
+    description = scenario.description
+    schedule = scenario.on(calendar, calendar.day_of(time.time()))
     start_s = schedule.start_s - LEAD_S
     record_dir = args.record_dir or Path(tempfile.mkdtemp(prefix="campus-"))
     record_dir.mkdir(parents=True, exist_ok=True)
@@ -263,7 +266,7 @@ def start_virtual_bms(args: argparse.Namespace, run: Run, launcher: Launcher, ep
         return None
     virtual = plan_campus(run.campus, run.record_dir, args.heartbeat_timeout)
     start_all(virtual, lambda name, command: launcher.start(name, command, capture=True),
-              args.campus, args.time_scale, epoch, format_clock(run.start_s))
+              args.campus, args.time_scale, epoch, run.campus.calendar.iso(run.start_s))
     return virtual
 
 
@@ -272,7 +275,7 @@ def start_processes(args: argparse.Namespace, run: Run, launcher: Launcher,
                     ) -> dict[str, subprocess.Popen[bytes]]:
     """The campus meter (campus-loop modes) and one agent per building."""
     common = ["--campus", str(args.campus), "--time-scale", str(args.time_scale),
-              "--epoch", repr(epoch), "--start", format_clock(run.start_s),
+              "--epoch", repr(epoch), "--start", run.campus.calendar.iso(run.start_s),
               "--duration", repr(run.duration_s), "--zenoh-mode", "client",
               *run.mesh.connect_arguments()]
     if get_mode(args.mode).campus_loop:
@@ -302,7 +305,8 @@ def watch(args: argparse.Namespace, run: Run, agents: dict[str, subprocess.Popen
             t = max(m.campus_time_s for m in latest)
             power = sum(m.power_kw for m in latest)
             alive = sum(p.poll() is None for p in agents.values())
-            print(f"  {format_clock(t)}  {alive} agents  campus {power:7.1f} kW  "
+            print(f"  {run.campus.calendar.format(t, seconds=True)}  {alive} agents  "
+                  f"campus {power:7.1f} kW  "
                   f"reduction ≈ {baseline.total_kw(t) - power:6.1f} kW  commitment "
                   f"{float(run.schedule.level(t)):5.1f} kW", flush=True)
 
@@ -325,7 +329,7 @@ def report(args: argparse.Namespace, run: Run, agents: dict[str, subprocess.Pope
         schedule = accepted[-1].schedule
         for d in accepted:
             print(f"committed: plan v{d.plan_version} ({d.action}, by {d.operator}, accepted "
-                  f"by {run.campus.leader}): {d.schedule.describe()}")
+                  f"by {run.campus.leader}): {d.schedule.describe(run.campus.calendar)}")
     kpi = record.kpis(schedule)
     stale = int(record.stale.sum())
     print(json.dumps({"scenario": args.scenario, "mode": args.mode, "plant": args.plant,

@@ -30,8 +30,8 @@ from pathlib import Path
 from deploy.netns_lab import LabError, NetnsLab
 from edge_agent.cli.args import add_version_argument
 from edge_agent.cli.lifecycle import stop_by_pid
+from edge_agent.clock.calendar import CampusCalendar
 from edge_agent.config.campus import DEFAULT_CAMPUS, load_campus
-from edge_agent.config.units import format_clock
 from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule
 from leader_console.simulation.recording import rerun_executable
 from leader_console.simulation.records import assemble
@@ -122,17 +122,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     work = args.keep or Path(tempfile.mkdtemp(prefix="campus-multihost-"))
     work.mkdir(parents=True, exist_ok=True)
     campus = load_campus(args.campus)
-    schedule = SCENARIOS["A"][1]
+    calendar = campus.calendar
+    schedule = SCENARIOS["A"].on(calendar, calendar.day_of(time.time()))
     try:
         with NetnsLab(HOSTS) as lab:
-            return run(args, lab, work, campus.ids, schedule)
+            return run(args, lab, work, campus.ids, schedule, calendar)
     except LabError as exc:
         print(f"try_multihost: {exc}", file=sys.stderr)
         return 2
 
 
 def run(args: argparse.Namespace, lab: NetnsLab, work: Path, ids: list[str],
-        schedule: CommitmentSchedule) -> int:
+        schedule: CommitmentSchedule, calendar: CampusCalendar) -> int:
     print(f"lab: {', '.join(f'{h} {lab.address(h)}' for h in HOSTS)}; files in {work}")
     tls = work / "tls"
     step("1. certificates and configurations (docs/deploy.md §2)")
@@ -155,7 +156,7 @@ def run(args: argparse.Namespace, lab: NetnsLab, work: Path, ids: list[str],
         epoch = time.time() + 8.0
         recording = f"multihost-{time.strftime('%Y%m%dT%H%M%S')}"
         clock = ["--time-scale", repr(args.time_scale), "--epoch", repr(epoch),
-                 "--start", format_clock(start_s), "--duration", repr(duration)]
+                 "--start", calendar.iso(start_s), "--duration", repr(duration)]
         hosts = place(ids)
         for b in ids:
             command = [PY, "-m", "edge_agent.cli.agent", "--campus", str(args.campus),
@@ -182,8 +183,8 @@ def run(args: argparse.Namespace, lab: NetnsLab, work: Path, ids: list[str],
         result = subprocess.run([*lab.prefix("ops"), *console], timeout=120, check=False)
         checks["plan accepted"] = result.returncode == 0
         wall = duration / args.time_scale
-        print(f"campus running: {format_clock(start_s)}–{format_clock(start_s + duration)} "
-              f"in {wall:.0f} s of wall time", flush=True)
+        print(f"campus running: {calendar.format(start_s)}–"
+              f"{calendar.format(start_s + duration)} in {wall:.0f} s of wall time", flush=True)
         for b in ids:
             code = dict(children.list)[b].wait(timeout=wall + 120.0)
             checks[f"{b} exit 0"] = code == 0

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -27,7 +26,6 @@ from edge_agent.checkpoint import ObserverCheckpointFile
 from edge_agent.clock.campus_clock import CampusClock
 from edge_agent.config.campus import CampusConfig
 from edge_agent.config.digest import campus_digest
-from edge_agent.config.units import format_clock
 from edge_agent.core import saturation
 from edge_agent.core.consensus import ConsensusCore
 from edge_agent.core.graph import CommunicationGraph
@@ -52,7 +50,7 @@ if TYPE_CHECKING:  # only with --rrd/--viewer, imported where used
 class AgentSettings:
     mode: str
     clock: CampusClock
-    duration_s: float | None = None  # campus seconds from the clock's start; None: until stopped
+    duration_s: float | None = None  # campus s from --start (else from now); None: until stopped
     wait_fraction: float = 0.4  # of the period, for neighbours' and the meter's messages
     record: Path | None = None
     schedule: CommitmentSchedule | None = None  # the leader's plan until one arrives
@@ -105,7 +103,8 @@ class EdgeAgent:
                 following_for=saturation.for_campus(campus)),
                 self.link, self.mode.campus_loop, self.log,
                 None if settings.leader_state is None else LeaderCheckpointFile(
-                    settings.leader_state, campus_digest(campus), self.log))
+                    settings.leader_state, campus_digest(campus), self.log),
+                campus.calendar)
         observer_file = None
         if settings.observer_state is not None and self.mode.estimator == "meter":
             observer_file = ObserverCheckpointFile(settings.observer_state, self.log)
@@ -148,20 +147,25 @@ class EdgeAgent:
         self.link.declare()
 
     def _first_tick(self) -> int:
-        """Tick −1 on time; a late start joins at the next tick."""
-        clock = self.settings.clock
-        first = clock.tick_at(clock.campus_time(), self.step_s)
-        if first <= -1:
-            return -1
-        self.log.warning("started after the epoch: joining at tick %d (a late start is not "
-                         "bit-identical to the in-process simulation)", first + 1)
-        return first + 1
+        """The tick whose initial state the agent publishes first.  Early for a run with a
+        start (``--start``/``--epoch``: the launcher, the tests): the tick before it, on time,
+        as the in-process simulation's initial rows.  Otherwise (production, or late): the tick
+        in progress now, at once, so a restarted agent is on its neighbours' ticks again from
+        its first state."""
+        clock, h = self.settings.clock, self.step_s
+        before_start = clock.tick_at(clock.origin_s, h) - 1
+        now = clock.tick_of(clock.campus_time(), h)
+        if not clock.real_time and now <= before_start:
+            return before_start
+        if not clock.real_time:
+            self.log.warning("started after the run's start: joining at tick %d (a late start "
+                             "is not bit-identical to the in-process simulation)", now + 1)
+        return now
 
     def run(self, stop: threading.Event) -> int:
         """The fixed-rate loop; returns the number of control ticks done."""
         clock, h = self.settings.clock, self.step_s
-        last_tick = None if self.settings.duration_s is None else \
-            math.ceil(self.settings.duration_s / h - 1e-9) - 1
+        end = clock.run_end(self.settings.duration_s)
         record: IO[str] | None = self.settings.record.open("w") if self.settings.record else None
         try:
             # initial state (the simulator's initial rows): published one period before `first`
@@ -172,7 +176,7 @@ class EdgeAgent:
             self.tick.initial(k, t)
             k += 1
             next_progress = clock.tick_time(k, h)
-            while not stop.is_set() and (last_tick is None or k <= last_tick):
+            while not stop.is_set() and (end is None or clock.tick_time(k, h) < end):
                 t = clock.tick_time(k, h)
                 if not clock.sleep_until(t, stop):
                     break
@@ -198,7 +202,8 @@ class EdgeAgent:
 
     def _progress(self, row: TickRecord) -> None:
         self.log.info("t=%s P=%.1f kW u=%+.3f kW/s stale=%d rejected=%s",
-                      format_clock(row.time_s), row.power_kw, row.ramp_kw_per_s,
+                      self.campus.calendar.format(row.time_s, seconds=True), row.power_kw,
+                      row.ramp_kw_per_s,
                       self.stale_inputs, self.decoder.counts())
 
     def close(self) -> None:

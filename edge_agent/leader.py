@@ -13,7 +13,7 @@ import logging
 import threading
 from dataclasses import dataclass
 
-from edge_agent.config.units import format_clock
+from edge_agent.clock.calendar import UTC, CampusCalendar
 from edge_agent.core.consensus import PlanReference
 from edge_agent.core.schedule import Change, CommitmentSchedule
 from edge_agent.core.trajectory import TrajectoryGenerator
@@ -38,10 +38,12 @@ class LeaderReference:
     """The plan version the leader follows and its reference at each tick."""
 
     def __init__(self, generator: TrajectoryGenerator, link: AgentLink, campus_loop: bool,
-                 log: logging.Logger, checkpoint: LeaderCheckpointFile | None = None) -> None:
+                 log: logging.Logger, checkpoint: LeaderCheckpointFile | None = None,
+                 calendar: CampusCalendar = UTC) -> None:
         """``checkpoint``: the accepted plan and the trajectory's state, saved every tick and
         resumed at the first (a restarted leader needs no console to resend its plan)."""
         self.generator = generator
+        self.calendar = calendar  # how its log lines show times
         self.link = link
         self.campus_loop = campus_loop
         self.log = log
@@ -51,21 +53,27 @@ class LeaderReference:
         self._index = {b: i for i, b in enumerate(generator.model_ids)}
         self._outside: frozenset[str] = frozenset()  # left out of the trajectory's sums
 
+    def followed_at(self, t: float) -> tuple[int, float]:
+        """(plan version, R*(t)) of the plan followed so far: what the campus meter records."""
+        return self.plan_version, float(self.generator.schedule.level_at(t))
+
     def _resume(self, t: float) -> None:
         self._resumed = True
         assert self.checkpoint is not None
         saved = self.checkpoint.load()
         if saved is None:
             return
+        show = self.calendar.format
         if not 0.0 < t - saved.campus_time_s <= MAX_RESUME_GAP_S:
             self.log.warning("leader state of %s not resumed at %s (a checkpoint from another "
-                             "run)", format_clock(saved.campus_time_s), format_clock(t))
+                             "run)", show(saved.campus_time_s), show(t))
             return
         missed = resume(self.generator, saved, t, self.generator.step_s)
         self.plan_version = saved.plan_version
         self.log.warning("leader state resumed: plan v%d (%s), ε_ref %.4f at %s, advanced over "
-                         "%d missed ticks", saved.plan_version, saved.schedule.describe(),
-                         saved.comfort_index, format_clock(saved.campus_time_s), missed)
+                         "%d missed ticks", saved.plan_version,
+                         saved.schedule.describe(self.calendar), saved.comfort_index,
+                         show(saved.campus_time_s), missed)
 
     def _apply_newest_plan(self) -> None:
         plan = self.link.take_plan()
@@ -74,7 +82,7 @@ class LeaderReference:
             self.generator.replace_schedule(plan.schedule)
             self.plan_version = plan.plan_version
             self.log.info("plan v%d from %s: %s", plan.plan_version, plan.sender,
-                          plan.schedule.describe())
+                          plan.schedule.describe(self.calendar))
 
     def _log_outside(self, t: float) -> None:
         ids = self.generator.model_ids
@@ -82,7 +90,7 @@ class LeaderReference:
         if outside != self._outside:
             self.log.warning("%s: the trajectory counts on %s; not following, counted by "
                              "their meter: %s",
-                             format_clock(t), ", ".join(b for b in ids if b not in outside),
+                             self.calendar.format(t), ", ".join(b for b in ids if b not in outside),
                              ", ".join(sorted(outside)) or "none")
             self._outside = outside
 

@@ -185,15 +185,21 @@ class AgentLink:
             isolated=False if result is None else bool(result.isolated[0]),
             stale_neighbours=stale, rejected=self.decoder.counts(),
             plan_version=plan_version, commitment_kw=commitment_kw, fault=fault,
+            outdoor_air_c=reading.ambient_c if reading.ambient_measured else None,
             campus_digest=self.digest)
         self._seq["state"] += 1
         self._state_pub.put(message.encode())
 
-    def publish_power(self, tick: int, t: float, power: float, following: bool = True) -> None:
-        """``following``: false while the building's own control has the actuator."""
+    def publish_power(self, tick: int, t: float, power: float, following: bool = True,
+                      quality: str = "measured", plan: tuple[int, float] | None = None) -> None:
+        """``following``: false while the building's own control has the actuator;
+        ``quality``: measured, held or modelled; ``plan``: the leader's (version, R*(t))."""
         message = PowerReading(sender=self.building, seq=self._seq["power"], tick=tick,
                                campus_time_s=t, wall_time_s=time.time(), power_kw=max(power, 0.0),
-                               following=following, campus_digest=self.digest)
+                               following=following, quality=quality,
+                               plan_version=None if plan is None else plan[0],
+                               commitment_kw=None if plan is None else plan[1],
+                               campus_digest=self.digest)
         self._seq["power"] += 1
         self._power_pub.put(message.encode())
 

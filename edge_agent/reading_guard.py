@@ -39,6 +39,12 @@ class GuardVerdict:
     following: bool  # False: publish following = 0, release the actuator
     fault: str | None  # why not (or why held); None: healthy and following
     held: bool  # ``measurement`` is the last good reading, not this one
+    modelled: bool = False  # held, and there was no good reading yet: the model's nominal one
+
+    @property
+    def quality(self) -> str:
+        """What the power of ``measurement`` is: measured, held or modelled (PowerReading)."""
+        return "modelled" if self.modelled else "held" if self.held else "measured"
 
 
 class ReadingGuard:
@@ -105,7 +111,8 @@ class ReadingGuard:
             self.following = False
         if not self.following:
             self.reason = reason
-        return GuardVerdict(self._held(reading), self.following, reason, held=True)
+        return GuardVerdict(self._held(reading), self.following, reason, held=True,
+                            modelled=self.last_good is None)
 
     def _override(self, reading: Measurement) -> GuardVerdict:
         """An operator has the actuator: stop following at once.  The values themselves may
@@ -119,7 +126,8 @@ class ReadingGuard:
             self._since_good = 0
             return GuardVerdict(clean, False, "override", held=False)
         self._since_good += 1
-        return GuardVerdict(self._held(reading), False, "override", held=True)
+        return GuardVerdict(self._held(reading), False, "override", held=True,
+                            modelled=self.last_good is None)
 
     def _held(self, reading: Measurement) -> Measurement:
         """The last good reading with this period's ambient (a forecast, when finite)."""

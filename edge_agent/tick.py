@@ -110,7 +110,8 @@ class ControlTick:
         reading = verdict.measurement  # never a bad value: the last good one is held
         temperature = np.array([reading.temperature_c])
         power = np.array([reading.power_kw])
-        self.link.publish_power(k, t, reading.power_kw, verdict.following)
+        self.link.publish_power(k, t, reading.power_kw, verdict.following, verdict.quality,
+                                None if self.leader is None else self.leader.followed_at(t))
         measured_comfort = float(self.model.comfort_index(temperature)[0])
 
         deadline = self.deadline(t)

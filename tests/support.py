@@ -14,11 +14,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from campus_time import iso, scenario_schedule
 
 from edge_agent.cli.lifecycle import stop_by_pid
 from edge_agent.config.campus import DEFAULT_CAMPUS, CampusConfig
-from edge_agent.config.units import format_clock
-from edge_agent.core.schedule import SCENARIOS
 from leader_console.simulation.kpi import commitment_tracking, day_of_baseline
 from leader_console.simulation.records import CampusRecord, assemble
 from leader_console.simulation.simulate import Campus, SimulationOptions, simulate
@@ -119,12 +118,12 @@ def run_campus(procs: Processes, campus: CampusConfig, record_dir: Path, mode: s
     (start, end) [s] (default LEAD_S before the event to TAIL_S after it)."""
     from edge_agent.core.modes import get_mode
 
-    schedule = SCENARIOS[scenario][1]
+    schedule = scenario_schedule(scenario)
     start, end = window or (schedule.start_s - LEAD_S, schedule.end_s + TAIL_S)
     duration = end - start
     epoch = time.time() + warmup_s if epoch is None else epoch
     common = ["--time-scale", repr(time_scale), "--epoch", repr(epoch),
-              "--start", format_clock(start), "--duration", repr(duration), "--insecure"]
+              "--start", iso(start), "--duration", repr(duration), "--insecure"]
     if campus_file is not None:
         common += ["--campus", str(campus_file)]
     if get_mode(mode).campus_loop:
@@ -160,7 +159,7 @@ def run_campus(procs: Processes, campus: CampusConfig, record_dir: Path, mode: s
 
 def compare_with_simulator(run: CampusRun, campus: CampusConfig, mode: str,
                            scenario: str = "A") -> dict[str, float]:
-    schedule = SCENARIOS[scenario][1]
+    schedule = scenario_schedule(scenario)
     # the live run lasts TAIL_S after the event: the simulator's default tail, recovery or not
     sim = simulate(Campus.from_config(campus), schedule,
                    SimulationOptions(mode=mode, follow_recovery=False))
@@ -207,7 +206,7 @@ class RunningCampus:
         self.clock = CampusClock(epoch=time.time() + warmup_s, start_s=start_s,
                                  time_scale=time_scale)
         common = ["--time-scale", repr(time_scale), "--epoch", repr(self.clock.epoch),
-                  "--start", format_clock(start_s), "--duration", repr(duration_s),
+                  "--start", iso(start_s), "--duration", repr(duration_s),
                   "--zenoh-mode", "client"]
         self.commands: dict[str, list[str]] = {
             "meter": [PY, "-m", "edge_agent.cli.meter", *common, *connect_args("meter")]}

@@ -110,10 +110,11 @@ class VirtualBms:
         if not rows:
             raise ConfigError(f"{args.campus}: no building {args.building!r} "
                               f"(buildings: {', '.join(campus.ids)})")
-        self.clock = CampusClock.from_args(args.epoch, args.start, args.time_scale)
+        self.clock = CampusClock.from_args(args.epoch, args.start, args.time_scale,
+                                           campus.calendar)
         self.building = ThermostatBuilding(BuildingParameters.from_config(rows),
-                                           AmbientProfile.from_config(campus.ambient),
-                                           self.clock.start_s)
+                                           AmbientProfile.of_campus(campus),
+                                           self.clock.origin_s)
         self.priority = int(args.dr_priority)
         self.word_order = str(args.word_order)
         self.bacnet = BacnetObjects(args, self.building.own_setpoint_c,

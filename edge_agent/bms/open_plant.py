@@ -31,5 +31,5 @@ def open_bms_plant(points_file: Path, campus: CampusConfig, building: str,
     (the BMS does not answer)."""
     points = load_points(points_file)
     check_against_campus(points, campus, building, str(points_file))
-    return BmsPlant(points, campus.building(building), AmbientProfile.from_config(campus.ambient),
+    return BmsPlant(points, campus.building(building), AmbientProfile.of_campus(campus),
                     logger)

@@ -117,9 +117,13 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def load_schedule(args: argparse.Namespace) -> CommitmentSchedule | None:
+def load_schedule(args: argparse.Namespace, campus: CampusConfig, clock: CampusClock
+                  ) -> CommitmentSchedule | None:
+    """The leader's plan until one arrives: ``--scenario`` on the campus clock's local day,
+    or ``--schedule``."""
     if args.scenario:
-        return SCENARIOS[args.scenario][1]
+        calendar = campus.calendar
+        return SCENARIOS[args.scenario].on(calendar, calendar.day_of(clock.campus_time()))
     if args.schedule:
         return CommitmentSchedule.model_validate_json(args.schedule.read_text())
     return None
@@ -142,7 +146,7 @@ def make_plant(args: argparse.Namespace, campus: CampusConfig, clock: CampusCloc
     sensor = TemperatureSensor(campus.sensors.temperature_noise,
                                campus.sensors.temperature_quantization)
     first = max(clock.tick_at(clock.campus_time(), campus.control.step), 0)
-    simulated = SimulatedPlant(params, AmbientProfile.from_config(campus.ambient), sensor,
+    simulated = SimulatedPlant(params, AmbientProfile.of_campus(campus), sensor,
                                clock.tick_time(first, campus.control.step),
                                seed=index if args.seed is None else args.seed,
                                state_file=args.plant_state)
@@ -232,8 +236,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         campus = load_campus(args.campus)
         campus.building(args.building)
-        schedule = load_schedule(args)
-        clock = CampusClock.from_args(args.epoch, args.start, args.time_scale)
+        clock = CampusClock.from_args(args.epoch, args.start, args.time_scale, campus.calendar)
+        schedule = load_schedule(args, campus, clock)
     except (ConfigError, KeyError, ValueError) as exc:
         log.error("%s", exc)
         return EXIT_USAGE

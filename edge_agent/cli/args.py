@@ -60,14 +60,18 @@ def positive_int(text: str) -> int:
 
 
 def add_clock_arguments(parser: argparse.ArgumentParser) -> None:
-    group = parser.add_argument_group("campus clock",
-                                      "campus_time = start + (wall - epoch) * time_scale")
+    group = parser.add_argument_group(
+        "campus clock", "real time by default: campus time is UTC, tick k at k·step; an "
+                        "accelerated (test) campus: start + (wall - epoch) · time_scale, "
+                        "the same --start and --epoch for every process of the run")
     group.add_argument("--time-scale", type=float, default=1.0, metavar="K",
-                       help="run K times faster than the wall clock (default 1: real time)")
+                       help="run K times faster than the wall clock (default 1: real time; "
+                            "other values need --start and --epoch)")
     group.add_argument("--epoch", type=float, metavar="UNIX_S",
-                       help="wall time (unix s) shared by every process of a run (default: now)")
-    group.add_argument("--start", metavar="HH:MM",
-                       help="campus time at the epoch (default: the local time of day)")
+                       help="the wall time (unix s) at which the campus clock reads --start")
+    group.add_argument("--start", metavar="DATE|HH:MM",
+                       help="the campus instant at --epoch: YYYY-MM-DDTHH:MM local, or HH:MM "
+                            "(the next such local time after the epoch)")
 
 
 def add_zenoh_arguments(parser: argparse.ArgumentParser, default_mode: ZenohMode = "client"

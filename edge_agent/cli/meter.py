@@ -59,7 +59,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     apply_injected_offset()  # tests only: a host whose clock is off (edge_agent.clock.offset)
     try:
         campus = load_campus(args.campus)
-        clock = CampusClock.from_args(args.epoch, args.start, args.time_scale)
+        clock = CampusClock.from_args(args.epoch, args.start, args.time_scale, campus.calendar)
         history = MeterHistory(args.history) if args.history is not None else None
     except (ConfigError, ValueError, HistoryError) as exc:
         log.error("%s", exc)

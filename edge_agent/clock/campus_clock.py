@@ -1,11 +1,14 @@
-"""The campus clock shared by every process of a run.
+"""One time law for every process of a campus, production and test alike.
 
-    campus_time = start + (wall − epoch) · time_scale
+    campus_time = origin + (wall − epoch) · time_scale        [s of (virtual) UTC]
 
-``epoch`` is a unix time (seconds) that all processes of a run are given, ``start`` the campus
-time of day (seconds after midnight) at that epoch, ``time_scale`` K runs the campus K times
-faster than the wall clock (1 = real time).  Control periods are ticks of the campus clock:
-tick k is at campus time ``start + k·h``, so every agent of a run samples at the same instants.
+In production the campus clock is the wall clock (origin = epoch = 0, time scale 1): campus
+time is UTC, synchronised by NTP on every host.  Control periods are instants of that absolute
+time, aligned to the control step: tick k is at campus time k·h.  So processes started at any
+moments on any hosts agree on tick numbers and instants with no shared argument.  An
+accelerated campus (tests, the launcher) is the same law on a virtual UTC clock: a chosen
+calendar instant (``--start``) at a wall instant (``--epoch``) shared by its processes, plus K
+× the wall time elapsed since (``docs/keys.md``, *Ticks*).
 """
 
 from __future__ import annotations
@@ -15,13 +18,15 @@ import threading
 import time
 from dataclasses import dataclass
 
-from edge_agent.config.units import parse_clock
+from edge_agent.clock.calendar import UTC, CampusCalendar
+
+CAMPUS_TIME_RANGE = (0.0, 4.1e9)  # campus instants, s of UTC: 1970 to 2099
 
 
 @dataclass(frozen=True)
 class CampusClock:
-    epoch: float  # unix s
-    start_s: float  # campus s after midnight at the epoch
+    epoch: float = 0.0  # wall unix s at which the campus clock reads ``origin_s``
+    origin_s: float = 0.0  # campus instant [s of virtual UTC] at the epoch
     time_scale: float = 1.0
 
     def __post_init__(self) -> None:
@@ -29,31 +34,58 @@ class CampusClock:
             raise ValueError(f"time scale must be a positive number; got {self.time_scale}")
 
     @classmethod
-    def from_args(cls, epoch: float | None, start: str | None, time_scale: float) -> CampusClock:
-        """``epoch`` None: now; ``start`` "HH:MM[:SS]" or None: the wall clock's time of day at
-        the epoch (local time)."""
-        epoch = time.time() if epoch is None else float(epoch)
-        if start is None:
-            local = time.localtime(epoch)
-            start_s = local.tm_hour * 3600 + local.tm_min * 60 + local.tm_sec + epoch % 1.0
-        else:
-            start_s = parse_clock(start)
-        return cls(epoch=epoch, start_s=float(start_s), time_scale=float(time_scale))
+    def from_args(cls, epoch: float | None, start: str | None, time_scale: float,
+                  calendar: CampusCalendar = UTC) -> CampusClock:
+        """The wall clock without ``start`` and ``epoch``; else the virtual clock that reads
+        ``start`` (a calendar instant, parsed by ``calendar``: ``HH:MM`` is the next such
+        local time after the epoch) at wall time ``epoch``.  ValueError if only one of them
+        is given, or if an accelerated clock has neither: its processes would each run a
+        clock of their own."""
+        if (epoch is None) != (start is None):
+            raise ValueError("--start and --epoch go together: the campus instant and the "
+                             "wall time at which the campus clock reads it, the same for "
+                             "every process of the run")
+        if epoch is None or start is None:
+            if time_scale != 1.0:
+                raise ValueError(f"--time-scale {time_scale:g} needs --start and --epoch, the "
+                                 "same for every process of the run (real time needs neither)")
+            return cls()
+        return cls(epoch=float(epoch), origin_s=calendar.parse(start, float(epoch)),
+                   time_scale=float(time_scale))
+
+    @property
+    def real_time(self) -> bool:
+        """The wall clock itself (production)."""
+        return self.time_scale == 1.0 and self.origin_s == self.epoch
+
+    def run_end(self, duration_s: float | None) -> float | None:
+        """The campus instant a run of ``duration_s`` ends: from ``--start`` (the origin) when
+        there is one, else from now; None: until stopped."""
+        if duration_s is None:
+            return None
+        return (self.campus_time() if self.real_time else self.origin_s) + duration_s
 
     def campus_time(self, wall: float | None = None) -> float:
         wall = time.time() if wall is None else wall
-        return self.start_s + (wall - self.epoch) * self.time_scale
+        return self.origin_s + (wall - self.epoch) * self.time_scale
 
     def wall_time(self, campus_time: float) -> float:
-        return self.epoch + (campus_time - self.start_s) / self.time_scale
+        return self.epoch + (campus_time - self.origin_s) / self.time_scale
 
-    def tick_time(self, tick: int, step: float) -> float:
-        """Campus time of tick k."""
-        return self.start_s + tick * step
+    @staticmethod
+    def tick_time(tick: int, step: float) -> float:
+        """Campus instant of tick k: k·h."""
+        return tick * step
 
-    def tick_at(self, campus_time: float, step: float) -> int:
+    @staticmethod
+    def tick_at(campus_time: float, step: float) -> int:
         """The first tick at or after ``campus_time``."""
-        return math.ceil((campus_time - self.start_s) / step - 1e-9)
+        return math.ceil(campus_time / step - 1e-9)
+
+    @staticmethod
+    def tick_of(campus_time: float, step: float) -> int:
+        """The tick in progress at ``campus_time`` (the last one at or before it)."""
+        return math.floor(campus_time / step + 1e-9)
 
     def sleep_until(self, campus_time: float, stop: threading.Event | None = None) -> bool:
         """Sleep until the wall time of ``campus_time``; False if ``stop`` was set first."""

@@ -16,8 +16,16 @@ from importlib import resources
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
+from edge_agent.clock.calendar import CampusCalendar, zone
 from edge_agent.config.toml_file import read_toml
 from edge_agent.config.units import (
     Capacitance,
@@ -104,6 +112,15 @@ class AmbientConfig(_Strict):
         return self
 
 
+class HolidayConfig(_Strict):
+    """Whose public holidays the campus keeps (the ``holidays`` package): never similar days
+    of a settlement baseline."""
+
+    country: str = Field(pattern=r"^[A-Z]{2}$", description="ISO 3166-1 alpha-2, e.g. US")
+    subdivision: str | None = Field(default=None, pattern=r"^[A-Z0-9]{1,3}$",
+                                    description="state or province, e.g. CA")
+
+
 class ControlConfig(_Strict):
     """Design choices of the observer and controller (see docs/design.md)."""
 
@@ -142,11 +159,21 @@ class CampusConfig(_Strict):
     name: Identifier
     description: str = ""
     leader: Identifier
+    # the campus's IANA time zone: local days and times of plans, schedules, the ambient
+    # profile, the meter history and settlement (edge_agent/clock/calendar.py)
+    time_zone: str = "UTC"
+    holidays: HolidayConfig | None = None
     buildings: list[BuildingConfig] = Field(min_length=1)
     graph: GraphConfig
     ambient: AmbientConfig
     control: ControlConfig = ControlConfig()
     sensors: SensorConfig = SensorConfig()
+
+    @field_validator("time_zone")
+    @classmethod
+    def _known_zone(cls, name: str) -> str:
+        zone(name)  # ValueError naming it
+        return name
 
     @model_validator(mode="after")
     def _consistent(self) -> CampusConfig:
@@ -185,6 +212,10 @@ class CampusConfig(_Strict):
     @property
     def ids(self) -> list[str]:
         return [b.id for b in self.buildings]
+
+    @property
+    def calendar(self) -> CampusCalendar:
+        return CampusCalendar(self.time_zone)
 
     def building(self, building_id: str) -> BuildingConfig:
         for b in self.buildings:

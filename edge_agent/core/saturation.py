@@ -92,7 +92,7 @@ def for_campus(config: Any) -> Callable[[Any], BoolArray]:
     ambient profile: what the leader's trajectory generator asks of each new plan."""
     params = BuildingParameters.from_config(config.buildings)
     graph = CommunicationGraph.from_config(config)
-    ambient = AmbientProfile.from_config(config.ambient)
+    ambient = AmbientProfile.of_campus(config)
 
     def following(schedule: Any) -> BoolArray:
         return for_event(params, ambient, schedule.start_s, schedule.end_s, graph.source,

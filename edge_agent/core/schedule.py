@@ -3,27 +3,30 @@
 A schedule is a list of changes; at each change the commitment ramps linearly from whatever it
 was at that instant to the new level over the change's ramp.  A revision mid-event (Scenario B,
 300 → 100 kW) and a second stage (Scenario C, 300 → 500 kW) are just further changes; the event
-ends with a change to 0 kW.  Times are seconds after midnight of the campus day.
+ends with a change to 0 kW.  Times are campus instants, s of UTC (edge_agent/clock/).
 """
 
 from __future__ import annotations
 
+import datetime as dt
 import itertools
 import re
 from bisect import bisect_right
+from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from edge_agent.config.units import format_clock, parse_clock, parse_quantity
+from edge_agent.clock.calendar import UTC, CampusCalendar
+from edge_agent.config.units import parse_clock, parse_quantity
 from edge_agent.core.arrays import FloatArray
 from edge_agent.core.recovery import RecoveryChoice
 
 
 class Change(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
-    time_s: float = Field(ge=0, description="seconds after midnight")
+    time_s: float = Field(ge=0, description="campus instant, s of UTC")
     level_kw: float = Field(ge=0, description="commitment after the ramp")
     ramp_s: float = Field(default=300.0, ge=0)
 
@@ -110,9 +113,16 @@ class CommitmentSchedule(BaseModel):
                                                          ramp_s=ramp_s), *later),
                                   recovery=self.recovery)
 
-    def describe(self) -> str:
-        text = "; ".join(f"{format_clock(c.time_s)} → {c.level_kw:g} kW (ramp {c.ramp_s:g} s)"
-                         for c in self.changes)
+    def describe(self, calendar: CampusCalendar = UTC) -> str:
+        """``2026-07-15 16:00 PDT → 300 kW (ramp 300 s); 17:00 → 0 kW (ramp 300 s)``: the day
+        where it changes, local times."""
+        parts, day = [], None
+        for c in self.changes:
+            shown = calendar.format(c.time_s) if calendar.day_of(c.time_s) != day else \
+                calendar.local(c.time_s).strftime("%H:%M")
+            day = calendar.day_of(c.time_s)
+            parts.append(f"{shown} → {c.level_kw:g} kW (ramp {c.ramp_s:g} s)")
+        text = "; ".join(parts)
         choice = self.recovery
         if not self.recovers or (choice.cap_kw is None and choice.within_s is None):
             return text  # no recovery, or the default one: as before
@@ -135,16 +145,26 @@ def _ramped(change: Change, start_kw: float, t: float) -> float:
     return start_kw + (change.level_kw - start_kw) * (t - change.time_s) / change.ramp_s
 
 
-SCENARIOS: dict[str, tuple[str, CommitmentSchedule]] = {
-    "A": ("baseline DR: 300 kW for one hour",
-          CommitmentSchedule.request(300.0, parse_clock("16:00"), 3600.0)),
-    "B": ("mid-course revision: 300 kW, revised to 100 kW after 120 s",
-          CommitmentSchedule.request(300.0, parse_clock("16:00"), 3600.0)
-          .with_change(parse_clock("16:02"), 100.0)),
-    "C": ("delayed commitment: 300 kW at 16:00, 500 kW from 17:00, end at 18:00",
-          CommitmentSchedule(changes=(Change(time_s=parse_clock("16:00"), level_kw=300.0),
-                                      Change(time_s=parse_clock("17:00"), level_kw=500.0),
-                                      Change(time_s=parse_clock("18:00"), level_kw=0.0)))),
+@dataclass(frozen=True)
+class Scenario:
+    """A commitment by local time of day, for any day: the paper's Scenarios A, B, C."""
+
+    description: str
+    changes: tuple[tuple[str, float], ...]  # (local HH:MM, kW), each ramped over 300 s
+
+    def on(self, calendar: CampusCalendar, day: dt.date) -> CommitmentSchedule:
+        """The scenario on local ``day`` of ``calendar``."""
+        return CommitmentSchedule(changes=tuple(
+            Change(time_s=calendar.local_instant(day, parse_clock(hhmm)), level_kw=kw)
+            for hhmm, kw in self.changes))
+
+
+SCENARIOS: dict[str, Scenario] = {
+    "A": Scenario("baseline DR: 300 kW for one hour", (("16:00", 300.0), ("17:00", 0.0))),
+    "B": Scenario("mid-course revision: 300 kW, revised to 100 kW after 120 s",
+                  (("16:00", 300.0), ("16:02", 100.0), ("17:00", 0.0))),
+    "C": Scenario("delayed commitment: 300 kW at 16:00, 500 kW from 17:00, end at 18:00",
+                  (("16:00", 300.0), ("17:00", 500.0), ("18:00", 0.0))),
 }
 
 
@@ -162,9 +182,11 @@ def _spaced(text: str) -> str:
     return re.sub(r"^\s*([-+]?[\d.]+(?:[eE][-+]?\d+)?)\s*", r"\1 ", text)
 
 
-def parse_change(text: str, ramp_s: float) -> Change:
-    """``"16:02=100kW"`` → a change at 16:02 to 100 kW."""
+def parse_change(text: str, ramp_s: float, calendar: CampusCalendar, after_s: float) -> Change:
+    """``"16:02=100kW"`` → a change at the first local 16:02 after ``after_s`` (or at a full
+    ``2026-07-15T16:02``) to 100 kW."""
     if "=" not in text:
         raise ValueError(f"expected HH:MM=LEVEL, e.g. 16:02=100kW; got {text!r}")
     when, level = text.split("=", 1)
-    return Change(time_s=parse_clock(when), level_kw=parse_power(level), ramp_s=ramp_s)
+    return Change(time_s=calendar.parse(when, after_s), level_kw=parse_power(level),
+                  ramp_s=ramp_s)

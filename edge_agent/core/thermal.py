@@ -17,7 +17,8 @@ from typing import Self
 import numpy as np
 from numpy.typing import NDArray
 
-from edge_agent.config.campus import AmbientConfig, BuildingConfig
+from edge_agent.clock.calendar import UTC, CampusCalendar
+from edge_agent.config.campus import AmbientConfig, BuildingConfig, CampusConfig
 from edge_agent.core.arrays import FloatArray
 
 
@@ -124,18 +125,32 @@ class BuildingParameters:
 
 @dataclass(frozen=True)
 class AmbientProfile:
-    """Piecewise-linear outdoor temperature, seconds after midnight → °C."""
+    """The campus file's daily outdoor temperature: piecewise-linear through the points by
+    local time of day, held flat outside them, the same every day.  Called with campus
+    instants (s of UTC); ``calendar`` gives each one's local time of day."""
 
-    times: FloatArray
+    times: FloatArray  # s after local midnight
     temperatures: FloatArray
+    calendar: CampusCalendar = UTC
+    source: str = "daily profile"  # what `status` and the preview name as the weather source
 
     @classmethod
-    def from_config(cls, config: AmbientConfig) -> Self:
+    def from_config(cls, config: AmbientConfig, calendar: CampusCalendar = UTC) -> Self:
         return cls(np.array([p.time for p in config.profile]),
-                   np.array([p.temperature for p in config.profile]))
+                   np.array([p.temperature for p in config.profile]), calendar)
+
+    @classmethod
+    def of_campus(cls, campus: CampusConfig) -> Self:
+        """The campus file's profile on the campus's calendar."""
+        return cls.from_config(campus.ambient, campus.calendar)
 
     def __call__(self, t: FloatArray | float) -> FloatArray:
-        return np.asarray(np.interp(t, self.times, self.temperatures), dtype=np.float64)
+        local = self.calendar.seconds_of_day(np.asarray(t, dtype=np.float64))
+        return np.asarray(np.interp(local, self.times, self.temperatures), dtype=np.float64)
+
+    def shifted(self, offset_c: float) -> AmbientProfile:
+        """The same profile ``offset_c`` warmer (a forecast's anomaly, a hotter day)."""
+        return replace(self, temperatures=self.temperatures + offset_c)
 
 
 class ThermalPlant:

@@ -17,19 +17,35 @@ history (``edge_agent/meter/history.py``, committed row by row).
 from __future__ import annotations
 
 import logging
-import math
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import zenoh
 
 from edge_agent.clock.campus_clock import CampusClock
-from edge_agent.meter.history import IntervalAccumulator, MeterHistory, calendar_time
+from edge_agent.meter.history import IntervalAccumulator, MeterHistory, MeterReading
 from edge_agent.net import keys
 from edge_agent.net.wire import CampusMeter, Decoder, PowerReading
 
 REJOIN_TICKS = 24  # ticks a building that follows again is listed as rejoining (2 min)
+
+
+@dataclass(frozen=True)
+class Reading:
+    """What the meter keeps of one building's PowerReading."""
+
+    power_kw: float
+    following: bool
+    quality: str  # measured, held or modelled
+    plan: tuple[int | None, float] | None  # the leader's (plan version, R*(t))
+
+    @classmethod
+    def of(cls, message: PowerReading) -> Reading:
+        plan = None if message.commitment_kw is None else (message.plan_version,
+                                                           message.commitment_kw)
+        return cls(message.power_kw, message.following, message.quality, plan)
 
 
 class FollowingWatch:
@@ -39,21 +55,21 @@ class FollowingWatch:
         self.following: dict[str, bool] = {}
         self.rejoined_at: dict[str, int] = {}
 
-    def lists(self, k: int, values: dict[str, tuple[float, bool] | None]
+    def lists(self, k: int, values: dict[str, Reading | None]
               ) -> tuple[dict[str, float], dict[str, float]]:
         """(not following, rejoining): building → its power [kW] at tick k."""
         for b, v in values.items():
             if v is None:
                 continue
-            if v[1] and self.following.get(b) is False:
+            if v.following and self.following.get(b) is False:
                 self.rejoined_at[b] = k
-            elif not v[1]:
+            elif not v.following:
                 self.rejoined_at.pop(b, None)
-            self.following[b] = v[1]
+            self.following[b] = v.following
         for b in [b for b, k0 in self.rejoined_at.items() if k - k0 >= REJOIN_TICKS]:
             del self.rejoined_at[b]
-        out = {b: v[0] for b, v in values.items() if v is not None and not v[1]}
-        back = {b: v[0] for b in self.rejoined_at if (v := values.get(b)) is not None}
+        out = {b: v.power_kw for b, v in values.items() if v is not None and not v.following}
+        back = {b: v.power_kw for b in self.rejoined_at if (v := values.get(b)) is not None}
         return out, back
 
 
@@ -67,9 +83,9 @@ class CampusMeterProcess:
         self.digest = campus_digest
         self.on_tick = on_tick  # after every published tick: the systemd watchdog
         self.decoder = Decoder(log, campus_digest=campus_digest)
-        # per tick, per building: (power kW, following)
-        self.readings: dict[int, dict[str, tuple[float, bool]]] = {}
-        self.latest: dict[str, tuple[float, bool]] = {}
+        # per tick, per building
+        self.readings: dict[int, dict[str, Reading]] = {}
+        self.latest: dict[str, Reading] = {}
         self.cond = threading.Condition()
         self.seq = 0
         self.published = 0
@@ -82,7 +98,7 @@ class CampusMeterProcess:
                                                str(sample.key_expr), self.ids)
         if message is None:
             return
-        building, reading = message.sender, (message.power_kw, message.following)
+        building, reading = message.sender, Reading.of(message)
         with self.cond:
             self.readings.setdefault(message.tick, {})[building] = reading
             self.latest[building] = reading
@@ -93,39 +109,29 @@ class CampusMeterProcess:
                                                     self.on_power)
         publisher = self.session.declare_publisher(keys.campus_meter(self.campus_name))
         h = self.step_s
-        k = max(self.clock.tick_at(self.clock.campus_time(), h), 0)
-        last = None if duration_s is None else math.ceil(duration_s / h - 1e-9)
-        n = len(self.ids)
+        k = self.clock.tick_at(self.clock.campus_time(), h)
+        end = self.clock.run_end(duration_s)
         minutes = IntervalAccumulator(h)
-        while not stop.is_set() and (last is None or k < last):
+        while not stop.is_set() and (end is None or self.clock.tick_time(k, h) < end):
             t = self.clock.tick_time(k, h)
             if not self.clock.sleep_until(t, stop):
                 break
             deadline = self.clock.wall_time(t) + self.wait_fraction * h / self.clock.time_scale
-            with self.cond:
-                while len(self.readings.get(k, {})) < n and not stop.is_set():
-                    remaining = deadline - time.time()
-                    if remaining <= 0:
-                        break
-                    self.cond.wait(min(remaining, 0.1))
-                tick = self.readings.pop(k, {})
-                for old in [j for j in self.readings if j < k]:
-                    del self.readings[old]
-                values = {b: tick.get(b, self.latest.get(b)) for b in self.ids}
+            tick, values = self._collect(k, deadline, stop)
             present = [v for v in values.values() if v is not None]
-            complete = len(tick) == n
+            complete = len(tick) == len(self.ids)
             if not complete:
                 self.incomplete += 1
             out, back = self.watch.lists(k, values)
             message = CampusMeter(sender="meter", seq=self.seq, tick=k, campus_time_s=t,
                                   wall_time_s=time.time(),
-                                  power_kw=float(sum(p for p, _ in present)),
+                                  power_kw=float(sum(v.power_kw for v in present)),
                                   buildings=len(present), complete=complete,
                                   not_following=out, rejoining=back,
                                   campus_digest=self.digest)
             publisher.put(message.encode())
             if self.history is not None:
-                done = minutes.add(calendar_time(self.clock.epoch, t), message.power_kw, complete)
+                done = minutes.add(self._history_reading(t, message, tick, values))
                 if done is not None:
                     self.history.append(done)
             self.seq += 1
@@ -138,3 +144,30 @@ class CampusMeterProcess:
             self.history.append(partial)
         self.log.info("published %d ticks, %d incomplete, rejected %s", self.published,
                       self.incomplete, self.decoder.counts())
+
+    def _collect(self, k: int, deadline: float, stop: threading.Event
+                 ) -> tuple[dict[str, Reading], dict[str, Reading | None]]:
+        """The readings of tick k (waiting until ``deadline``), and per building the one the
+        sum uses: its reading of tick k, else its newest."""
+        with self.cond:
+            while len(self.readings.get(k, {})) < len(self.ids) and not stop.is_set():
+                remaining = deadline - time.time()
+                if remaining <= 0:
+                    break
+                self.cond.wait(min(remaining, 0.1))
+            tick = self.readings.pop(k, {})
+            for old in [j for j in self.readings if j < k]:
+                del self.readings[old]
+            return tick, {b: tick.get(b, self.latest.get(b)) for b in self.ids}
+
+    def _history_reading(self, t: float, message: CampusMeter, tick: dict[str, Reading],
+                         values: dict[str, Reading | None]) -> MeterReading:
+        """What the history keeps of a tick: a building missing at this tick counts as held
+        (the sum used its newest reading), one that said so as held or modelled."""
+        held = [b for b, v in values.items() if b not in tick or (v and v.quality == "held")]
+        modelled = [b for b, v in values.items() if v is not None and v.quality == "modelled"]
+        leader = next((v.plan for v in tick.values() if v.plan is not None), None)
+        return MeterReading(time_s=t, power_kw=message.power_kw, complete=message.complete,
+                            held=tuple(held), modelled=tuple(modelled),
+                            commitment_kw=None if leader is None else leader[1],
+                            plan_version=None if leader is None else leader[0])

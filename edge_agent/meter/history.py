@@ -10,9 +10,12 @@ completed interval is its own transaction (``synchronous=FULL``), a writer kille
 loses at most the interval it was building, and readers open the file read-only while the
 meter keeps appending (WAL: readers never block the writer, nor it them).
 
-Times are unix seconds (UTC) of each interval's start.  The campus clock gives seconds after
-midnight of the campus day; :func:`calendar_time` maps it to a calendar instant (the date is
-the local wall date at the clock's epoch, see ``docs/settlement.md``).
+Times are campus instants (s of UTC) of each interval's start; local days come from the
+campus's calendar (its time zone).  An interval is ``complete`` only if every building's reading
+of every tick in it was measured: an interval with a held or a modelled reading records which
+buildings and is never used as measured load (``docs/settlement.md``).  The interval also records
+the commitment the leader followed, so the days the campus was dispatched are known whoever made
+the plan.
 
 The schema is versioned with ``PRAGMA user_version``; :data:`MIGRATIONS` lists how each
 version is reached from the previous one, a writer applies the missing ones in one
@@ -54,6 +57,12 @@ MIGRATIONS: tuple[tuple[str, ...], ...] = (
      """CREATE TABLE simulated_counterfactual (
             start_s REAL PRIMARY KEY,
             mean_kw REAL NOT NULL)"""),
+    # 3: which buildings' readings were held or modelled (comma-separated ids; '' if none),
+    #    and the commitment the leader followed (mean kW over the interval, its plan version)
+    ("ALTER TABLE intervals ADD COLUMN held TEXT NOT NULL DEFAULT ''",
+     "ALTER TABLE intervals ADD COLUMN modelled TEXT NOT NULL DEFAULT ''",
+     "ALTER TABLE intervals ADD COLUMN commitment_kw REAL",
+     "ALTER TABLE intervals ADD COLUMN plan_version INTEGER"),
 )
 SCHEMA_VERSION = len(MIGRATIONS)
 
@@ -70,8 +79,12 @@ class Interval:
     mean_kw: float
     energy_kwh: float
     samples: int  # meter readings that went into it
-    complete: bool  # every reading of the interval was there, from every building
+    complete: bool  # every reading of the interval was there, measured, from every building
     ambient_c: float | None = None
+    held: tuple[str, ...] = ()  # buildings whose reading was a held last-good value
+    modelled: tuple[str, ...] = ()  # ... or the model's counterfactual (no good reading yet)
+    commitment_kw: float | None = None  # the leader's R*(t), mean over the interval
+    plan_version: int | None = None  # the leader's plan version (the newest in the interval)
 
     def __post_init__(self) -> None:
         for name in ("start_s", "mean_kw", "energy_kwh"):
@@ -79,8 +92,10 @@ class Interval:
                 raise ValueError(f"interval.{name}: must be finite, got {getattr(self, name)}")
         if self.samples < 0:
             raise ValueError(f"interval.samples: must be >= 0, got {self.samples}")
-        if self.ambient_c is not None and not math.isfinite(self.ambient_c):
-            raise ValueError(f"interval.ambient_c: must be finite, got {self.ambient_c}")
+        for name in ("ambient_c", "commitment_kw"):
+            value = getattr(self, name)
+            if value is not None and not math.isfinite(value):
+                raise ValueError(f"interval.{name}: must be finite, got {value}")
 
 
 @dataclass(frozen=True)
@@ -160,12 +175,14 @@ class MeterHistory:
         return int(self._db.execute("PRAGMA user_version").fetchone()[0])
 
     # writing ---------------------------------------------------------------------------
-    _INSERT = ("INSERT OR REPLACE INTO intervals (start_s, energy_kwh, mean_kw, samples, "
-               "complete, ambient_c) VALUES (?, ?, ?, ?, ?, ?)")
+    _COLUMNS = ("start_s, mean_kw, energy_kwh, samples, complete, ambient_c, held, modelled, "
+                "commitment_kw, plan_version")
+    _INSERT = f"INSERT OR REPLACE INTO intervals ({_COLUMNS}) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
 
     @staticmethod
-    def _row(i: Interval) -> tuple[float, float, float, int, int, float | None]:
-        return (i.start_s, i.energy_kwh, i.mean_kw, i.samples, int(i.complete), i.ambient_c)
+    def _row(i: Interval) -> tuple[object, ...]:
+        return (i.start_s, i.mean_kw, i.energy_kwh, i.samples, int(i.complete), i.ambient_c,
+                ",".join(i.held), ",".join(i.modelled), i.commitment_kw, i.plan_version)
 
     def append(self, interval: Interval) -> None:
         """Store one interval, committed before returning (a later one for the same start
@@ -197,9 +214,19 @@ class MeterHistory:
     def read(self, start_s: float, end_s: float) -> list[Interval]:
         """Intervals starting in [start_s, end_s), in time order."""
         rows = self._db.execute(
-            "SELECT start_s, mean_kw, energy_kwh, samples, complete, ambient_c FROM intervals "
-            "WHERE start_s >= ? AND start_s < ? ORDER BY start_s", (start_s, end_s))
-        return [Interval(s, kw, e, n, bool(c), a) for s, kw, e, n, c, a in rows]
+            f"SELECT {self._COLUMNS} FROM intervals WHERE start_s >= ? AND start_s < ? "
+            "ORDER BY start_s", (start_s, end_s))
+        return [Interval(s, kw, e, n, bool(c), a, _ids(h), _ids(m), r, v)
+                for s, kw, e, n, c, a, h, m, r, v in rows]
+
+    def dispatched(self, start_s: float, end_s: float) -> list[tuple[float, float, int | None]]:
+        """(interval start, commitment kW, plan version) of every interval in [start, end)
+        in which the leader followed a commitment above zero: what the campus was
+        dispatched for, whoever made the plan (a console, another console, the VEN)."""
+        rows = self._db.execute(
+            "SELECT start_s, commitment_kw, plan_version FROM intervals WHERE start_s >= ? "
+            "AND start_s < ? AND commitment_kw > 0 ORDER BY start_s", (start_s, end_s))
+        return [(float(s), float(kw), v) for s, kw, v in rows]
 
     def read_arrays(self, start_s: float, end_s: float) -> IntervalArrays:
         rows = self._db.execute(
@@ -231,23 +258,8 @@ class MeterHistory:
                               complete=np.ones(len(data), dtype=bool))
 
 
-# campus time ↔ calendar ---------------------------------------------------------------
-def midnight(day: dt.date) -> float:
-    """Unix time of the local midnight that starts ``day`` (the campus day)."""
-    return dt.datetime(day.year, day.month, day.day).timestamp()
-
-
-def day_of(unix_s: float) -> dt.date:
-    """The local calendar day of a unix time."""
-    return dt.datetime.fromtimestamp(unix_s).date()
-
-
-def calendar_time(epoch: float, campus_s: float) -> float:
-    """The calendar instant of campus time ``campus_s`` (seconds after the campus midnight) of
-    a run whose clock started at wall time ``epoch``: the campus day is the local wall date at
-    the epoch, whatever the time scale (a 60× run of 15:45–18:00 is stored at 15:45–18:00 of
-    that date)."""
-    return midnight(day_of(epoch)) + campus_s
+def _ids(text: str | None) -> tuple[str, ...]:
+    return tuple(i for i in (text or "").split(",") if i)
 
 
 def default_history_path(campus: str) -> Path:
@@ -255,13 +267,25 @@ def default_history_path(campus: str) -> Path:
     return state_file(campus, "meter.sqlite")
 
 
+@dataclass(frozen=True)
+class MeterReading:
+    """The campus meter at one tick, as the history needs it."""
+
+    time_s: float  # campus instant of the tick
+    power_kw: float
+    complete: bool  # every building's reading of this tick was there
+    held: tuple[str, ...] = ()  # buildings whose power is a held last-good value
+    modelled: tuple[str, ...] = ()  # ... or the model's counterfactual
+    commitment_kw: float | None = None  # the leader's R*(t), when its reading was there
+    plan_version: int | None = None
+
+
 class IntervalAccumulator:
     """Builds 1-min intervals from the meter's readings of each control tick.
 
-    ``add`` takes one reading (its calendar time, campus kW, whether every building was in it)
-    and returns the interval it completes, if the reading starts a new minute.  A reading
-    holds its power for one tick of ``step_s``; an interval is complete when it has every
-    tick of its minute and each of them was complete.
+    ``add`` takes one reading and returns the interval it completes, if the reading starts a
+    new minute.  A reading holds its power for one tick of ``step_s``; an interval is complete
+    when it has every tick of its minute, each of them complete and measured.
     """
 
     def __init__(self, step_s: float, interval_s: float = INTERVAL_S) -> None:
@@ -270,32 +294,36 @@ class IntervalAccumulator:
         self.step_s, self.interval_s = step_s, interval_s
         self.expected = round(interval_s / step_s)
         self._start: float | None = None
-        self._energy_kj = 0.0  # Σ P·step over the readings so far
-        self._samples = 0
-        self._complete = True
+        self._readings: list[MeterReading] = []
 
-    def add(self, time_s: float, power_kw: float, complete: bool) -> Interval | None:
-        start = math.floor(time_s / self.interval_s + 1e-9) * self.interval_s
+    def add(self, reading: MeterReading) -> Interval | None:
+        start = math.floor(reading.time_s / self.interval_s + 1e-9) * self.interval_s
         done = None
         if self._start is not None and start != self._start:
             done = self.flush()
         if self._start is None:
-            self._start, self._energy_kj, self._samples, self._complete = start, 0.0, 0, True
-        self._energy_kj += power_kw * self.step_s
-        self._samples += 1
-        self._complete &= bool(complete)
+            self._start, self._readings = start, []
+        self._readings.append(reading)
         return done
 
     def flush(self) -> Interval | None:
         """The interval in progress as it stands (None if empty); the next reading starts a
         new one."""
-        if self._start is None or self._samples == 0:
+        readings, start = self._readings, self._start
+        self._start, self._readings = None, []
+        if start is None or not readings:
             return None
         # mean of the readings; the energy is that mean over the whole interval (a reading
         # missing at a start or stop is not counted as zero load)
-        mean_kw = self._energy_kj / (self._samples * self.step_s)
-        interval = Interval(start_s=self._start, mean_kw=mean_kw,
-                            energy_kwh=mean_kw * self.interval_s / 3600.0, samples=self._samples,
-                            complete=self._complete and self._samples == self.expected)
-        self._start = None
-        return interval
+        mean_kw = sum(r.power_kw for r in readings) / len(readings)
+        held = tuple(sorted({b for r in readings for b in r.held}))
+        modelled = tuple(sorted({b for r in readings for b in r.modelled}))
+        plans = [r for r in readings if r.commitment_kw is not None]
+        versions = [r.plan_version for r in plans if r.plan_version is not None]
+        return Interval(
+            start_s=start, mean_kw=mean_kw, energy_kwh=mean_kw * self.interval_s / 3600.0,
+            samples=len(readings), held=held, modelled=modelled,
+            complete=all(r.complete for r in readings) and len(readings) == self.expected
+            and not held and not modelled,
+            commitment_kw=sum(r.commitment_kw or 0.0 for r in plans) / len(plans) if plans
+            else None, plan_version=max(versions) if versions else None)

@@ -1,12 +1,11 @@
 """Versioned messages on the wire (JSON, pydantic v2), and a decoder that never raises.
 
-Every message carries an envelope: ``schema_version`` (1; 2 for ``PowerReading`` and
-``CampusMeter``, which gained the buildings that do not follow; a v1 one is still read, its
-sender taken as following), ``sender`` (a building id, "meter"
-or "console"), ``seq`` (per sender and key, from 0, strictly increasing), ``tick`` (control
-period index k of campus time t0 + k·h; −1 is the initial state before the first period),
-``campus_time_s`` (seconds after midnight of the campus day) and ``wall_time_s`` (unix time of
-publication, for latency measurements only; control never reads it).
+Every message carries an envelope: ``schema_version`` (each message lists the versions it
+reads, ``VERSIONS``; older ones are still read), ``sender`` (a building id, "meter" or
+"console"), ``seq`` (per sender and key, from 0, strictly increasing), ``tick`` (control
+period index k of campus instant k·h), ``campus_time_s`` (the campus instant, s of UTC:
+``docs/keys.md``, *Ticks*) and ``wall_time_s`` (unix time of publication, for latency
+measurements and clock sanity only; control never reads it).
 
 A receiver decodes with :class:`Decoder`: an oversized payload, bad JSON, a schema violation,
 an unknown version, a number outside its physical range, a sender that does not match the key
@@ -26,6 +25,7 @@ from typing import Annotated, Any, ClassVar, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from edge_agent.clock.campus_clock import CAMPUS_TIME_RANGE
 from edge_agent.clock.offset import OffsetEstimator
 from edge_agent.core.consensus import SHARED_COLUMNS
 from edge_agent.core.schedule import CommitmentSchedule
@@ -34,6 +34,7 @@ from edge_agent.net import keys
 SCHEMA_VERSION = 1  # of every message but those that list another in VERSIONS
 MAX_PAYLOAD_BYTES = 64 * 1024  # a state is ~0.7 kB, a plan of 256 changes ~16 kB
 MAX_INT = 2**53  # seq, tick, counts: exact in every JSON implementation
+MAX_PLAN_SPAN_S = 31 * 86400.0  # a plan's changes within a month (bounds the leader's work)
 SenderId = Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,64}$")]
 CampusDigest = Annotated[str, Field(pattern=r"^[0-9a-f]{16}$")]
 
@@ -41,7 +42,7 @@ CampusDigest = Annotated[str, Field(pattern=r"^[0-9a-f]{16}$")]
 class Envelope(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
-    schema_version: Annotated[int, Field(ge=1, le=2)] = 1  # an int (strict: not true)
+    schema_version: Annotated[int, Field(ge=1, le=3)] = 1  # an int (strict: not true)
     sender: SenderId
     seq: int = Field(ge=0)
     tick: int = Field(ge=-1)
@@ -55,7 +56,7 @@ class Envelope(BaseModel):
     # "range". None values (optional fields) are not checked.
     RANGES: ClassVar[dict[str, tuple[float, float]]] = {
         "seq": (0, MAX_INT), "tick": (-1, MAX_INT),
-        "campus_time_s": (-86400.0, 1e9), "wall_time_s": (0.0, 1e11)}
+        "campus_time_s": CAMPUS_TIME_RANGE, "wall_time_s": (0.0, 1e11)}
     VERSIONS: ClassVar[tuple[int, ...]] = (SCHEMA_VERSION,)  # the schema versions it reads
 
     @model_validator(mode="after")
@@ -90,8 +91,13 @@ class BuildingState(Envelope):
     ``comfort_index``, ``comfort_rate``, ``input_effect`` are its row of
     :data:`edge_agent.core.consensus.SHARED_COLUMNS`; the rest are its measurements (for
     monitors and records, not read by other buildings' observers).
+
+    v2: ``outdoor_air_c``, the building's own outdoor-air reading when its point list has one
+    (the leader's and the console's best weather source: ``edge_agent/core/weather.py``).
     """
 
+    VERSIONS: ClassVar[tuple[int, ...]] = (1, 2)
+    schema_version: Annotated[int, Field(ge=1, le=2)] = 2
     kind: Literal["state"] = "state"
     comfort_index: float
     comfort_rate: float
@@ -112,9 +118,11 @@ class BuildingState(Envelope):
     # why its readings or its actuator cannot be trusted (edge_agent/reading_guard.py:
     # "override", "timeout", "range", ...); None: healthy
     fault: Annotated[str, Field(pattern=r"^[a-z0-9-]{1,32}$")] | None = None
+    outdoor_air_c: float | None = None  # v2: measured by this building, None if it has none
 
     RANGES: ClassVar[dict[str, tuple[float, float]]] = {
         "comfort_index": (-5.0, 6.0), "measured_comfort_index": (-5.0, 6.0),
+        "outdoor_air_c": (-60.0, 70.0),
         "comfort_rate": (-1e-2, 1e-2),  # 1/s; |b_i|·P_max is below 2e-4 on Table 1's campus
         "input_effect": (-1e-3, 1e-3),  # 1/s²; |b_i|·ū_i is below 3e-7
         "temperature_c": (-50.0, 80.0), "power_kw": (0.0, 1e5),
@@ -137,15 +145,25 @@ class PowerReading(Envelope):
     """A building's meter at the start of ``tick``, for the campus main meter.
 
     v2: ``following``, false while the building's own control has the actuator (an operator
-    override, readings its agent cannot trust); a v1 sender is taken as following."""
+    override, readings its agent cannot trust); a v1 sender is taken as following.
+    v3: ``quality``, what ``power_kw`` is: ``measured`` this tick, ``held`` (the last good
+    reading, while the readings cannot be trusted) or ``modelled`` (the model's counterfactual,
+    before any good reading): the meter history counts only measured intervals, never a guess;
+    and for the leader, the plan it follows (``plan_version``, ``commitment_kw``: R*(t) at this
+    tick), so the history knows the event days whoever made the plan.  v1 and v2 are read as
+    measured, without a plan."""
 
-    VERSIONS: ClassVar[tuple[int, ...]] = (1, 2)
-    schema_version: Annotated[int, Field(ge=1, le=2)] = 2
+    VERSIONS: ClassVar[tuple[int, ...]] = (1, 2, 3)
+    schema_version: Annotated[int, Field(ge=1, le=3)] = 3
     kind: Literal["power"] = "power"
     power_kw: float = Field(ge=0)
     following: bool = True
+    quality: Literal["measured", "held", "modelled"] = "measured"
+    plan_version: int | None = None
+    commitment_kw: float | None = None
 
-    RANGES: ClassVar[dict[str, tuple[float, float]]] = {"power_kw": (0.0, 1e5)}
+    RANGES: ClassVar[dict[str, tuple[float, float]]] = {
+        "power_kw": (0.0, 1e5), "plan_version": (-1, MAX_INT), "commitment_kw": (-1e5, 1e5)}
 
 
 class CampusMeter(Envelope):
@@ -210,10 +228,13 @@ def schedule_violation(schedule: CommitmentSchedule) -> str | None:
     changes = schedule.changes
     if len(changes) > 256:
         return f"{len(changes)} changes"
+    low, high = CAMPUS_TIME_RANGE
     for change in changes:
-        if not (change.time_s <= 10 * 86400.0 and change.level_kw <= 1e5
+        if not (low <= change.time_s <= high and change.level_kw <= 1e5
                 and change.ramp_s <= 86400.0):
-            return f"change {change!r} outside 0…10 d, 0…1e5 kW, ramp 0…1 d"
+            return f"change {change!r} outside 1970…2099, 0…1e5 kW, ramp 0…1 d"
+    if changes[-1].time_s - changes[0].time_s > MAX_PLAN_SPAN_S:
+        return f"changes spanning {(changes[-1].time_s - changes[0].time_s) / 86400:.1f} days"
     return None
 
 

@@ -22,6 +22,8 @@ class Measurement:
     # ("override", "unreachable", "timeout", "bad-value", "device-error", ...): the agent's
     # ReadingGuard then holds the last good reading and, after a few periods, stops following
     fault: str | None = None
+    # the ambient is the building's own outdoor-air reading, not the campus file's profile
+    ambient_measured: bool = False
 
 
 @runtime_checkable

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from edge_agent.clock.campus_clock import CAMPUS_TIME_RANGE
 from edge_agent.config.state import write_json_atomic
 from edge_agent.core.thermal import (
     AmbientProfile,
@@ -64,7 +65,7 @@ class SimulatedPlant:
             raise PlantStateError(f"{path}: cannot read the plant state: {exc}") from None
         if not isinstance(data, dict):
             raise PlantStateError(f"{path}: a JSON object expected")
-        ranges = {"campus_time_s": (-86400.0, 1e9), "temperature_c": (-50.0, 80.0),
+        ranges = {"campus_time_s": CAMPUS_TIME_RANGE, "temperature_c": (-50.0, 80.0),
                   "power_kw": (0.0, 1e5)}
         values: dict[str, float] = {}
         for name, (low, high) in ranges.items():

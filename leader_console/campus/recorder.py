@@ -19,7 +19,6 @@ import math
 import threading
 
 from edge_agent.config.campus import CampusConfig
-from edge_agent.config.units import format_clock
 from edge_agent.core.schedule import CommitmentSchedule
 from edge_agent.dashboard.schema import CampusSnapshot
 from edge_agent.dashboard.stream import DashboardStream
@@ -112,15 +111,16 @@ class CampusRecorder:
             if version is not None and version != self._plan_version:
                 if version >= 0:
                     events.append(f"plan v{version} followed by the leader {leader.sender} "
-                                  f"at {format_clock(t)}")
+                                  f"at {self.campus.calendar.format(t, seconds=True)}")
                 elif self._plan_version is None:
                     events.append(f"leader {leader.sender} follows its local schedule "
                                   f"(no console plan yet)")
                 self._plan_version = version
         if not self._started:
             self._started = True
-            events.insert(0, f"{self.label}{len(self.ids)} buildings" + (
-                f"; scenario plan {self.schedule.describe()}" if self.schedule else ""))
+            plan = "" if self.schedule is None else \
+                f"; scenario plan {self.schedule.describe(self.campus.calendar)}"
+            events.insert(0, f"{self.label}{len(self.ids)} buildings{plan}")
         if self.schedule is not None:
             changes = self.schedule.changes
             previous = changes[self._next_change - 1].level_kw if self._next_change else 0.0
@@ -128,7 +128,8 @@ class CampusRecorder:
                 change = changes[self._next_change]
                 verb = ("request" if self._next_change == 0 else
                         "end of event" if change.level_kw == 0 else "revision")
-                events.append(f"commitment ({verb}) at {format_clock(change.time_s)}: "
+                events.append(f"commitment ({verb}) at "
+                              f"{self.campus.calendar.format(change.time_s)}: "
                               f"{previous:g} → {change.level_kw:g} kW over {change.ramp_s:g} s")
                 previous = change.level_kw
                 self._next_change += 1

@@ -12,7 +12,6 @@ import numpy as np
 
 from edge_agent.clock.offset import WARN_S
 from edge_agent.config.campus import CampusConfig
-from edge_agent.config.units import format_clock
 from edge_agent.net.wire import Decoder
 from leader_console.campus.link import CampusView
 from leader_console.planning.counterfactual import CampusCounterfactual
@@ -81,6 +80,7 @@ def campus_status(campus: CampusConfig, view: CampusView, model: CampusCounterfa
     total = sum(r.power_kw for r in rows if r.power_kw is not None)
     return {
         "campus": campus.name,
+        "campus_time": None if t is None else campus.calendar.format(t, seconds=True),
         "campus_time_s": t,
         "buildings": [r.__dict__ for r in rows],
         "campus_power_kw": meter.power_kw if meter is not None else total,
@@ -114,8 +114,7 @@ def _host_notes(row: dict[str, Any], ours: str | None) -> list[str]:
 
 def render_status(status: dict[str, Any], active_plan: str | None) -> str:
     """The status table; ``active_plan``: the active plan's schedule, described."""
-    t = status["campus_time_s"]
-    lines = [f"campus {status['campus']}  {format_clock(t) if t is not None else '—'}  "
+    lines = [f"campus {status['campus']}  {status['campus_time'] or '—'}  "
              f"plan v{status['plan_version']}" + (f"  {active_plan}" if active_plan
                                                   else "  (no active plan)")]
     lines.append(f"{'building':<9}{'alive':>6}{'age s':>7}{'P kW':>9}{'base kW':>9}"

@@ -11,12 +11,13 @@ from __future__ import annotations
 import argparse
 import datetime as dt
 import math
+import time
 from pathlib import Path
 from typing import Any
 
 from edge_agent.cli.args import add_campus_argument, add_zenoh_arguments, typed, zenoh_options
+from edge_agent.clock.calendar import CampusCalendar
 from edge_agent.config.campus import CampusConfig
-from edge_agent.config.units import format_clock, parse_clock
 from edge_agent.core.recovery import DEFAULT_CAP_FRACTION, RecoveryChoice
 from edge_agent.core.schedule import (
     SCENARIOS,
@@ -74,8 +75,13 @@ def add_schedule_arguments(parser: argparse.ArgumentParser) -> None:
                             "C: 300 kW, then 500 kW from 17:00 to 18:00 (default: A)")
     group.add_argument("--reduce", type=typed(parse_power, "--reduce"),
                        metavar="POWER", help="commit to shed POWER, e.g. 300kW")
-    group.add_argument("--start", type=typed(parse_clock, "--start"), default=None,
-                       metavar="HH:MM", help="start of the event (default 16:00)")
+    group.add_argument("--start", default=None, metavar="HH:MM|DATE",
+                       help="start of the event: HH:MM (the next such local time) or "
+                            "YYYY-MM-DDTHH:MM (local); default: now (a running campus) or the "
+                            "next 16:00")
+    group.add_argument("--date", type=typed(parse_date, "--date"), default=None,
+                       metavar="YYYY-MM-DD", help="the day of the event: of --scenario, and "
+                                                  "of --start HH:MM (default: today)")
     group.add_argument("--for", dest="duration", type=typed(parse_duration, "--for"),
                        default=3600.0, metavar="DURATION", help="length, e.g. 1h (default 1h)")
     group.add_argument("--ramp", type=typed(parse_duration, "--ramp"), default=300.0,
@@ -113,28 +119,44 @@ def recovery_choice(parser: argparse.ArgumentParser, args: argparse.Namespace
 
 
 def schedule_from_args(parser: argparse.ArgumentParser, args: argparse.Namespace,
-                       now: float | None = None) -> tuple[str, str, CommitmentSchedule]:
-    """(label, description, schedule) from the commitment arguments; ``now``, if given, is
-    the default start of a custom request (else 16:00)."""
+                       calendar: CampusCalendar, now: float | None = None
+                       ) -> tuple[str, str, CommitmentSchedule]:
+    """(label, description, schedule) from the commitment arguments, in the campus's local
+    time.  ``now``: the running campus's clock (the default start of a custom request); None
+    offline (the wall clock, or the start of ``--date``; the next 16:00)."""
     if args.reduce is not None and args.scenario is not None:
         parser.error("give either --scenario or --reduce, not both")
+    day = args.date or getattr(args, "event_date", None)
+    clock_now = now if now is not None else \
+        calendar.midnight(day) if day is not None else time.time()
     if args.reduce is None:
         if args.change and args.scenario is None:
             parser.error("--change needs --reduce or --scenario to change")
-        name = args.scenario or "A"
-        description, schedule = SCENARIOS[name]
-        label = name
+        if args.start is not None:
+            parser.error("--start is for --reduce; --scenario starts at its own time "
+                         "(--date: its day)")
+        label = args.scenario or "A"
+        scenario = SCENARIOS[label]
+        try:
+            schedule = scenario.on(calendar, calendar.day_of(clock_now) if day is None else day)
+        except ValueError as exc:
+            parser.error(f"--scenario {label}: {exc}")
+        description = scenario.description
     else:
         if args.reduce <= 0:
             parser.error("--reduce must be positive")
-        start = args.start if args.start is not None else \
-            (parse_clock("16:00") if now is None else float(math.ceil(now / 60.0) * 60.0))
+        try:
+            start = calendar.parse(args.start, clock_now) if args.start is not None else \
+                calendar.parse("16:00", clock_now) if now is None else \
+                float(math.ceil(now / 60.0) * 60.0)
+        except ValueError as exc:
+            parser.error(f"--start: {exc}")
         schedule = CommitmentSchedule.request(args.reduce, start, args.duration, args.ramp)
-        label, description = "custom", f"shed {args.reduce:g} kW from {format_clock(start)} " \
-            f"for {args.duration / 3600:g} h"
+        label, description = "custom", f"shed {args.reduce:g} kW from " \
+            f"{calendar.format(start)} for {args.duration / 3600:g} h"
     for text in args.change:
         try:
-            change = parse_change(text, args.ramp)
+            change = parse_change(text, args.ramp, calendar, schedule.start_s - 1.0)
         except ValueError as exc:
             parser.error(f"--change: {exc}")
         schedule = schedule.with_change(change.time_s, change.level_kw, change.ramp_s)
@@ -146,7 +168,8 @@ def schedule_from_args(parser: argparse.ArgumentParser, args: argparse.Namespace
 def add_change_arguments(parser: argparse.ArgumentParser) -> None:
     """``--at`` and ``--ramp`` of ``revise``, ``extend`` and ``stop``."""
     parser.add_argument("--at", metavar="HH:MM|now", default=None,
-                        help="campus time of the change (default now)")
+                        help="when the change starts: HH:MM (the next such local time), "
+                             "YYYY-MM-DDTHH:MM, or now (default)")
     parser.add_argument("--ramp", type=typed(parse_duration, "--ramp"), default=300.0,
                         metavar="DURATION", help="ramp of the change (default 5min)")
 
@@ -183,12 +206,10 @@ def add_credit_arguments(parser: argparse.ArgumentParser) -> None:
     add_history_option(group)
     group.add_argument("--method", choices=list(METHODS), default=DEFAULT_METHOD,
                        help=f"settlement baseline (default {DEFAULT_METHOD})")
-    group.add_argument("--date", type=typed(parse_date, "--date"), default=None,
-                       metavar="YYYY-MM-DD", help="the event's day (default: today)")
 
 
 def credit_choice(args: argparse.Namespace, campus: CampusConfig) -> CreditChoice:
-    return CreditChoice(history=history_path(args, campus), method=args.method, day=args.date)
+    return CreditChoice(history=history_path(args, campus), method=args.method)
 
 
 # --- the decision path --------------------------------------------------------------------

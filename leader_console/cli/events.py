@@ -150,8 +150,8 @@ def finish(args: argparse.Namespace, outcome: Outcome) -> int:
 
 
 def run_plan(args: argparse.Namespace) -> int:
-    _, _, schedule = schedule_from_args(args.command_parser, args)
     config = load_campus(args.campus)
+    _, _, schedule = schedule_from_args(args.command_parser, args, config.calendar)
     credit = credit_choice(args, config).function()
     result = preview(Campus.from_config(config), schedule, credit=credit)
     print(result.model_dump_json(indent=2) if args.json else render(result))
@@ -162,7 +162,7 @@ def run_start(args: argparse.Namespace) -> int:
     config = load_campus(args.campus)
     return finish(args, decide("start", decision_settings(args, config), config,
                                requested=lambda now: schedule_from_args(
-                                   args.command_parser, args, now)[2]))
+                                   args.command_parser, args, config.calendar, now)[2]))
 
 
 def run_change(args: argparse.Namespace) -> int:
@@ -187,5 +187,5 @@ def run_history(args: argparse.Namespace) -> int:
     elif not decisions:
         print(f"no decisions in {log.path}")
     else:
-        print("\n".join(history_lines(decisions)))
+        print("\n".join(history_lines(decisions, config.calendar)))
     return EXIT_OK

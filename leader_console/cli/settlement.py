@@ -17,8 +17,9 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from edge_agent.cli.args import add_campus_argument
+from edge_agent.cli.args import add_campus_argument, typed
 from edge_agent.cli.exit_codes import EXIT_OK, EXIT_USAGE
+from edge_agent.clock.calendar import CampusCalendar
 from edge_agent.config.campus import CampusConfig, load_campus
 from edge_agent.config.units import parse_clock
 from edge_agent.core.schedule import CommitmentSchedule
@@ -37,16 +38,17 @@ from leader_console.decisions.log import (
     logged_commitment,
     logged_event_days,
 )
-from leader_console.openadr.settlement import ven_event
+from leader_console.openadr.settlement import ven_event, ven_event_days
 from leader_console.planning.feasibility import feasibility
-from leader_console.settlement.baseline import BaselineError, EventWindow, window_baseline
+from leader_console.settlement.baseline import BaselineError, EventWindow, lookback, window_baseline
 from leader_console.settlement.history_sim import (
     HistoryOptions,
     SimulatedHistory,
     simulate_history,
     write_history,
 )
-from leader_console.settlement.settle import render, render_baseline, settle
+from leader_console.settlement.holidays import campus_holidays
+from leader_console.settlement.settle import followed_commitment, render, render_baseline, settle
 from leader_console.simulation.simulate import Campus
 
 if TYPE_CHECKING:
@@ -55,12 +57,26 @@ if TYPE_CHECKING:
 _DATE = re.compile(r"^\d{4}-\d{2}-\d{2}$")
 
 
-def parse_window(day: str, hours: str) -> EventWindow:
-    """``2026-07-15``, ``16:00-17:00`` → the event window (raises ValueError/BaselineError)."""
+def parse_window(day: str, hours: str, calendar: CampusCalendar) -> EventWindow:
+    """``2026-07-15``, ``16:00-17:00`` (local) → the event window (raises ValueError or
+    BaselineError)."""
     start, sep, end = hours.partition("-")
     if not sep:
         raise ValueError(f"expected the event hours as HH:MM-HH:MM; got {hours!r}")
-    return EventWindow(parse_date(day), parse_clock(start), parse_clock(end))
+    return EventWindow(parse_date(day), parse_clock(start), parse_clock(end), calendar)
+
+
+def known_event_days(args: argparse.Namespace, campus: CampusConfig, store: Path
+                     ) -> set[dt.date]:
+    """Days never similar days, beside those the meter history knows the leader followed a
+    plan on: the utility's event dates (the VEN's store) and the decision log's plans."""
+    log = DecisionLog(args.log or default_log_path(campus.name))
+    return ven_event_days(store, campus.calendar) | logged_event_days(log, campus.name,
+                                                                       campus.calendar)
+
+
+def holidays_around(campus: CampusConfig, window: EventWindow) -> dict[dt.date, str]:
+    return campus_holidays(campus.holidays, [*lookback(window), window.day])
 
 
 def add_simulated_history_arguments(sim: argparse.ArgumentParser) -> None:
@@ -70,8 +86,8 @@ def add_simulated_history_arguments(sim: argparse.ArgumentParser) -> None:
     group.add_argument("--history-days", type=int, default=None, metavar="N",
                        help="days of history, the last one the event day (weekdays only "
                             "unless --weekends)")
-    group.add_argument("--event-date", default=None, metavar="YYYY-MM-DD",
-                       help="the event day (default: today)")
+    group.add_argument("--event-date", type=typed(parse_date, "--event-date"), default=None,
+                       metavar="YYYY-MM-DD", help="the event day, as --date (default: today)")
     group.add_argument("--hotter-event", type=float, default=0.0, metavar="DEGC",
                        help="the event day's peak ambient this much above the profile's "
                             "(default 0: a day like its neighbours)")
@@ -146,11 +162,12 @@ def _open(path: Path) -> MeterHistory:
 def run_baseline(args: argparse.Namespace) -> int:
     campus = load_campus(args.campus)
     try:
-        window = parse_window(*args.event)
-        log = DecisionLog(args.log or default_log_path(campus.name))
-        with _open(history_path(args, campus)) as history:
-            result = window_baseline(history, window, args.method,
-                                     logged_event_days(log, campus.name))
+        window = parse_window(args.event[0], args.event[1], campus.calendar)
+        path = history_path(args, campus)
+        events = known_event_days(args, campus, path.with_name(f"{campus.name}-ven.sqlite"))
+        with _open(path) as history:
+            result = window_baseline(history, window, args.method, events,
+                                     holidays_around(campus, window))
     except (ValueError, BaselineError, HistoryError) as exc:
         return _fail(str(exc))
     if args.json:
@@ -171,20 +188,23 @@ def run_settle(args: argparse.Namespace) -> int:
     campus = load_campus(args.campus)
     try:
         path = history_path(args, campus)
-        log = DecisionLog(args.log or default_log_path(campus.name))
-        if len(args.event) == 2 and _DATE.match(args.event[0]):
-            window = parse_window(*args.event)
-            schedule, source = logged_commitment(log, campus.name, window)
-            commitment = None if schedule is None else schedule.level
-        elif len(args.event) == 1 and not _DATE.match(args.event[0]):
-            store = args.ven_store or path.with_name(f"{campus.name}-ven.sqlite")
-            window, commitment, source = ven_event(store, args.event[0])
-        else:
-            return _fail("EVENT is an OpenADR event id or DATE HH:MM-HH:MM (e.g. 2026-07-15 "
-                         "16:00-17:00)")
+        store = args.ven_store or path.with_name(f"{campus.name}-ven.sqlite")
         with _open(path) as history:
+            if len(args.event) == 2 and _DATE.match(args.event[0]):
+                window = parse_window(args.event[0], args.event[1], campus.calendar)
+                commitment, source = followed_commitment(history, window)
+                if commitment is None:  # a history that did not record it: the log's plan
+                    log = DecisionLog(args.log or default_log_path(campus.name))
+                    schedule, source = logged_commitment(log, campus.name, window)
+                    commitment = None if schedule is None else schedule.level
+            elif len(args.event) == 1 and not _DATE.match(args.event[0]):
+                window, commitment, source = ven_event(store, args.event[0], campus.calendar)
+            else:
+                return _fail("EVENT is an OpenADR event id or DATE HH:MM-HH:MM (e.g. "
+                             "2026-07-15 16:00-17:00)")
             result = settle(history, window, args.method, commitment, source,
-                            60.0 * args.interval, logged_event_days(log, campus.name))
+                            60.0 * args.interval, known_event_days(args, campus, store),
+                            holidays_around(campus, window))
     except (ValueError, BaselineError, HistoryError) as exc:
         return _fail(str(exc))
     print(json.dumps(result.as_json(), indent=2) if args.json else render(result))
@@ -197,10 +217,7 @@ def run_simulate_history(args: argparse.Namespace, campus_config: CampusConfig,
         return _fail("--history-days must be at least 1")
     if args.synthetic is not None:
         return _fail("--history-days simulates the campus file's buildings; drop --synthetic")
-    try:
-        event_day = parse_date(args.event_date) if args.event_date else dt.date.today()
-    except ValueError as exc:
-        return _fail(f"--event-date: {exc}")
+    event_day = campus_config.calendar.day_of(schedule.start_s)
     if not args.weekends and event_day.weekday() >= 5:
         return _fail(f"the event day {event_day} is a weekend day; pass --weekends or "
                      "another --event-date")
@@ -222,22 +239,24 @@ def run_simulate_history(args: argparse.Namespace, campus_config: CampusConfig,
                              "--history FILE or remove it")
             bar = ProgressBar(f"simulating {args.history_days} days")
             sim = simulate_history(campus, schedule, options, lambda f: bar(0.5 * f))
-            written = write_history(history, sim, campus.control.step,
+            written = write_history(history, sim, campus.control.step, campus,
                                     lambda f: bar(0.5 + 0.5 * f))
     except HistoryError as exc:
         return _fail(str(exc))
-    _print_history(args, path, sim, written, schedule, time.perf_counter() - started)
+    _print_history(args, path, sim, written, schedule, time.perf_counter() - started,
+                   campus.calendar)
     return EXIT_OK
 
 
 def _print_history(args: argparse.Namespace, path: Path, sim: SimulatedHistory, written: int,
-                   schedule: CommitmentSchedule, elapsed_s: float) -> None:
+                   schedule: CommitmentSchedule, elapsed_s: float,
+                   calendar: CampusCalendar) -> None:
     """The summary of a written history (``--json``: one object)."""
     if args.json:
         print(json.dumps({"history": str(path), "intervals": written,
                           "first_day": sim.days[0].isoformat(),
                           "event_day": sim.event_day.isoformat(),
-                          "schedule": schedule.describe(),
+                          "schedule": schedule.describe(calendar),
                           "peak_ambient_c": {d.isoformat(): p for d, p in sim.peak_c.items()},
                           "wall_time_s": elapsed_s}, indent=2))
         return
@@ -246,7 +265,7 @@ def _print_history(args: argparse.Namespace, path: Path, sim: SimulatedHistory, 
         if len(values) <= 15 else f"min {min(values):.1f}, mean {sum(values) / len(values):.1f}" \
         f", max {max(values):.1f}; event day {sim.peak_c[sim.event_day]:.1f}"
     print(f"meter history {path}: {written} intervals of 1 min, {sim.days[0]} to "
-          f"{sim.days[-1]} (event day {sim.event_day}: {schedule.describe()})")
+          f"{sim.days[-1]} (event day {sim.event_day}: {schedule.describe(calendar)})")
     print(f"  daily peak ambient °C: {peaks}")
     print(f"  true no-event load of the event day in table simulated_counterfactual; "
           f"written in {elapsed_s:.2f} s")

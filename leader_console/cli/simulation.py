@@ -17,7 +17,6 @@ from typing import TYPE_CHECKING, Any
 from edge_agent.cli.args import add_campus_argument, add_json_argument, typed
 from edge_agent.cli.exit_codes import EXIT_INFEASIBLE, EXIT_OK, EXIT_RUNTIME
 from edge_agent.config.campus import load_campus
-from edge_agent.config.units import format_clock
 from edge_agent.core.modes import DEFAULT_MODE, MODES, get_mode
 from leader_console.cli.args import (
     add_schedule_arguments,
@@ -147,9 +146,8 @@ def _print_simulation(kpis: dict[str, Any], description: str, campus_name: str, 
 
 def run_simulate(args: argparse.Namespace) -> int:
     parser = args.command_parser
-
-    label, description, schedule = schedule_from_args(parser, args)
     config = load_campus(args.campus)
+    label, description, schedule = schedule_from_args(parser, args, config.calendar)
     if args.history_days is not None:
         return run_simulate_history(args, config, schedule)
     if args.synthetic is not None:
@@ -177,7 +175,8 @@ def run_simulate(args: argparse.Namespace) -> int:
         note = f"; {check.saturation_note()}" if check.saturated else ""
         print(f"leader-console: infeasible commitment: {schedule.peak_kw:g} kW exceeds the "
               f"ceiling of {check.ceiling_kw:.1f} kW for this schedule; {check.binding_building}"
-              f" binds ({check.binding_limit} at {format_clock(check.binding_time_s)}){note}. "
+              f" binds ({check.binding_limit} at {campus.calendar.format(check.binding_time_s)})"
+              f"{note}. "
               "Lower the commitment or pass --allow-infeasible to simulate it anyway.",
               file=sys.stderr)
         return EXIT_INFEASIBLE
@@ -211,9 +210,9 @@ def run_simulate(args: argparse.Namespace) -> int:
 
 
 def run_certify(args: argparse.Namespace) -> int:
-
-    _, _, schedule = schedule_from_args(args.command_parser, args)
-    campus = Campus.from_config(load_campus(args.campus))
+    config = load_campus(args.campus)
+    _, _, schedule = schedule_from_args(args.command_parser, args, config.calendar)
+    campus = Campus.from_config(config)
     cert = certify(campus, get_mode(args.mode), schedule)
     if args.json:
         print(json.dumps({

@@ -69,14 +69,15 @@ def run_status(args: argparse.Namespace) -> int:
                 active = log.active(config.name, current["campus_time_s"] or 0.0)
                 current["active_plan"] = None if active is None else {
                     "plan_version": active.plan_version,
-                    "schedule": active.schedule.describe(), "operator": active.operator,
+                    "schedule": active.schedule.describe(config.calendar),
+                    "operator": active.operator,
                     "acknowledged": active.acknowledged}
                 current["openadr_events"], openadr = status_section(store)
                 if args.json:
                     print(json.dumps(current, indent=2))
                     return EXIT_OK
                 text = render_status(current, None if active is None else
-                                     active.schedule.describe()) + openadr
+                                     active.schedule.describe(config.calendar)) + openadr
                 if not args.watch:
                     print(text)
                     return EXIT_OK

@@ -24,6 +24,7 @@ from typing import Literal
 
 import zenoh
 
+from edge_agent.clock.calendar import UTC, CampusCalendar
 from edge_agent.config.campus import CampusConfig
 from edge_agent.net import keys
 from edge_agent.net.wire import AcceptedPlan, Decoder
@@ -40,7 +41,8 @@ class Reconciled:
     note: str | None  # one line for the manager, or None when nothing is worth saying
 
 
-def reconcile(newest: Decision | None, accepted: AcceptedPlan | None, leader: str
+def reconcile(newest: Decision | None, accepted: AcceptedPlan | None, leader: str,
+              calendar: CampusCalendar = UTC
               ) -> Reconciled:
     """What to do with the leader's accepted plan against the log's newest decision."""
     if accepted is None:
@@ -52,7 +54,7 @@ def reconcile(newest: Decision | None, accepted: AcceptedPlan | None, leader: st
             accepted.plan_version == newest.plan_version
             and accepted.schedule != newest.schedule):
         return Reconciled("adopt", f"adopted plan v{accepted.plan_version} from the leader "
-                          f"{leader}: {accepted.schedule.describe()}")
+                          f"{leader}: {accepted.schedule.describe(calendar)}")
     if newest.plan_version > accepted.plan_version:
         return Reconciled("keep", f"the leader {leader} follows plan v{accepted.plan_version}; "
                           f"this log's v{newest.plan_version} is newer (not accepted yet): "
@@ -91,7 +93,7 @@ def adopt_leader_plan(session: zenoh.Session, campus: CampusConfig, decoder: Dec
     """Ask the leader, append its plan to ``log`` if it is newer, say so in one line (on
     stderr, so that ``--json`` output stays one document)."""
     accepted = ask_leader(session, campus, decoder, timeout_s)
-    result = reconcile(log.latest(campus.name), accepted, campus.leader)
+    result = reconcile(log.latest(campus.name), accepted, campus.leader, campus.calendar)
     if result.outcome == "adopt":
         assert accepted is not None
         log.append(adopted_decision(accepted, campus.name, now_s))

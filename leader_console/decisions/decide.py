@@ -28,9 +28,10 @@ from edge_agent.cli.exit_codes import (
     EXIT_NO_CAMPUS,
     EXIT_OK,
     EXIT_REFUSED,
+    EXIT_USAGE,
 )
+from edge_agent.clock.calendar import UTC, CampusCalendar
 from edge_agent.config.campus import CampusConfig
-from edge_agent.config.units import format_clock, parse_clock
 from edge_agent.core.schedule import CommitmentSchedule
 from edge_agent.net.session import ZenohOptions
 from leader_console.campus.link import console_session
@@ -94,13 +95,17 @@ class Outcome:
     result: dict[str, Any] = field(default_factory=dict)
 
 
-def _time(text: str | None, now: float, what: str) -> float:
+def _time(text: str | None, now: float, what: str, calendar: CampusCalendar) -> float:
+    """``now``, or the instant ``text`` names (HH:MM: the next such local time)."""
     if text is None or text == "now":
         return now
-    when = parse_clock(text)
+    try:
+        when = calendar.parse(text, now)
+    except ValueError as exc:
+        raise DecisionError(f"{what}: {exc}", EXIT_USAGE) from None
     if when < now:
         raise DecisionError(f"{what} {text} is already past (campus time is "
-                            f"{format_clock(now)})")
+                            f"{calendar.format(now, seconds=True)})")
     return when
 
 
@@ -118,17 +123,18 @@ Request = Callable[[float], CommitmentSchedule]  # campus time now → the reque
 
 
 def new_schedule(action: Action, change: ChangeRequest, active: Decision | None,
-                 now: float, requested: Request | None) -> CommitmentSchedule:
+                 now: float, requested: Request | None,
+                 calendar: CampusCalendar = UTC) -> CommitmentSchedule:
+    show = calendar.format
     if action == "start":
         if active is not None:
             raise DecisionError(f"plan v{active.plan_version} is active until "
-                                f"{format_clock(active.schedule.end_s)}; use revise, extend "
-                                "or stop")
+                                f"{show(active.schedule.end_s)}; use revise, extend or stop")
         assert requested is not None
         schedule = requested(now)
         if schedule.start_s < now:
-            raise DecisionError(f"the event would start at {format_clock(schedule.start_s)}, "
-                                f"already past (campus time {format_clock(now)})")
+            raise DecisionError(f"the event would start at {show(schedule.start_s)}, already "
+                                f"past (campus time {show(now, seconds=True)})")
         return schedule
     if active is None:
         raise DecisionError("no active plan to change (see `leader-console history`); use "
@@ -136,22 +142,23 @@ def new_schedule(action: Action, change: ChangeRequest, active: Decision | None,
     if requested is not None:  # an OpenADR answer: the VEN's combined plan (openadr/answer.py)
         return requested(now)
     schedule = active.schedule
-    at = _time(change.at, now, "--at")
+    at = _time(change.at, now, "--at", calendar)
     if action == "revise":
         assert change.to is not None
         return schedule.with_change(at, change.to, change.ramp_s)
     if action == "extend":
-        return _extended(schedule, change, at)
+        return _extended(schedule, change, at, calendar)
     return schedule.with_change(at, 0.0, change.ramp_s)  # stop
 
 
-def _extended(schedule: CommitmentSchedule, change: ChangeRequest, at: float
-              ) -> CommitmentSchedule:
+def _extended(schedule: CommitmentSchedule, change: ChangeRequest, at: float,
+              calendar: CampusCalendar) -> CommitmentSchedule:
     level = float(schedule.level_at(at)) + change.add if change.add is not None else change.to
     if level is None:
         raise DecisionError("extend needs --add or --to")
     ending = [c for c in schedule.changes if c.level_kw == 0 and c.time_s > at]
-    end = parse_clock(change.until) if change.until else (ending[0].time_s if ending else None)
+    end = _time(change.until, at, "--until", calendar) if change.until else \
+        (ending[0].time_s if ending else None)
     extended = CommitmentSchedule(changes=tuple(
         c for c in schedule.with_change(at, level, change.ramp_s).changes
         if not (c.level_kw == 0 and c.time_s > at)))
@@ -207,13 +214,16 @@ def _decide(action: Action | ChooseAction, settings: DecisionSettings, config: C
             action = action(active, now)
         campus = Campus.from_config(config)
         # the default rebound cap, fitted to what the campus can draw, is what the leader gets
-        schedule = fitted(campus, new_schedule(action, change, active, now, requested))
+        schedule = fitted(campus, new_schedule(action, change, active, now, requested,
+                                               config.calendar))
         credit = None if settings.credit is None else settings.credit.function()
         result = preview(campus, schedule, credit=credit)
         shown = sys.stderr if settings.quiet else sys.stdout
-        print(f"campus {config.name} at {format_clock(now)} — {action}", file=shown)
+        print(f"campus {config.name} at {config.calendar.format(now, seconds=True)} — "
+              f"{action}", file=shown)
         print(render(result), file=shown)
-        summary = {"action": action, "campus_time_s": now, "schedule": schedule.describe(),
+        summary = {"action": action, "campus_time_s": now,
+                   "schedule": schedule.describe(config.calendar),
                    "preview": result.summary()}
         if not result.feasible:
             if not settings.override_ceiling:
@@ -240,7 +250,7 @@ def _decide(action: Action | ChooseAction, settings: DecisionSettings, config: C
             return Outcome(EXIT_NO_ACK, {"outcome": "not-acknowledged", **summary})
         if not settings.quiet:
             print(f"plan v{decision.plan_version} accepted by {config.leader}: "
-                  f"{schedule.describe()}")
+                  f"{schedule.describe(config.calendar)}")
         return Outcome(EXIT_OK, {"outcome": "accepted", **summary})
 
 
@@ -256,7 +266,8 @@ def resend(settings: DecisionSettings, config: CampusConfig) -> Outcome:
         if active is None:
             print("leader-console: no active plan to resend", file=sys.stderr)
             return Outcome(EXIT_REFUSED, {"outcome": "no-active-plan"})
-        result = {"plan_version": active.plan_version, "schedule": active.schedule.describe()}
+        result = {"plan_version": active.plan_version,
+                  "schedule": active.schedule.describe(config.calendar)}
         if not publisher.commit(active.plan_version, active.schedule, now,
                                 settings.ack_timeout_s):
             print(f"leader-console: the leader did not confirm plan v{active.plan_version}",
@@ -264,18 +275,19 @@ def resend(settings: DecisionSettings, config: CampusConfig) -> Outcome:
             return Outcome(EXIT_NO_ACK, {"outcome": "not-acknowledged", **result})
         if not settings.quiet:
             print(f"plan v{active.plan_version} followed by {config.leader}: "
-                  f"{active.schedule.describe()}")
+                  f"{active.schedule.describe(config.calendar)}")
         return Outcome(EXIT_OK, {"outcome": "accepted", **result})
 
 
-def history_lines(decisions: list[Decision]) -> list[str]:
-    """The decision log as the manager reads it: one line per decision."""
+def history_lines(decisions: list[Decision], calendar: CampusCalendar = UTC) -> list[str]:
+    """The decision log as the manager reads it: one line per decision, campus times local."""
     lines = []
     for d in decisions:
         ack = {None: "sent", True: "accepted", False: "NOT CONFIRMED"}[d.acknowledged]
         who = f"from the leader {d.adopted_from}" if d.action == "adopt" else f"by {d.operator}"
-        when = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(d.wall_time_s))
-        lines.append(f"{when}  campus {format_clock(d.campus_time_s)}  v{d.plan_version:<3} "
-                     f"{d.action:<7} {ack:<13} {who}: {d.schedule.describe()}"
+        when = calendar.format(d.wall_time_s, seconds=True)
+        lines.append(f"{when}  campus {calendar.format(d.campus_time_s, seconds=True)}  "
+                     f"v{d.plan_version:<3} {d.action:<7} {ack:<13} {who}: "
+                     f"{d.schedule.describe(calendar)}"
                      + ("  [above the ceiling]" if d.override_ceiling else ""))
     return lines

@@ -18,9 +18,9 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from edge_agent.clock.calendar import CampusCalendar
 from edge_agent.config.state import state_file
 from edge_agent.core.schedule import CommitmentSchedule
-from edge_agent.meter.history import day_of
 from leader_console.settlement.baseline import EventWindow
 
 Action = Literal["start", "revise", "extend", "stop"]
@@ -103,20 +103,24 @@ def operator_name() -> str:
 
 def logged_commitment(log: DecisionLog, campus: str, window: EventWindow
                       ) -> tuple[CommitmentSchedule | None, str]:
-    """The last plan of the decision log made on the event's day whose schedule overlaps the
-    event window (the decision's day is the local wall date it was made on)."""
+    """The newest plan of the decision log whose schedule overlaps the event window (a
+    fallback of ``settle`` for a meter history that did not record what the leader
+    followed)."""
     decisions, _ = log.read()
+    start, end = window.instant(window.start_s), window.instant(window.end_s)
     for d in reversed(decisions):
-        if d.campus != campus or day_of(d.wall_time_s) != window.day:
+        if d.campus != campus:
             continue
-        if d.schedule.start_s < window.end_s and d.schedule.end_s > window.start_s:
+        if d.schedule.start_s < end and d.schedule.end_s > start:
             return d.schedule, f"decision log {log.path}: plan v{d.plan_version} " \
-                f"({d.schedule.describe()})"
+                f"({d.schedule.describe(window.calendar)})"
     return None, f"unknown: the decision log {log.path} has no plan on {window.day.isoformat()}"
 
 
-def logged_event_days(log: DecisionLog, campus: str) -> set[dt.date]:
-    """Days on which the decision log started a plan: dispatched days, never similar days."""
+def logged_event_days(log: DecisionLog, campus: str, calendar: CampusCalendar
+                      ) -> set[dt.date]:
+    """The local days of every plan the decision log holds (whatever made it): dispatched
+    days, never similar days."""
     decisions, _ = log.read()
-    return {day_of(d.wall_time_s) for d in decisions if d.campus == campus
-            and d.action == "start"}
+    return {calendar.day_of(c.time_s) for d in decisions if d.campus == campus
+            for c in d.schedule.changes if c.level_kw > 0}

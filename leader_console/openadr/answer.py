@@ -19,21 +19,10 @@ from collections.abc import Iterable
 from edge_agent.cli.exit_codes import EXIT_REFUSED
 from edge_agent.config.campus import CampusConfig
 from edge_agent.core.schedule import CommitmentSchedule
-from edge_agent.meter.history import day_of
 from leader_console.decisions.decide import DecisionError, DecisionSettings, decide
 from leader_console.decisions.log import Action, Decision
 from leader_console.openadr.plan import SAME_INSTANT_S, Term, combined, in_force, merged
 from leader_console.openadr.store import EventRow, VenStore
-
-
-def on_event_day(settings: DecisionSettings, row: EventRow) -> DecisionSettings:
-    """The settings with the predicted credit's day the event's local day (unless the manager
-    gave one with ``--date``)."""
-    credit = settings.credit
-    if credit is None or credit.day is not None or row.event is None:
-        return settings
-    return dataclasses.replace(settings, credit=dataclasses.replace(
-        credit, day=day_of(row.event.start_s)))
 
 
 def term_of(row: EventRow, commit_kw: float | None) -> Term:
@@ -112,7 +101,7 @@ def answer(settings: DecisionSettings, ramp_s: float, config: CampusConfig, stor
     version = None
     if opt_in or was_in:
         terms = [*others, term_of(row, commit_kw)] if opt_in else others
-        chosen = dataclasses.replace(on_event_day(settings, row), operator=who)
+        chosen = dataclasses.replace(settings, operator=who)
         code, version = commit_terms(chosen, ramp_s, config, terms, row.event_id, request)
         if code != 0:
             return code

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from edge_agent.config.campus import CampusConfig
 from leader_console.decisions.decide import DecisionSettings
-from leader_console.openadr.answer import on_event_day, opted_in_terms
+from leader_console.openadr.answer import opted_in_terms
 from leader_console.openadr.plan import CampusTimeMap, Term, combined, merged
 from leader_console.openadr.store import EventRow, VenStore
 from leader_console.planning.preview import preview, render
@@ -38,7 +38,7 @@ def preview_event(settings: DecisionSettings, ramp_s: float, config: CampusConfi
                                "ceiling_kw": 0.0, "event_peak_kw": 0.0},
                               "nothing left to commit")
             return f"event {row.event_id} mod {row.modification_number}: nothing left to commit"
-        credit = on_event_day(settings, row).credit
+        credit = settings.credit
         result = preview(campus, schedule, credit=None if credit is None else credit.function())
         summary = {**result.summary(), "pieces": term.pieces, "peak_kw": schedule.peak_kw,
                    "event_peak_kw": row.event.peak_kw,

@@ -22,7 +22,7 @@ class CampusCounterfactual:
     @classmethod
     def from_config(cls, campus: CampusConfig) -> CampusCounterfactual:
         return cls(BuildingParameters.from_config(campus.buildings),
-                   AmbientProfile.from_config(campus.ambient))
+                   AmbientProfile.of_campus(campus))
 
     def per_building_kw(self, t: float) -> FloatArray:
         """(n,) at campus time ``t``."""

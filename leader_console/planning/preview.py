@@ -14,7 +14,6 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
-from edge_agent.config.units import format_clock
 from edge_agent.core.modes import DEFAULT_MODE
 from edge_agent.core.schedule import CommitmentSchedule
 from leader_console.planning.feasibility import feasibility
@@ -125,7 +124,8 @@ def preview(campus: Campus, schedule: CommitmentSchedule, mode: str = DEFAULT_MO
         if not settled.any():
             settled = (t >= change.time_s) & (t < end)
         stages.append(StagePreview(
-            start=format_clock(change.time_s), commitment_kw=change.level_kw,
+            start=campus.calendar.format_time(change.time_s),
+            commitment_kw=change.level_kw,
             campus_power_kw=float(result.power[settled].sum(axis=1).mean()),
             baseline_kw=float(baseline[settled].sum(axis=1).mean()),
             leader_comfort_index=float(result.reference[settled, 0][-1]),
@@ -141,7 +141,8 @@ def preview(campus: Campus, schedule: CommitmentSchedule, mode: str = DEFAULT_MO
     error = reduction.sum(axis=1) - schedule.level(t)
     in_event = (t >= schedule.start_s) & ((t < schedule.end_s) | (not schedule.recovers))
     rebound = _recovery_preview(campus, schedule, result, baseline)
-    return Preview(schedule=schedule.describe(), feasible=check.feasible and rebound.feasible,
+    return Preview(schedule=schedule.describe(campus.calendar),
+                   feasible=check.feasible and rebound.feasible,
                    recovery=rebound, within_ceiling=check.feasible,
                    saturation=check.saturation_note(),
                    ceiling_kw=check.ceiling_kw, binding_building=check.binding_building,
@@ -161,7 +162,7 @@ def _recovery_preview(campus: Campus, schedule: CommitmentSchedule, result: Any,
     return RecoveryPreview(
         enabled=True, rebound_cap_kw=plan.cap_kw, rebound_peak_kw=measured["rebound_peak_kw"],
         time_to_comfort_s=plan.time_to_comfort_s,
-        comfort_back_at=format_clock(schedule.end_s + plan.time_to_comfort_s),
+        comfort_back_at=campus.calendar.format(schedule.end_s + plan.time_to_comfort_s),
         energy_paid_back_kwh=plan.energy_paid_back_kwh, max_rebound_kw=plan.max_cap_kw,
         feasible=plan.feasible, problem=plan.problem)
 

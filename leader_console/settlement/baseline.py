@@ -11,7 +11,10 @@ its own meter history by a program's rule, not from our thermal model.  Two rule
   (metered − baseline over the adjustment window, either sign, uncapped).
 
 Similar days are weekdays before the event day within a 45-day look-back, excluding event
-days and days with missing data in the event or adjustment window.  The adjustment window is
+days, public holidays (the campus file's country and region) and days with missing data in the
+event or adjustment window.  Days, times and minutes are the campus's local ones (its time
+zone); a daylight-saving day keeps 1440 minutes of wall-clock time (the skipped hour is
+missing, the repeated one holds its later reading).  The adjustment window is
 the 3 hours ending 1 hour before the event start.  Everything is per 1-min interval (arrays of
 shape (days, 1440)); the pure functions take arrays, :func:`baseline` reads the history.
 """
@@ -25,9 +28,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from edge_agent.clock.calendar import UTC, CampusCalendar
 from edge_agent.config.units import parse_clock
 from edge_agent.core.arrays import FloatArray
-from edge_agent.meter.history import INTERVAL_S, MeterHistory, day_of, midnight
+from edge_agent.meter.history import INTERVAL_S, MeterHistory
 
 MINUTES = 1440
 LOOKBACK_DAYS = 45
@@ -56,9 +60,10 @@ DEFAULT_METHOD = "caiso-10in10"
 
 @dataclass(frozen=True)
 class EventWindow:
-    day: dt.date
-    start_s: float  # seconds after the campus midnight
+    day: dt.date  # the campus's local day
+    start_s: float  # seconds after its local midnight (a wall-clock reading)
     end_s: float
+    calendar: CampusCalendar = UTC
 
     def __post_init__(self) -> None:
         if not 0 <= self.start_s < self.end_s <= 86400:
@@ -81,6 +86,10 @@ class EventWindow:
         def hhmm(s: float) -> str:
             return f"{int(s // 3600):02d}:{int(s % 3600 // 60):02d}"
         return f"{self.day.isoformat()} {hhmm(self.start_s)}-{hhmm(self.end_s)}"
+
+    def instant(self, seconds: float) -> float:
+        """The campus instant of ``seconds`` after the event day's local midnight."""
+        return self.calendar.local_instant(self.day, seconds, strict=False)
 
 
 @dataclass(frozen=True)
@@ -119,16 +128,21 @@ class Baseline:
 
 # selection ------------------------------------------------------------------------------
 def similar_days(loads: DayLoads, window: EventWindow, event_days: Iterable[dt.date],
-                 lookback_days: int = LOOKBACK_DAYS
+                 lookback_days: int = LOOKBACK_DAYS,
+                 holidays: dict[dt.date, str] | None = None
                  ) -> tuple[list[dt.date], dict[dt.date, str]]:
-    """Eligible days, most recent first, and why each other day before the event was not."""
+    """Eligible days, most recent first, and why each other day before the event was not
+    (``holidays``: date → name)."""
     events = set(event_days)
+    holidays = holidays or {}
     eligible, excluded = [], {}
     first = window.day - dt.timedelta(days=lookback_days)
     needed = np.r_[window.event_slice, window.adjust_slice]
     for d in sorted((d for d in loads.days if first <= d < window.day), reverse=True):
         if d.weekday() >= 5:
             excluded[d] = "weekend"
+        elif d in holidays:
+            excluded[d] = f"holiday ({holidays[d]})"
         elif d in events:
             excluded[d] = "event day"
         elif np.isnan(loads.kw[loads.days.index(d), needed]).any():
@@ -178,7 +192,8 @@ def pjm_profile(days_kw: FloatArray, day_of_kw: FloatArray, window: EventWindow
 
 
 def compute_baseline(loads: DayLoads, day_of_kw: FloatArray, window: EventWindow, method: str,
-                     event_days: Iterable[dt.date] = ()) -> Baseline:
+                     event_days: Iterable[dt.date] = (),
+                     holidays: dict[dt.date, str] | None = None) -> Baseline:
     """The baseline of ``window`` by ``method`` from whole-day loads and the event day's own
     load (metered, or predicted); raises :class:`BaselineError` if it cannot be computed."""
     rule = METHODS.get(method)
@@ -187,7 +202,7 @@ def compute_baseline(loads: DayLoads, day_of_kw: FloatArray, window: EventWindow
     if np.isnan(day_of_kw[window.adjust_slice]).any():
         raise BaselineError(f"the history has no complete data for the adjustment window of "
                             f"{window.label()} (3 h ending 1 h before the start)")
-    eligible, excluded = similar_days(loads, window, event_days)
+    eligible, excluded = similar_days(loads, window, event_days, holidays=holidays)
     if method == "caiso-10in10":
         if len(eligible) < rule.days:
             raise _too_few(rule, window, len(eligible))
@@ -228,14 +243,16 @@ def _pjm_select(loads: DayLoads, window: EventWindow, eligible: list[dt.date],
 
 
 # reading the history ------------------------------------------------------------------------
-def day_loads(history: MeterHistory, days: Iterable[dt.date]) -> DayLoads:
-    """Whole-day 1-min loads of ``days`` (NaN where no complete interval is stored)."""
+def day_loads(history: MeterHistory, days: Iterable[dt.date],
+              calendar: CampusCalendar = UTC) -> DayLoads:
+    """Whole-day 1-min loads of ``days`` by local wall-clock minute (NaN where no complete
+    interval is stored: an interval with a held or modelled reading is not measured load)."""
     ordered = tuple(sorted(set(days)))
     kw = np.full((len(ordered), MINUTES), np.nan)
     for i, d in enumerate(ordered):
-        start = midnight(d)
-        rows = history.read_arrays(start, start + 86400.0)
-        minute = np.rint((rows.start_s - start) / INTERVAL_S).astype(np.intp)
+        start, end = calendar.midnight(d), calendar.midnight(d + dt.timedelta(days=1))
+        rows = history.read_arrays(start, end)
+        minute = np.rint(calendar.seconds_of_day(rows.start_s) / INTERVAL_S).astype(np.intp)
         ok = rows.complete & (minute >= 0) & (minute < MINUTES)
         kw[i, minute[ok]] = rows.mean_kw[ok]
     return DayLoads(ordered, kw)
@@ -246,21 +263,33 @@ def lookback(window: EventWindow) -> list[dt.date]:
     return [window.day - dt.timedelta(days=k) for k in range(LOOKBACK_DAYS, 0, -1)]
 
 
+def dispatched_days(history: MeterHistory, window: EventWindow) -> set[dt.date]:
+    """The days of the look-back on which the leader followed a commitment above zero (the
+    history records it every minute, whoever made the plan), and the days the history marks
+    as event days."""
+    first = window.calendar.midnight(window.day - dt.timedelta(days=LOOKBACK_DAYS))
+    dispatched = history.dispatched(first, window.calendar.midnight(window.day))
+    return {window.calendar.day_of(s) for s, _, _ in dispatched} | set(history.event_days())
+
+
 def window_baseline(history: MeterHistory, window: EventWindow, method: str = DEFAULT_METHOD,
-                    event_days: Iterable[dt.date] = ()) -> Baseline:
+                    event_days: Iterable[dt.date] = (),
+                    holidays: dict[dt.date, str] | None = None) -> Baseline:
     """The settlement baseline of an event from the meter history (its metered event day);
-    days in the history's ``event_days`` and in ``event_days`` are never similar days."""
+    the days the campus was dispatched (the history's record of what the leader followed, its
+    marked event days) and ``event_days`` (the utility's event dates) are never similar days,
+    nor are ``holidays``."""
     _check_span(history, window)
-    loads = day_loads(history, [*lookback(window), window.day])
+    loads = day_loads(history, [*lookback(window), window.day], window.calendar)
     own = loads.row(window.day)
     assert own is not None
-    events = set(event_days) | set(history.event_days())
-    return compute_baseline(loads, own, window, method, events)
+    events = set(event_days) | dispatched_days(history, window)
+    return compute_baseline(loads, own, window, method, events, holidays)
 
 
 def baseline(history: MeterHistory, event_date: dt.date | str, start_hhmm: str | float,
              end_hhmm: str | float, method: str = DEFAULT_METHOD,
-             event_days: Iterable[dt.date] = ()) -> Baseline:
+             event_days: Iterable[dt.date] = (), calendar: CampusCalendar = UTC) -> Baseline:
     """The contract's form (docs/settlement.md): ``baseline(history, "2026-07-15", "16:00",
     "17:00", "caiso-10in10").kw`` is the baseline of each 1-min interval of the event; times
     are "HH:MM" or seconds after midnight."""
@@ -268,7 +297,7 @@ def baseline(history: MeterHistory, event_date: dt.date | str, start_hhmm: str |
 
     def seconds(x: str | float) -> float:
         return parse_clock(x) if isinstance(x, str) else float(x)
-    window = EventWindow(day, seconds(start_hhmm), seconds(end_hhmm))
+    window = EventWindow(day, seconds(start_hhmm), seconds(end_hhmm), calendar)
     return window_baseline(history, window, method, event_days)
 
 
@@ -277,7 +306,8 @@ def _check_span(history: MeterHistory, window: EventWindow) -> None:
     if span is None:
         raise BaselineError(f"the meter history {history.path} is empty")
     first, last = span
-    if not (first <= midnight(window.day) + window.start_s - ADJUST_START_S
-            and midnight(window.day) + window.end_s - INTERVAL_S <= last):
+    if not (first <= window.instant(window.start_s - ADJUST_START_S)
+            and window.instant(window.end_s - INTERVAL_S) <= last):
+        day_of = window.calendar.day_of
         raise BaselineError(f"the event {window.label()} is outside the history "
                             f"({day_of(first).isoformat()} to {day_of(last).isoformat()})")

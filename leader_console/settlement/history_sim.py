@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as dt
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,7 +31,8 @@ from edge_agent.core.arrays import FloatArray
 from edge_agent.core.modes import DEFAULT_MODE
 from edge_agent.core.schedule import CommitmentSchedule
 from edge_agent.core.thermal import AmbientProfile
-from edge_agent.meter.history import INTERVAL_S, Interval, MeterHistory, midnight
+from edge_agent.meter.history import INTERVAL_S, Interval, MeterHistory
+from leader_console.settlement.holidays import campus_holidays
 from leader_console.simulation.simulate import Campus, SimulationOptions, simulate
 
 MINUTES = 1440
@@ -63,11 +64,14 @@ class SimulatedHistory:
     ambient_c: FloatArray  # (days, 1440)
 
 
-def history_days(options: HistoryOptions) -> tuple[dt.date, ...]:
+def history_days(options: HistoryOptions, holidays: Collection[dt.date] = ()
+                 ) -> tuple[dt.date, ...]:
+    """The days of the history, ending with the event day: business days (weekdays that are
+    not ``holidays``), or every calendar day with ``weekends``."""
     days: list[dt.date] = []
     d = options.event_day
     while len(days) < options.days:
-        if options.weekends or d.weekday() < 5:
+        if options.weekends or (d.weekday() < 5 and d not in holidays):
             days.append(d)
         d -= dt.timedelta(days=1)
     return tuple(reversed(days))
@@ -79,13 +83,21 @@ def day_ambient(profile: AmbientProfile, peak_c: float) -> AmbientProfile:
     low, high = float(profile.temperatures.min()), float(profile.temperatures.max())
     weight = (profile.temperatures - low) / (high - low) if high > low else \
         np.ones_like(profile.temperatures)
-    return AmbientProfile(profile.times.copy(), profile.temperatures + (peak_c - high) * weight)
+    return dataclasses.replace(profile, temperatures=profile.temperatures
+                               + (peak_c - high) * weight)
 
 
-def no_event_load(campus: Campus, ambient: AmbientProfile) -> tuple[FloatArray, FloatArray]:
+def minute_instants(campus: Campus, day: dt.date) -> FloatArray:
+    """The campus instant of each local minute of ``day`` (a daylight-saving day keeps 1440
+    minutes from its midnight)."""
+    midnight = campus.calendar.midnight(day)
+    return midnight + INTERVAL_S * np.arange(MINUTES, dtype=np.float64)
+
+
+def no_event_load(campus: Campus, ambient: AmbientProfile, day: dt.date
+                  ) -> tuple[FloatArray, FloatArray]:
     """(campus kW, ambient °C) of each minute of a day without an event (mid-minute)."""
-    mid = (np.arange(MINUTES, dtype=np.float64) + 0.5) * INTERVAL_S
-    theta = ambient(mid)
+    theta = ambient(minute_instants(campus, day) + 0.5 * INTERVAL_S)
     params = campus.params
     power = np.clip(params.counterfactual_power(theta[:, None]), 0.0, params.max_power)
     return power.sum(axis=1), theta
@@ -115,7 +127,7 @@ def event_reduction(campus: Campus, schedule: CommitmentSchedule, mode: str | No
     base = np.clip(campus.params.counterfactual_power(campus.ambient(result.time)[:, None]), 0.0,
                    campus.params.max_power).sum(axis=1)
     reduction = base - result.power.sum(axis=1)
-    minute = np.floor(result.time / INTERVAL_S).astype(np.intp)
+    minute = np.floor(campus.calendar.seconds_of_day(result.time) / INTERVAL_S).astype(np.intp)
     inside = (minute >= 0) & (minute < MINUTES)
     total = np.bincount(minute[inside], weights=reduction[inside] * h, minlength=MINUTES)
     covered = np.bincount(minute[inside], weights=np.full(inside.sum(), h), minlength=MINUTES)
@@ -126,7 +138,8 @@ def event_reduction(campus: Campus, schedule: CommitmentSchedule, mode: str | No
 def simulate_history(campus: Campus, schedule: CommitmentSchedule, options: HistoryOptions,
                      progress: Callable[[float], None] | None = None) -> SimulatedHistory:
     rng = np.random.default_rng(options.seed)
-    days = history_days(options)
+    span = [options.event_day - dt.timedelta(days=k) for k in range(3 * options.days + 7)]
+    days = history_days(options, campus_holidays(campus.holidays, span))
     profile_peak = float(campus.ambient.temperatures.max())
     metered, ambient, peaks = [], [], {}
     counterfactual = np.zeros(MINUTES)
@@ -136,7 +149,7 @@ def simulate_history(campus: Campus, schedule: CommitmentSchedule, options: Hist
             peak = profile_peak + options.event_peak_offset_c
         peaks[d] = peak
         weather = day_ambient(campus.ambient, peak)
-        load, theta = no_event_load(campus, weather)
+        load, theta = no_event_load(campus, weather, d)
         load = load * load_noise(options, rng) * (options.weekend_factor
                                                   if d.weekday() >= 5 else 1.0)
         if d == options.event_day:
@@ -153,7 +166,7 @@ def simulate_history(campus: Campus, schedule: CommitmentSchedule, options: Hist
 
 
 def write_history(history: MeterHistory, sim: SimulatedHistory, step_s: float,
-                  progress: Callable[[float], None] | None = None) -> int:
+                  campus: Campus, progress: Callable[[float], None] | None = None) -> int:
     """Store a simulated history (one transaction per day); returns the intervals written."""
     samples = round(INTERVAL_S / step_s)
     written = 0
@@ -161,14 +174,12 @@ def write_history(history: MeterHistory, sim: SimulatedHistory, step_s: float,
                                            strict=True)):
         if progress is not None:
             progress(k / len(sim.days))
-        start = midnight(d)
+        starts = minute_instants(campus, d)
         written += history.extend(
-            Interval(start_s=start + INTERVAL_S * m, mean_kw=float(kw[m]),
+            Interval(start_s=float(starts[m]), mean_kw=float(kw[m]),
                      energy_kwh=float(kw[m]) * INTERVAL_S / 3600.0, samples=samples,
                      complete=True, ambient_c=float(theta[m])) for m in range(MINUTES))
-    start = midnight(sim.event_day)
-    history.store_counterfactual(start + INTERVAL_S * np.arange(MINUTES, dtype=np.float64),
-                                 sim.counterfactual_kw)
+    history.store_counterfactual(minute_instants(campus, sim.event_day), sim.counterfactual_kw)
     history.mark_event_day(sim.event_day, "simulated DR event")
     if progress is not None:
         progress(1.0)

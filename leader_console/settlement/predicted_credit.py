@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
+from edge_agent.clock.calendar import CampusCalendar
 from edge_agent.core.arrays import FloatArray
 from edge_agent.core.schedule import CommitmentSchedule
 from edge_agent.meter.history import INTERVAL_S, HistoryError, MeterHistory
@@ -28,9 +29,11 @@ from leader_console.settlement.baseline import (
     EventWindow,
     compute_baseline,
     day_loads,
+    dispatched_days,
     lookback,
 )
 from leader_console.settlement.history_sim import no_event_load
+from leader_console.settlement.holidays import campus_holidays
 from leader_console.simulation.simulate import (
     Campus,
     SimulationOptions,
@@ -56,19 +59,23 @@ class CreditPrediction(BaseModel):
                 f"{self.model_reduction_kw:.1f} kW over {self.event}")
 
 
-def event_window(schedule: CommitmentSchedule, day: dt.date) -> EventWindow:
-    """The request as the utility sees it: from the first change to the last (whole minutes)."""
-    start = math.floor(schedule.start_s / INTERVAL_S) * INTERVAL_S
-    end = math.ceil(schedule.changes[-1].time_s / INTERVAL_S) * INTERVAL_S
-    return EventWindow(day, start, max(end, start + INTERVAL_S))
+def event_window(schedule: CommitmentSchedule, calendar: CampusCalendar) -> EventWindow:
+    """The request as the utility sees it: from the first change to the last (whole minutes
+    of the local day it starts on)."""
+    day = calendar.day_of(schedule.start_s)
+    start = math.floor(float(calendar.seconds_of_day(schedule.start_s)) / INTERVAL_S) * INTERVAL_S
+    end = start + math.ceil((schedule.changes[-1].time_s - schedule.start_s) / INTERVAL_S
+                            ) * INTERVAL_S
+    return EventWindow(day, start, min(max(end, start + INTERVAL_S), 86400.0), calendar)
 
 
-def predicted_day_load(campus: Campus, result: SimulationResult) -> tuple[FloatArray, FloatArray]:
+def predicted_day_load(campus: Campus, result: SimulationResult, day: dt.date
+                       ) -> tuple[FloatArray, FloatArray]:
     """(predicted, no-event) campus load of each minute of the event day, by the model."""
-    no_event, _ = no_event_load(campus, campus.ambient)
+    no_event, _ = no_event_load(campus, campus.ambient, day)
     t, power = result.time, result.power.sum(axis=1)
     h = float(t[1] - t[0]) if len(t) > 1 else INTERVAL_S
-    minute = np.floor(t / INTERVAL_S).astype(np.intp)
+    minute = np.floor((t - campus.calendar.midnight(day)) / INTERVAL_S).astype(np.intp)
     inside = (minute >= 0) & (minute < MINUTES)
     total = np.bincount(minute[inside], weights=power[inside] * h, minlength=MINUTES)
     covered = np.bincount(minute[inside], weights=np.full(int(inside.sum()), h),
@@ -79,21 +86,23 @@ def predicted_day_load(campus: Campus, result: SimulationResult) -> tuple[FloatA
 
 
 def credit_prediction(history: MeterHistory | Path, schedule: CommitmentSchedule,
-                      day: dt.date, method: str, campus: Campus, result: SimulationResult
+                      method: str, campus: Campus, result: SimulationResult
                       ) -> CreditPrediction:
     """The credit of a simulated plan; ``history`` open, or the path of one to open."""
-    window = event_window(schedule, day)
-    predicted, no_event = predicted_day_load(campus, result)
+    window = event_window(schedule, campus.calendar)
+    predicted, no_event = predicted_day_load(campus, result, window.day)
     part = window.event_slice
     model = float((no_event[part] - predicted[part]).mean())
     try:
         if isinstance(history, Path):
             with MeterHistory(history, readonly=True) as opened:
-                loads = day_loads(opened, lookback(window))
-                events = opened.event_days()
+                loads = day_loads(opened, lookback(window), campus.calendar)
+                events = dispatched_days(opened, window)
         else:
-            loads, events = day_loads(history, lookback(window)), history.event_days()
-        b = compute_baseline(loads, predicted, window, method, events)
+            loads = day_loads(history, lookback(window), campus.calendar)
+            events = dispatched_days(history, window)
+        b = compute_baseline(loads, predicted, window, method, events,
+                             campus_holidays(campus.holidays, lookback(window)))
     except (BaselineError, HistoryError) as exc:
         return CreditPrediction(method=method, event=window.label(), model_reduction_kw=model,
                                 credited_kw=None, note=str(exc))
@@ -109,18 +118,17 @@ CreditFunction = Callable[[Campus, CommitmentSchedule, SimulationResult], Credit
 
 @dataclass(frozen=True)
 class CreditChoice:
-    """Where the predicted credit comes from: the meter history, the method, the event's day
-    (None: today)."""
+    """Where the predicted credit comes from: the meter history and the method (the event's
+    day is the local day its plan starts on)."""
 
     history: Path
     method: str
-    day: dt.date | None = None
 
     def function(self) -> CreditFunction | None:
-        return credit_function(self.history, self.day or dt.date.today(), self.method)
+        return credit_function(self.history, self.method)
 
 
-def credit_function(path: Path, day: dt.date, method: str) -> CreditFunction | None:
+def credit_function(path: Path, method: str) -> CreditFunction | None:
     """What the preview calls for the credit, or None when there is no history at ``path``
     (then nothing about the preview changes)."""
     if not path.exists():
@@ -128,14 +136,14 @@ def credit_function(path: Path, day: dt.date, method: str) -> CreditFunction | N
 
     def credit(campus: Campus, schedule: CommitmentSchedule, result: SimulationResult
                ) -> CreditPrediction:
-        return credit_prediction(path, schedule, day, method, campus, result)
+        return credit_prediction(path, schedule, method, campus, result)
     return credit
 
 
-def predicted_credit(history: MeterHistory, schedule: CommitmentSchedule, day: dt.date,
-                     campus: Campus, method: str = "caiso-10in10") -> float | None:
-    """Mean credited reduction [kW] the settlement method predicts for ``schedule`` on ``day``
-    (the preview's noise-free simulation of the campus), None if it cannot be computed."""
+def predicted_credit(history: MeterHistory, schedule: CommitmentSchedule, campus: Campus,
+                     method: str = "caiso-10in10") -> float | None:
+    """Mean credited reduction [kW] the settlement method predicts for ``schedule`` (the
+    preview's noise-free simulation of the campus), None if it cannot be computed."""
     result = simulate(campus, schedule, SimulationOptions(sensor_noise=0.0, quantization=0.0,
                                                           lead_s=600.0, tail_s=900.0))
-    return credit_prediction(history, schedule, day, method, campus, result).credited_kw
+    return credit_prediction(history, schedule, method, campus, result).credited_kw

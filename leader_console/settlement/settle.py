@@ -2,8 +2,9 @@
 
 ``settle`` puts the program's baseline (``settlement_baseline``), the campus main meter's
 history and the manager's commitment side by side for each interval of the event, with
-totals.  The commitment is the plan the manager committed (the decision log) or the VEN's
-opt-in; it is shown as unknown when neither has the event.
+totals.  The commitment is what the leader followed (the meter history records it every
+minute, whoever made the plan), else the VEN's opt-in or the decision log; it is shown as
+unknown when none has the event.
 """
 
 from __future__ import annotations
@@ -21,12 +22,12 @@ from edge_agent.core.arrays import FloatArray
 from edge_agent.meter.history import INTERVAL_S, MeterHistory
 from leader_console.settlement.baseline import Baseline, EventWindow, day_loads, window_baseline
 
-Commitment = Callable[[FloatArray], FloatArray]  # seconds after midnight → kW
+Commitment = Callable[[FloatArray], FloatArray]  # campus instants → kW
 
 
 @dataclass(frozen=True)
 class SettlementRow:
-    start_s: float  # seconds after midnight
+    start_s: float  # seconds after the event day's local midnight
     duration_s: float
     baseline_kw: float
     metered_kw: float  # NaN where the history has no complete data
@@ -80,13 +81,38 @@ def _finite(x: float) -> float | None:
     return x if math.isfinite(x) else None
 
 
+def followed_commitment(history: MeterHistory, window: EventWindow
+                        ) -> tuple[Commitment | None, str]:
+    """What the leader followed over the event, from the meter history (None if the history
+    did not record it: an older or a simulated one)."""
+    start, end = window.instant(window.start_s), window.instant(window.end_s)
+    rows = [(i.start_s, i.commitment_kw) for i in history.read(start, end)
+            if i.commitment_kw is not None]
+    if not rows:
+        return None, "unknown: the meter history did not record what the leader followed"
+    times = np.array([s + 0.5 * INTERVAL_S for s, _ in rows])
+    levels = np.array([kw for _, kw in rows])
+    versions = sorted({i.plan_version for i in history.read(start, end)
+                       if i.plan_version is not None and i.plan_version >= 0})
+
+    def followed(instants: FloatArray) -> FloatArray:
+        return np.asarray(np.interp(instants, times, levels), dtype=np.float64)
+    return followed, ("the meter history: what the leader followed (plan v"
+                      + ", v".join(map(str, versions)) + ")" if versions else
+                      "the meter history: what the leader followed")
+
+
 def settle(history: MeterHistory, window: EventWindow, method: str,
            commitment: Commitment | None, commitment_source: str, interval_s: float = 900.0,
-           event_days: Iterable[dt.date] = ()) -> Settlement:
-    result = window_baseline(history, window, method, event_days)
-    metered = day_loads(history, [window.day]).kw[0][window.event_slice]
+           event_days: Iterable[dt.date] = (),
+           holidays: dict[dt.date, str] | None = None) -> Settlement:
+    """``commitment`` (campus instants → kW): what the campus committed; ``event_days``: the
+    utility's event dates (never similar days), beside those the history knows."""
+    result = window_baseline(history, window, method, event_days, holidays)
+    metered = day_loads(history, [window.day], window.calendar).kw[0][window.event_slice]
     minutes = result.minutes_s
-    committed = None if commitment is None else commitment(minutes + 0.5 * INTERVAL_S)
+    instants = np.array([window.instant(float(m) + 0.5 * INTERVAL_S) for m in minutes])
+    committed = None if commitment is None else commitment(instants)
     per = max(1, round(interval_s / INTERVAL_S))
     rows = []
     for k in range(0, len(minutes), per):

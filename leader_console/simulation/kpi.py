@@ -132,7 +132,7 @@ def event_kpis(result: Any, scenario: str = "custom", settle_s: float = SETTLE_S
     return {
         "scenario": scenario,
         "mode": result.mode.name,
-        "schedule": schedule.describe(),
+        "schedule": schedule.describe(result.campus.calendar),
         "step_s": step,
         "baseline_kw": float(baseline[k0].sum()),
         "commitment": {**asdict(tracking), "peak_kw": schedule.peak_kw},

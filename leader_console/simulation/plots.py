@@ -28,7 +28,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter, MultipleLocator
 
-from edge_agent.config.units import format_clock
+from edge_agent.clock.calendar import CampusCalendar
 from edge_agent.core.arrays import FloatArray
 from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule
 from leader_console.simulation.kpi import day_of_baseline
@@ -67,10 +67,11 @@ def _line(ax: Axes, time: FloatArray, values: FloatArray, **style: Any) -> None:
     ax.plot(*thin(time, np.asarray(values, dtype=np.float64)), **style)
 
 
-def scenario_name(schedule: CommitmentSchedule) -> str | None:
-    """The key of ``SCENARIOS`` whose schedule this is, if any."""
-    for key, (_, candidate) in SCENARIOS.items():
-        if candidate == schedule:
+def scenario_name(schedule: CommitmentSchedule, calendar: CampusCalendar) -> str | None:
+    """The key of ``SCENARIOS`` whose schedule this is (on its day), if any."""
+    day = calendar.day_of(schedule.start_s)
+    for key, scenario in SCENARIOS.items():
+        if scenario.on(calendar, day).changes == schedule.changes:
             return key
     return None
 
@@ -109,7 +110,8 @@ class _Context:
         self.leader = int(result.campus.leader)
         self.baseline: FloatArray = day_of_baseline(self.time, result.power,
                                                     result.counterfactual, self.schedule.start_s)
-        key = scenario if scenario is not None else scenario_name(self.schedule)
+        key = scenario if scenario is not None else \
+            scenario_name(self.schedule, result.campus.calendar)
         label = f"Scenario {key}" if key else "custom schedule"
         step = float(self.time[1] - self.time[0]) if len(self.time) > 1 else float("nan")
         options = result.options
@@ -137,7 +139,8 @@ class _Context:
         tick = next((c for c in _TICK_CHOICES_S if span / c <= 8), _TICK_CHOICES_S[-1])
         for ax in axes:
             ax.xaxis.set_major_locator(MultipleLocator(tick))
-            ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _pos: format_clock(x)[:5]))
+            ax.xaxis.set_major_formatter(FuncFormatter(
+                lambda x, _pos: self.result.campus.calendar.local(x).strftime("%H:%M")))
             ax.set_xlim(self.time[0], self.time[-1])
             ax.grid(True, alpha=0.3)
             ax.axvspan(self.schedule.start_s, self.schedule.end_s, color="0.5", alpha=0.07,

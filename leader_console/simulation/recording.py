@@ -24,7 +24,6 @@ import rerun as rr
 import rerun.blueprint as rrb
 from rerun.chunk import RrdReader
 
-from edge_agent.config.units import format_clock
 from edge_agent.core.arrays import FloatArray
 from edge_agent.dashboard import schema as d
 from leader_console.simulation.kpi import commitment_tracking, day_of_baseline
@@ -130,13 +129,14 @@ def simulation_events(result: SimulationResult, scenario: str | None = None
     t0 = float(result.time[0])
     label = f"Scenario {scenario}: " if scenario else ""
     events = [(t0, "INFO", f"{label}mode {result.mode.name}, {len(result.ids)} buildings; "
-                           f"plan {schedule.describe()}")]
+                           f"plan {schedule.describe(result.campus.calendar)}")]
     previous = 0.0
     for k, change in enumerate(schedule.changes):
         verb = ("request" if k == 0 else "end of event" if change.level_kw == 0
                 else "revision")
         events.append((change.time_s, "WARN" if k and change.level_kw else "INFO",
-                       f"plan v{k + 1} ({verb}) at {format_clock(change.time_s)}: "
+                       f"plan v{k + 1} ({verb}) at "
+                       f"{result.campus.calendar.format(change.time_s)}: "
                        f"{previous:g} → {change.level_kw:g} kW over {change.ramp_s:g} s"))
         previous = change.level_kw
     reduction = (day_of_baseline(result.time, result.power, result.counterfactual,

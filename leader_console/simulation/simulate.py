@@ -16,7 +16,8 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import NDArray
 
-from edge_agent.config.campus import CampusConfig, ControlConfig
+from edge_agent.clock.calendar import CampusCalendar
+from edge_agent.config.campus import CampusConfig, ControlConfig, HolidayConfig
 from edge_agent.core import saturation
 from edge_agent.core.arrays import FloatArray
 from edge_agent.core.consensus import ConsensusCore, PlanReference, StepResult, initial_row
@@ -48,18 +49,25 @@ class Campus:
     control: ControlConfig
     sensor_noise: float = 0.0
     sensor_quantization: float = 0.0
+    holidays: HolidayConfig | None = None  # whose public holidays (settlement baselines)
 
     @classmethod
     def from_config(cls, config: CampusConfig) -> Campus:
         return cls(name=config.name, params=BuildingParameters.from_config(config.buildings),
                    graph=CommunicationGraph.from_config(config),
-                   ambient=AmbientProfile.from_config(config.ambient), control=config.control,
+                   ambient=AmbientProfile.of_campus(config), control=config.control,
                    sensor_noise=config.sensors.temperature_noise,
-                   sensor_quantization=config.sensors.temperature_quantization)
+                   sensor_quantization=config.sensors.temperature_quantization,
+                   holidays=config.holidays)
 
     @property
     def leader(self) -> int:
         return self.graph.leader
+
+    @property
+    def calendar(self) -> CampusCalendar:
+        """The campus's local days and times (its ambient profile's)."""
+        return self.ambient.calendar
 
 
 @dataclass(frozen=True)

@@ -49,4 +49,4 @@ def synthetic_campus(n: int, seed: int = 0, base: CampusConfig | None = None,
         target=np.array([t for _, t in ordered], dtype=np.intp),
         weight=np.ones(len(ordered)))
     return Campus(name=f"synthetic-{n}-{seed}", params=params, graph=graph,
-                  ambient=AmbientProfile.from_config(base.ambient), control=base.control)
+                  ambient=AmbientProfile.of_campus(base), control=base.control)

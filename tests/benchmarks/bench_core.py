@@ -22,6 +22,7 @@ report, not a test.
 from __future__ import annotations
 
 import argparse
+import datetime as dt
 import math
 import os
 import platform
@@ -38,6 +39,8 @@ from edge_agent.core.modes import DEFAULT_MODE, MODES, EstimationMode
 from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule
 from leader_console.simulation.kpi import commitment_tracking, event_kpis
 from leader_console.simulation.simulate import Campus, SimulationOptions, simulate
+
+DAY = dt.date(2026, 7, 15)  # the scenarios' day: a summer weekday of the campus
 
 EXPLICIT_STEP_S = 1.0
 SPEED_TARGETS_S = {6: 0.3, 1000: 1.0}
@@ -120,7 +123,7 @@ def run_cell(campus: Campus, scenario: str, mode: EstimationMode, condition: Con
 
 def run_one(campus: Campus, scenario: str, mode: EstimationMode, condition: Condition,
             seed: int) -> Cell:
-    _, schedule = SCENARIOS[scenario]
+    schedule = SCENARIOS[scenario].on(campus.calendar, DAY)
     options = SimulationOptions(mode=mode.name, sensor_noise=condition.sensor_noise,
                                 quantization=condition.quantization,
                                 model_error=condition.model_error, seed=seed,
@@ -154,7 +157,8 @@ def accuracy_tables(campus: Campus, conditions: tuple[Condition, ...], scenarios
     out("    'no action' = the error of a campus that ignores the commitment (RMS of R*)")
     errors: list[str] = []
     for scenario in scenarios:
-        description, schedule = SCENARIOS[scenario]
+        description = SCENARIOS[scenario].description
+        schedule = SCENARIOS[scenario].on(campus.calendar, DAY)
         out("")
         out(f"Scenario {scenario}: {description} (peak {schedule.peak_kw:g} kW)")
         header = f"{'mode':<15}{'step':>5} " + "".join(f"{c.label:>14}" for c in conditions) \
@@ -182,7 +186,7 @@ def accuracy_tables(campus: Campus, conditions: tuple[Condition, ...], scenarios
 
 def time_simulation(campus: Campus, scenario: str, repeats: int) -> tuple[float, float, int]:
     """Best total simulate() wall time, its stepping loop alone, and the number of steps."""
-    _, schedule = SCENARIOS[scenario]
+    schedule = SCENARIOS[scenario].on(campus.calendar, DAY)
     best_total, best_loop, steps = math.inf, math.inf, 0
     for _ in range(repeats):
         started = time.perf_counter()
@@ -215,7 +219,7 @@ def speed_table(campus: Campus, repeats: int, out: Callable[[str], None]) -> Non
     else:
         campuses.append(("synthetic (1000)", synthetic_campus(1000, 0), ""))
     # warm-up: imports, first-call allocations
-    simulate(campus, SCENARIOS["A"][1], SimulationOptions(mode=DEFAULT_MODE))
+    simulate(campus, SCENARIOS["A"].on(campus.calendar, DAY), SimulationOptions(mode=DEFAULT_MODE))
     for label, candidate, problem in campuses:
         if candidate is None:
             out(f"{label:<22}  not available ({problem})")

@@ -24,6 +24,7 @@ time to comfort within ±10 % of the prediction (``ok`` / ``MISS``).  Not a test
 from __future__ import annotations
 
 import argparse
+import datetime as dt
 import sys
 import time
 from typing import Any
@@ -36,6 +37,8 @@ from edge_agent.core.schedule import SCENARIOS
 from leader_console.simulation.kpi import event_kpis
 from leader_console.simulation.rebound import pre_event_comfort, snap_back
 from leader_console.simulation.simulate import Campus, SimulationOptions, SimulationResult, simulate
+
+DAY = dt.date(2026, 7, 15)  # the scenarios' day: a summer weekday of the campus
 
 
 def gap_after(result: SimulationResult, seconds: float) -> float:
@@ -50,7 +53,7 @@ def minutes(seconds: float | None) -> str:
 
 
 def rows_for(campus: Campus, scenario: str, noise: float) -> list[dict[str, Any]]:
-    schedule = SCENARIOS[scenario][1]
+    schedule = SCENARIOS[scenario].on(campus.calendar, DAY)
     options = SimulationOptions(sensor_noise=noise)
     on = simulate(campus, schedule, options)
     kon = event_kpis(on, scenario)

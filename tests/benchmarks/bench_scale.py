@@ -35,10 +35,10 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
+
 from deploy.netns_lab import NetnsLab  # noqa: E402
 from edge_agent.cli.lifecycle import stop_by_pid  # noqa: E402
 from edge_agent.config.campus import DEFAULT_CAMPUS, load_campus  # noqa: E402
-from edge_agent.config.units import format_clock  # noqa: E402
 from edge_agent.core.modes import DEFAULT_MODE, get_mode  # noqa: E402
 from edge_agent.core.schedule import Change, CommitmentSchedule  # noqa: E402
 from leader_console.simulation.records import read_record  # noqa: E402
@@ -129,7 +129,9 @@ def main() -> int:
     ids = list(config.ids)
     hosts = [f"host-{i + 1}" for i in range(args.hosts)]
     mode = get_mode(DEFAULT_MODE)
-    start_s = 15 * 3600.0
+    warmup = args.warmup or 1.5 * len(ids) + 10.0  # ~1.2 s of CPU each to start
+    epoch = time.time() + warmup
+    start_s = float(epoch)  # the campus clock is the wall clock, from the epoch on
     schedule = CommitmentSchedule(changes=(
         Change(time_s=start_s + 60.0, level_kw=0.02 * float(np.sum(campus.params.max_power)),
                ramp_s=120.0),))
@@ -163,10 +165,9 @@ def main() -> int:
                                       pipe=True)
                 ready = routers[name].stdout
                 assert ready is not None and ready.readline().startswith(b"READY")
-            warmup = args.warmup or 1.5 * len(ids) + 10.0  # ~1.2 s of CPU each to start
-            epoch = time.time() + warmup
             clock = ["--time-scale", repr(args.time_scale), "--epoch", repr(epoch),
-                     "--start", format_clock(start_s), "--duration", repr(args.duration)]
+                     "--start", config.calendar.iso(start_s), "--duration",
+                     repr(args.duration)]
             start("meter", "ops", [PY, "-m", "edge_agent.cli.meter", "--campus",
                                    str(campus_file), "--config", str(tls / "meter.json5"),
                                    *clock])

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import base64
+import datetime as dt
 import fcntl
 import json
 import os
@@ -159,7 +160,8 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="dashboard-shot-") as tmp:
         work = Path(tmp)
         rrd = args.rrd or work / "scenario-b.rrd"
-        result = simulate(Campus.from_config(load_campus()), SCENARIOS["B"][1],
+        campus = Campus.from_config(load_campus())
+        result = simulate(campus, SCENARIOS["B"].on(campus.calendar, dt.date(2026, 7, 15)),
                           SimulationOptions(mode="meter-campus"))
         write_simulation_rrd(result, rrd, scenario="B")
         print(f"recording: {rrd} ({rrd.stat().st_size / 1e6:.1f} MB)")

@@ -14,11 +14,11 @@ from pathlib import Path
 
 import pytest
 import zenoh
+from campus_time import iso
 from support import PY, processes, start_router
 
 from edge_agent.clock.campus_clock import CampusClock
 from edge_agent.config.campus import CampusConfig
-from edge_agent.config.units import format_clock
 from edge_agent.core.graph import CommunicationGraph
 from edge_agent.net import keys
 from edge_agent.net.session import ZenohOptions, close_session, free_port
@@ -50,7 +50,7 @@ def test_agent_uses_only_valid_in_neighbour_messages(tmp_path: Path,
         start_router(procs, [endpoint])
         procs.start("B3", [PY, "-m", "edge_agent.cli.agent", "--building", "B3", "--mode", "meter",
                            "--time-scale", repr(SCALE), "--epoch", repr(clock.epoch),
-                           "--start", format_clock(start), "--duration", repr(TICKS * h),
+                           "--start", iso(start), "--duration", repr(TICKS * h),
                            "--zenoh-mode", "client", "--connect", endpoint,
                            "--record", str(record)])
         session = zenoh.open(ZenohOptions(mode="client", connect=[endpoint]).build())

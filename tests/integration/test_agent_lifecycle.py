@@ -10,10 +10,10 @@ from pathlib import Path
 
 import pytest
 import zenoh
+from campus_time import scenario_schedule
 from support import PY, processes, start_router
 
 from edge_agent.config.campus import CampusConfig
-from edge_agent.core.schedule import SCENARIOS
 from edge_agent.net import keys
 from edge_agent.net.session import ZenohOptions, close_session, free_port
 from edge_agent.net.wire import LeaderPlan
@@ -61,7 +61,7 @@ def test_agent_stops_within_a_second(tmp_path: Path, campus_config: CampusConfig
 def test_leader_follows_the_plan_it_receives(tmp_path: Path, campus_config: CampusConfig
                                              ) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    schedule = SCENARIOS["A"][1]
+    schedule = scenario_schedule("A")
     scale, start, duration = 100.0, schedule.start_s - 120.0, 900.0
     epoch = time.time() + 4.0
     record = tmp_path / "B0.jsonl"

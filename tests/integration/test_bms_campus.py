@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from campus_time import at, scenario_schedule
 from numpy.typing import NDArray
 from pymodbus.client import AsyncModbusTcpClient
 from support import (
@@ -44,8 +45,7 @@ from deploy.virtual_bms.campus import free_udp_port, plan_campus, start_all
 from deploy.virtual_bms.clients import BacnetClient, read_float32
 from edge_agent.clock.campus_clock import CampusClock
 from edge_agent.config.campus import DEFAULT_CAMPUS, CampusConfig
-from edge_agent.config.units import format_clock, parse_clock
-from edge_agent.core.schedule import SCENARIOS
+from edge_agent.config.units import format_clock
 from edge_agent.net.session import free_port
 
 # exclusive: twelve processes at 60x, and the watchdog's wall-clock timeout is asserted
@@ -61,8 +61,8 @@ DISTURB_SCALE = 60.0
 WARMUP_S = 20.0  # wall s before the epoch: twelve processes import bacpypes3, zenoh, numpy
 SIM_WARMUP_S = 10.0  # six agents and a meter, no BMS
 HEARTBEAT_S = 4.0  # the watchdog's timeout, wall seconds (4 campus minutes at 60x)
-DISTURB_WINDOW = (parse_clock("15:57"), parse_clock("16:50"))  # the campus clock of run 2
-KILLED, KILL_AT = "B5", parse_clock("16:40")
+DISTURB_WINDOW = (at("15:57"), at("16:50"))  # the campus clock of run 2
+KILLED, KILL_AT = "B5", at("16:40")
 
 
 def launch(procs: Processes, name: str, *args: str, timeout_s: float) -> tuple[dict[str, Any],
@@ -113,8 +113,8 @@ class Override:
     hold: bool
 
 
-OVERRIDES = (Override("B3", parse_clock("16:10"), parse_clock("16:16"), hold=True),
-             Override("B3", parse_clock("16:20"), parse_clock("16:34"), hold=False))
+OVERRIDES = (Override("B3", at("16:10"), at("16:16"), hold=True),
+             Override("B3", at("16:20"), at("16:34"), hold=False))
 
 
 async def _sleep_until(clock: CampusClock, campus_s: float) -> None:
@@ -167,7 +167,7 @@ async def _disturb(clock: CampusClock, procs: Processes, ports: dict[str, tuple[
 
 def test_operator_override_and_sigkill_over_virtual_bms(tmp_path: Path,
                                                         campus_config: CampusConfig) -> None:
-    schedule = SCENARIOS["A"][1]
+    schedule = scenario_schedule("A")
     start = DISTURB_WINDOW[0]
     seen: dict[str, Any] = {}
     errors: list[BaseException] = []

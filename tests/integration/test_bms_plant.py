@@ -36,7 +36,7 @@ def make_plant(devices: Devices, campus: CampusConfig, **sections: Any) -> BmsPl
     if sections:
         devices.write_points(**sections)
     return BmsPlant(load_points(devices.points_file), campus.building("B3"),
-                    AmbientProfile.from_config(campus.ambient), start_wait_s=2.0)
+                    AmbientProfile.of_campus(campus), start_wait_s=2.0)
 
 
 def test_reads_weighted_zones_and_converts_units(tmp_path: Path,
@@ -59,7 +59,7 @@ def test_reads_weighted_zones_and_converts_units(tmp_path: Path,
             assert_allclose(reading.temperature_c, 24.5, atol=1e-5)
             assert_allclose(reading.power_kw, 212.5, rtol=1e-6)
             assert_allclose(reading.ambient_c,
-                            float(AmbientProfile.from_config(campus_config.ambient)(T0)))
+                            float(AmbientProfile.of_campus(campus_config)(T0)))
             assert plant.true_temperature() is None
         finally:
             plant.close()

@@ -28,11 +28,11 @@ from typing import Any
 
 import numpy as np
 import pytest
+from campus_time import at, iso
 from support import PY, hot_evening, processes, start_router
 
 from edge_agent.clock.campus_clock import CampusClock
 from edge_agent.config.campus import load_campus
-from edge_agent.config.units import format_clock, parse_clock
 from edge_agent.core.modes import DEFAULT_MODE
 from edge_agent.net.session import free_port
 from leader_console.decisions.log import DecisionLog
@@ -42,7 +42,7 @@ from leader_console.simulation.records import assemble
 pytestmark = pytest.mark.integration
 
 SCALE = 200.0
-START, END = parse_clock("15:15"), parse_clock("19:45")
+START, END = at("15:15"), at("19:45")
 
 
 def test_console_drives_scenarios_a_b_c(tmp_path: Path) -> None:
@@ -52,7 +52,7 @@ def test_console_drives_scenarios_a_b_c(tmp_path: Path) -> None:
     log_path = tmp_path / "decisions.jsonl"
     clock = CampusClock(epoch=time.time() + 6.0, start_s=START, time_scale=SCALE)
     common = ["--time-scale", repr(SCALE), "--epoch", repr(clock.epoch),
-              "--start", format_clock(START), "--duration", repr(END - START),
+              "--start", iso(START), "--duration", repr(END - START),
               "--campus", str(campus_file)]
     zenoh = ["--zenoh-mode", "client", "--connect", endpoint]
 
@@ -64,7 +64,7 @@ def test_console_drives_scenarios_a_b_c(tmp_path: Path) -> None:
                               stdin=subprocess.DEVNULL)
 
     def until(clock_text: str) -> None:
-        clock.sleep_until(parse_clock(clock_text))
+        clock.sleep_until(at(clock_text))
 
     with processes(tmp_path) as procs:
         start_router(procs, [endpoint])
@@ -130,15 +130,15 @@ def test_console_drives_scenarios_a_b_c(tmp_path: Path) -> None:
     t = record.time
     for version, window in ((2, ("15:15", "18:20")), (4, ("18:20", "19:45"))):
         schedule = accepted[version]
-        inside = (t >= parse_clock(window[0])) & (t < parse_clock(window[1]))
+        inside = (t >= at(window[0])) & (t < at(window[1]))
         baseline = day_of_baseline(t, record.power, record.counterfactual, schedule.start_s)
         reduction = (baseline - record.power).sum(axis=1)
         kpis = commitment_tracking(t[inside], reduction[inside], schedule)
         print(version, schedule.describe(), kpis)
         assert kpis.rms_error_pct < 2.0, (version, kpis)
         if version == 2:  # the second stage of Scenario C adds its 200 kW
-            stage = (t >= parse_clock("17:15")) & (t < parse_clock("18:00"))
+            stage = (t >= at("17:15")) & (t < at("18:00"))
             assert np.abs(reduction[stage] - 500.0).max() < 10.0
         if version == 4:  # the revision of Scenario B takes effect
-            stage = (t >= parse_clock("18:45")) & (t < parse_clock("19:30"))
+            stage = (t >= at("18:45")) & (t < at("19:30"))
             assert np.abs(reduction[stage] - 100.0).max() < 5.0

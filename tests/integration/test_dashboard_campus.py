@@ -25,13 +25,13 @@ from typing import Any
 
 import numpy as np
 import pytest
+from campus_time import scenario_schedule
 from numpy.testing import assert_allclose
 from rerun.chunk import RrdReader
 from support import ROOT, processes, run_campus, start_router
 
 from edge_agent.config.campus import CampusConfig
 from edge_agent.core.modes import DEFAULT_MODE
-from edge_agent.core.schedule import SCENARIOS
 from edge_agent.core.thermal import AmbientProfile, BuildingParameters
 from edge_agent.dashboard import schema as d
 from edge_agent.dashboard.stream import DashboardStream
@@ -196,7 +196,7 @@ def test_launcher_serves_the_web_viewer_and_leaves_the_campus_recording(
     index = np.rint((t - first) / step).astype(int)
     assert_allclose(t, grid[index], rtol=0, atol=TIMES_ATOL)
     assert np.all(np.diff(index) == 1), "ticks skipped or repeated"
-    assert t[0] <= SCENARIOS["A"][1].start_s and index[-1] == len(grid) - 1, (t[0], index[-1])
+    assert t[0] <= scenario_schedule("A").start_s and index[-1] == len(grid) - 1, (t[0], index[-1])
     total = np.sum([on_grid(b, "power_kw") for b in ids], axis=0)[index]
     known = ~np.isnan(campus_power) & ~np.isnan(total)  # NaN total: an agent joined late
     assert known.mean() > 0.9, known.mean()
@@ -206,7 +206,7 @@ def test_launcher_serves_the_web_viewer_and_leaves_the_campus_recording(
                                                      "commitment_kw")[index])
     assert followed.mean() > 0.9, followed.mean()  # else: the leader's previous state
     params = BuildingParameters.from_config(campus_config.buildings)
-    ambient = AmbientProfile.from_config(campus_config.ambient)
+    ambient = AmbientProfile.of_campus(campus_config)
     _, baseline = _series(series, d.CAMPUS_BASELINE)
     assert_allclose(baseline[shown],
                     [float(np.sum(params.counterfactual_power(float(ambient(x))))) for x in t])
@@ -245,7 +245,7 @@ def test_campus_recorder_logs_exact_totals_or_gaps(tmp_path: Path,
     ids, leader = campus_config.ids, campus_config.leader
     path = tmp_path / "console.rrd"
     recorder = CampusRecorder(campus_config, DashboardStream(recording_id="r", file_path=path),
-                              SCENARIOS["A"][1], label="Scenario A: ")
+                              scenario_schedule("A"), label="Scenario A: ")
     lost = {(3, ids[1]), (5, ids[2])}  # tick 3: the meter has it; tick 5: nobody has it
     recorder.on_meter(CampusMeter(sender="meter", seq=0, tick=3, campus_time_s=57015.0,
                                   wall_time_s=time.time(), power_kw=777.0, buildings=6,

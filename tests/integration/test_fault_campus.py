@@ -19,21 +19,22 @@ from typing import Any
 
 import numpy as np
 import pytest
+from campus_time import at, iso, scenario_schedule
 from support import PY, Processes, processes, start_router
 
 from edge_agent.clock.campus_clock import CampusClock
 from edge_agent.config.campus import CampusConfig
 from edge_agent.config.units import format_clock
 from edge_agent.core.modes import DEFAULT_MODE
-from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule
+from edge_agent.core.schedule import CommitmentSchedule
 from edge_agent.net.session import free_port
 from leader_console.simulation.kpi import day_of_baseline
 from leader_console.simulation.records import CampusRecord, assemble, read_record
 
 pytestmark = pytest.mark.integration
 
-T16 = 16 * 3600.0
-SCENARIO_A = SCENARIOS["A"][1]
+T16 = at("16:00")
+SCENARIO_A = scenario_schedule("A")
 
 
 class Campus:
@@ -47,7 +48,7 @@ class Campus:
         self.clock = CampusClock(epoch=time.time() + warmup_s, start_s=start_s,
                                  time_scale=scale)
         common = ["--time-scale", repr(scale), "--epoch", repr(self.clock.epoch),
-                  "--start", format_clock(start_s), "--duration", repr(duration_s),
+                  "--start", iso(start_s), "--duration", repr(duration_s),
                   "--insecure"]  # plain tcp inside the test's namespaces
         self.commands: dict[str, list[str]] = {}
         self.prefix_for = prefix_for
@@ -149,7 +150,7 @@ from edge_agent.core.recovery import RecoveryChoice
 from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule
 endpoint, campus, t0 = sys.argv[1], sys.argv[2], float(sys.argv[3])
 # recovery off: this test is about losing the console or the router (recovery: test_recovery_cli)
-schedule = CommitmentSchedule(changes=SCENARIOS["A"][1].changes,
+schedule = CommitmentSchedule(changes=scenario_schedule("A").changes,
                               recovery=RecoveryChoice(enabled=False))
 session = zenoh.open(ZenohOptions(mode="client", connect=[endpoint]).build())
 seq = 0

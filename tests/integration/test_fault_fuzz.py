@@ -24,11 +24,11 @@ from typing import Any
 
 import pytest
 import zenoh
+from campus_time import at, iso
 from support import PY, Processes, processes, start_router
 
 from edge_agent.clock.campus_clock import CampusClock
 from edge_agent.config.campus import CampusConfig
-from edge_agent.config.units import format_clock
 from edge_agent.core.schedule import CommitmentSchedule
 from edge_agent.net import keys
 from edge_agent.net.session import ZenohOptions, close_session, free_port
@@ -37,7 +37,7 @@ from leader_console.simulation.records import read_record
 
 pytestmark = pytest.mark.integration
 
-T16 = 16 * 3600.0
+T16 = at("16:00")
 SCALE = 40.0  # 5 s periods in 125 ms
 START, DURATION = T16 - 60.0, 600.0  # 120 ticks, 15 s of wall time
 SCHEDULE = CommitmentSchedule.request(150.0, T16, 240.0, ramp_s=60.0)
@@ -196,7 +196,7 @@ def run_pair(tmp: Path, campus: CampusConfig, attack: bool) -> dict[str, Any]:
     schedule_file.write_text(SCHEDULE.model_dump_json())
     clock = CampusClock(epoch=time.time() + 4.0, start_s=START, time_scale=SCALE)
     common = ["--mode", "meter", "--time-scale", repr(SCALE), "--epoch", repr(clock.epoch),
-              "--start", format_clock(START), "--duration", repr(DURATION),
+              "--start", iso(START), "--duration", repr(DURATION),
               "--zenoh-mode", "client", "--connect", endpoint]
     plan = LeaderPlan(sender="console", seq=0, tick=-1, campus_time_s=START,
                       wall_time_s=time.time(), plan_version=1, schedule=SCHEDULE)

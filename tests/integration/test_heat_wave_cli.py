@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 from campus_files import heat_wave_file
+from campus_time import scenario_schedule
 
 from edge_agent.config.campus import parse_campus
-from edge_agent.core.schedule import SCENARIOS
 from leader_console.simulation.kpi import event_kpis
 from leader_console.simulation.simulate import Campus, simulate
 
@@ -37,7 +37,7 @@ def test_default_recovery_at_38_degc_stays_under_what_the_campus_can_draw(tmp_pa
                                                                           ) -> None:
     with heat_wave_file(tmp_path).open("rb") as handle:
         campus = Campus.from_config(parse_campus(tomllib.load(handle)))
-    kpis = event_kpis(simulate(campus, SCENARIOS["A"][1]), "A")
+    kpis = event_kpis(simulate(campus, scenario_schedule("A")), "A")
     rec = kpis["recovery"]
     assert 20.0 < rec["cap_kw"] < 40.0  # fitted: 95 % of what B0–B2 can draw at 38 °C
     assert rec["rebound_peak_kw"] <= rec["cap_kw"]

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from campus_time import at
 from support import PY, ROOT, RunningCampus, processes, start_router
 
 from edge_agent.config.campus import DEFAULT_CAMPUS, CampusConfig, load_campus
@@ -25,7 +26,7 @@ from leader_console.simulation.records import read_record
 
 pytestmark = pytest.mark.integration
 
-T16 = 16 * 3600.0
+T16 = at("16:00")
 OFFSET_S = 0.6
 
 

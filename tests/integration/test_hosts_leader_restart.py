@@ -25,19 +25,19 @@ from typing import Any
 
 import numpy as np
 import pytest
+from campus_time import at, iso, scenario_schedule
 from support import PY, ROOT, RunningCampus, processes, start_router
 
 from edge_agent.config.campus import CampusConfig
 from edge_agent.config.units import format_clock
-from edge_agent.core.schedule import SCENARIOS
 from edge_agent.net.session import free_port
 from leader_console.decisions.log import DecisionLog
 from leader_console.simulation.records import assemble, read_record
 
 pytestmark = pytest.mark.integration
 
-T16 = 16 * 3600.0
-SCENARIO_A = SCENARIOS["A"][1]
+T16 = at("16:00")
+SCENARIO_A = scenario_schedule("A")
 # the restart itself takes seconds of wall time (a Python process starting on a loaded 2-core
 # VM: 3-7 s; under systemd RestartSec=2 s more), which the campus clock multiplies: at 20× a
 # 5 s restart is 100 campus s without a leader, its followers isolated meanwhile
@@ -177,7 +177,7 @@ from leader_console.campus.publisher import PlanPublisher
 import logging
 session = open_session(ZenohOptions(connect=[sys.argv[1]]), logging.getLogger("console"))
 publisher = PlanPublisher(session, CampusLink(session, load_campus()))
-publisher.publish(1, SCENARIOS["A"][1], float(sys.argv[2]))
+publisher.publish(1, scenario_schedule("A"), float(sys.argv[2]))
 print("PUBLISHED", flush=True)
 time.sleep(float(sys.argv[3]))
 close_session(session)
@@ -196,7 +196,7 @@ def test_late_leader_gets_the_plan_from_the_console_cache(tmp_path: Path) -> Non
         epoch = time.time() + 4.0
         leader = procs.start("B0", [PY, "-m", "edge_agent.cli.agent", "--building", "B0",
                                     "--connect", endpoint, "--time-scale", "50",
-                                    "--epoch", repr(epoch), "--start", format_clock(T16 - 30.0),
+                                    "--epoch", repr(epoch), "--start", iso(T16 - 30.0),
                                     "--duration", "120",
                                     "--record", str(tmp_path / "B0.jsonl")])
         assert leader.wait(60) == 0, procs.log("B0")

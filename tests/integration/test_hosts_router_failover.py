@@ -18,17 +18,17 @@ from typing import Any
 
 import numpy as np
 import pytest
+from campus_time import at, scenario_schedule
 from support import RunningCampus, processes, start_routers
 
 from edge_agent.config.campus import CampusConfig
-from edge_agent.core.schedule import SCENARIOS
 from edge_agent.net.session import free_port
 from leader_console.simulation.records import assemble, read_record
 
 pytestmark = pytest.mark.integration
 
-T16 = 16 * 3600.0
-SCENARIO_A = SCENARIOS["A"][1]
+T16 = at("16:00")
+SCENARIO_A = scenario_schedule("A")
 LEASE_S = 10.0  # zenoh's default transport lease
 SCALE = 60.0
 KILL_S, END_S = T16 + 1200.0, T16 + 3300.0  # the kill at 16:20; the plateau checked to 16:55

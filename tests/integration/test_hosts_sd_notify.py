@@ -12,9 +12,9 @@ import time
 from pathlib import Path
 
 import pytest
+from campus_time import at, iso
 from support import PY, ROUTER, processes, start_router
 
-from edge_agent.config.units import format_clock
 from edge_agent.net.session import free_port
 
 pytestmark = pytest.mark.integration
@@ -45,7 +45,7 @@ def test_agent_notifies_ready_watchdog_per_tick_and_stopping(tmp_path: Path) -> 
         epoch = time.time() + 4.0
         procs.children["B5"] = subprocess.Popen(
             [PY, "-m", "edge_agent.cli.agent", "--building", "B5", "--connect", endpoint,
-             "--time-scale", "50", "--epoch", repr(epoch), "--start", format_clock(57600.0),
+             "--time-scale", "50", "--epoch", repr(epoch), "--start", iso(at("16:00")),
              "--duration", "100", "--plant-state", str(tmp_path / "B5.plant.json")],
             env=env, stdin=subprocess.DEVNULL,
             stdout=(tmp_path / "B5.log").open("wb"), stderr=subprocess.STDOUT)

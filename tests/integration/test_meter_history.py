@@ -5,7 +5,7 @@ is lost.  Real processes, a real SQLite file, a real Zenoh session.
     reporting each start once ``append`` has returned (committed), killed at a random point
     (several times): every interval it reported is in the file, at most one more (committed
     but not yet reported), none torn, and the integrity check passes;
-(b) the real campus meter process (``python -m edge_agent.cli.meter --history FILE``) at 120×
+(b) the real campus meter process (``campus-meter --history FILE``) at 120×
     (no buildings: every minute is stored as incomplete, 0 kW), read by a second connection
     while it writes, killed mid-run: every minute that ended before the last tick it
     published is stored except at most the last one.
@@ -24,10 +24,10 @@ from pathlib import Path
 
 import pytest
 import zenoh
+from campus_time import at, iso
 
 from edge_agent.cli.lifecycle import stop_by_pid
-from edge_agent.config.units import format_clock
-from edge_agent.meter.history import MeterHistory, calendar_time
+from edge_agent.meter.history import MeterHistory
 from edge_agent.net import keys
 from edge_agent.net.session import ZenohOptions, free_port
 from edge_agent.net.wire import CampusMeter
@@ -92,7 +92,7 @@ def test_api_writer_killed_mid_write_loses_at_most_the_interval_in_flight(
 def test_campus_meter_process_killed_mid_run(tmp_path: Path) -> None:
     path = tmp_path / "ucr-campus-meter.sqlite"
     port = free_port()
-    scale, start = 120.0, "15:45"
+    scale, start = 120.0, iso(at("15:45"))
     epoch = time.time() + 2.0
     command = [sys.executable, "-m", "edge_agent.cli.meter", "--time-scale", repr(scale),
                "--epoch", repr(epoch), "--start", start, "--history", str(path),
@@ -138,14 +138,14 @@ def test_campus_meter_process_killed_mid_run(tmp_path: Path) -> None:
     starts = _check_file(path)
     with lock:
         last = max(published)
-    last_minute = calendar_time(epoch, (last // 60) * 60)  # in progress at the kill
+    last_minute = (last // 60) * 60  # in progress at the kill (campus instants)
     # (our subscriber may have joined after the meter's first minutes: count from the file's)
     assert starts == [starts[0] + 60.0 * k for k in range(len(starts))]
     ended = [starts[0] + 60.0 * k for k in range(int((last_minute - starts[0]) // 60))]
     # every minute that ended before the last tick we received is stored, except perhaps the
     # last of them (completed, not yet committed when killed); one more can be there if the
     # tick that completed it was published but never reached us before the kill
-    assert starts[:len(ended) - 1] == ended[:-1], (format_clock(last), starts, ended)
+    assert starts[:len(ended) - 1] == ended[:-1], (iso(last), starts, ended)
     assert len(ended) - 1 <= len(starts) <= len(ended) + 1
     assert len(starts) >= 6
     with MeterHistory(path, readonly=True) as history:

@@ -28,13 +28,13 @@ from typing import Any
 
 import numpy as np
 import pytest
+from campus_time import at, iso
 from oadr_vtn import TestVtn
 from rerun.chunk import RrdReader
 from support import PY, hot_evening, processes, start_router
 
 from edge_agent.clock.campus_clock import CampusClock
 from edge_agent.config.campus import load_campus
-from edge_agent.config.units import format_clock, parse_clock
 from edge_agent.core.modes import DEFAULT_MODE
 from edge_agent.dashboard import schema as d
 from edge_agent.net.session import free_port
@@ -46,7 +46,7 @@ from leader_console.simulation.records import assemble
 pytestmark = pytest.mark.integration
 
 SCALE = 100.0  # 1 campus minute is 0.6 s: room for a respond process on a busy host
-START, END = parse_clock("15:15"), parse_clock("20:15")
+START, END = at("15:15"), at("20:15")
 POLICY = """
 [policy]
 answer = "at-deadline"
@@ -62,15 +62,15 @@ class Utility:
         self.vtn, self.clock = vtn, clock
 
     def pieces(self, *stages: tuple[str, str, float]) -> list[tuple[float, float, float]]:
-        return [(self.clock.wall_time(parse_clock(a)),
-                 (parse_clock(b) - parse_clock(a)) / SCALE, payload) for a, b, payload in stages]
+        return [(self.clock.wall_time(at(a)),
+                 (at(b) - at(a)) / SCALE, payload) for a, b, payload in stages]
 
     def dispatch(self, event_id: str, *stages: tuple[str, str, float]) -> None:
         self.vtn.add_event(event_id, "LOAD_DISPATCH", "delta",
                            self.pieces(*((a, b, -kw) for a, b, kw in stages)))
 
     def until(self, text: str) -> None:
-        self.clock.sleep_until(parse_clock(text))
+        self.clock.sleep_until(at(text))
 
 
 def wait_for(predicate: Any, timeout_s: float, what: str) -> Any:
@@ -149,7 +149,7 @@ def start_campus(procs: Any, tmp_path: Path, campus_file: Path, ids: list[str],
     """The campus meter and the six agents on an accelerated clock starting in 8 s."""
     clock = CampusClock(epoch=time.time() + 8.0, start_s=START, time_scale=SCALE)
     common = ["--time-scale", repr(SCALE), "--epoch", repr(clock.epoch),
-              "--start", format_clock(START), "--duration", repr(END - START),
+              "--start", iso(START), "--duration", repr(END - START),
               "--campus", str(campus_file)]
     procs.start("meter", [PY, "-m", "edge_agent.cli.meter", *common, *zenoh])
     for building in ids:
@@ -225,30 +225,30 @@ def check_delivery(tmp_path: Path, ids: list[str], log_path: Path) -> None:
     t = record.time
 
     def plan_at(clock_text: str) -> Any:
-        when = parse_clock(clock_text)
+        when = at(clock_text)
         return [d for d in decisions if d.campus_time_s <= when][-1].schedule
 
     for plan_time, window in (("17:00", ("15:15", "17:20")), ("18:40", ("17:20", "18:55"))):
         schedule = plan_at(plan_time)
-        inside = (t >= parse_clock(window[0])) & (t < parse_clock(window[1]))
+        inside = (t >= at(window[0])) & (t < at(window[1]))
         baseline = day_of_baseline(t, record.power, record.counterfactual, schedule.start_s)
         reduction = (baseline - record.power).sum(axis=1)
         kpis = commitment_tracking(t[inside], reduction[inside], schedule)
         print(window, schedule.describe(), kpis)
         assert kpis.rms_error_pct < 2.0, (window, kpis)
         if window[0] == "15:15":  # 300 kW committed of E1's 350, plus E2's 200 (Scenario C)
-            stage = (t >= parse_clock("16:15")) & (t < parse_clock("16:30"))
+            stage = (t >= at("16:15")) & (t < at("16:30"))
             assert np.abs(reduction[stage] - 300.0).max() < 10.0
-            stage = (t >= parse_clock("16:45")) & (t < parse_clock("17:00"))
+            stage = (t >= at("16:45")) & (t < at("17:00"))
             assert np.abs(reduction[stage] - 500.0).max() < 10.0
         if window[0] == "17:20":  # the modification of E3 took effect (Scenario B)
-            stage = (t >= parse_clock("18:25")) & (t < parse_clock("18:45"))
+            stage = (t >= at("18:25")) & (t < at("18:45"))
             assert np.abs(reduction[stage] - 100.0).max() < 5.0
     cancelled = plan_at("19:25")  # cancelled at 19:10: stopped at once (ramped to 0)
     print("after the cancellation", cancelled.describe())
     assert cancelled.changes[-1].level_kw == 0.0
-    assert parse_clock("19:10") <= cancelled.changes[-1].time_s < parse_clock("19:20")
-    late = (t >= cancelled.end_s + 60.0) & (t < parse_clock("19:45"))
+    assert at("19:10") <= cancelled.changes[-1].time_s < at("19:20")
+    late = (t >= cancelled.end_s + 60.0) & (t < at("19:45"))
     baseline = day_of_baseline(t, record.power, record.counterfactual, cancelled.start_s)
     after = (baseline - record.power).sum(axis=1)[late]
     print(f"reduction after the cancellation: {after.min():.1f} to {after.max():.1f} kW")

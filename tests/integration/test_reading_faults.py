@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import pytest
 import zenoh
+from campus_time import at
 
 from edge_agent.agent import AgentSettings, EdgeAgent
 from edge_agent.clock.campus_clock import CampusClock
@@ -36,7 +37,7 @@ from edge_agent.tick_record import TickRecord
 
 pytestmark = pytest.mark.integration
 
-H, START, SCALE = 5.0, 16 * 3600.0, 100.0
+H, START, SCALE = 5.0, at("16:00"), 100.0
 HOLD, REJOIN, STUCK = 3, 3, 4
 
 
@@ -114,7 +115,7 @@ def test_bad_readings_never_reach_the_observer(campus_config: CampusConfig,
                                                tmp_path: Path) -> None:
     index = campus_config.ids.index("B0")
     params = BuildingParameters.from_config(campus_config.buildings).subset([index])
-    ambient = AmbientProfile.from_config(campus_config.ambient)
+    ambient = AmbientProfile.of_campus(campus_config)
     inner = SimulatedPlant(params, ambient, TemperatureSensor(noise=0.01), START - H,
                            seed=3)
     plant = FaultyPlant(inner, FAULTS)

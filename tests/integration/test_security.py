@@ -21,12 +21,11 @@ from typing import Any
 
 import pytest
 import zenoh
+from campus_time import at, iso, scenario_schedule
 from support import PY, ROUTER, processes
 
 from edge_agent.clock.campus_clock import CampusClock
 from edge_agent.config.campus import CampusConfig
-from edge_agent.config.units import format_clock
-from edge_agent.core.schedule import SCENARIOS
 from edge_agent.net import keys
 from edge_agent.net.session import free_port
 from edge_agent.net.wire import AcceptedPlan, BuildingState, LeaderPlan
@@ -35,7 +34,7 @@ from leader_console.simulation.records import read_record
 pytestmark = pytest.mark.integration
 
 MAKE_CERTS = [PY, "-m", "deploy.secure.make_certs"]  # campus-certs
-T16 = 16 * 3600.0
+T16 = at("16:00")
 SCALE, START, DURATION = 50.0, T16 - 60.0, 300.0
 
 
@@ -80,7 +79,7 @@ def forge_accepted(key: str) -> Any:
     def on_query(query: zenoh.Query) -> None:
         query.reply(key, AcceptedPlan(sender="B0", seq=0, tick=0, campus_time_s=START,
                                       wall_time_s=time.time(), plan_version=99,
-                                      schedule=SCENARIOS["C"][1]).encode())
+                                      schedule=scenario_schedule("C")).encode())
     return on_query
 
 
@@ -91,7 +90,7 @@ def test_rogue_identity_publishes_nothing_that_takes_effect(
     campus = campus_config.name
     clock = CampusClock(epoch=time.time() + 4.0, start_s=START, time_scale=SCALE)
     common = ["--mode", "meter", "--time-scale", repr(SCALE), "--epoch", repr(clock.epoch),
-              "--start", format_clock(START), "--duration", repr(DURATION),
+              "--start", iso(START), "--duration", repr(DURATION),
               "--zenoh-mode", "client", "--connect", endpoint]
     seen: list[tuple[str, bytes]] = []
     accepted: dict[str, list[AcceptedPlan]] = {}
@@ -111,14 +110,14 @@ def test_rogue_identity_publishes_nothing_that_takes_effect(
             clock.sleep_until(START + 20.0)
             plan = LeaderPlan(sender="console", seq=0, tick=-1, campus_time_s=START,
                               wall_time_s=time.time(), plan_version=1,
-                              schedule=SCENARIOS["A"][1])
+                              schedule=scenario_schedule("A"))
             console.put(keys.leader_plan(campus), plan.encode())
             for k in range(12, 55):  # the rogue, every tick from 16:00 on
                 t = clock.tick_time(k, 5.0)
                 clock.sleep_until(t + 1.0)
                 forged_plan = LeaderPlan(sender="console", seq=1000 + k, tick=-1,
                                          campus_time_s=t, wall_time_s=time.time(),
-                                         plan_version=5 + k, schedule=SCENARIOS["C"][1])
+                                         plan_version=5 + k, schedule=scenario_schedule("C"))
                 rogue.put(keys.leader_plan(campus), forged_plan.encode())
                 forged_state = BuildingState(
                     sender="B0", seq=10**6 + k, tick=k, campus_time_s=t,
@@ -155,7 +154,7 @@ def test_rogue_identity_publishes_nothing_that_takes_effect(
     assert sum(1 for key, _ in seen if key == keys.leader_plan(campus)) == 1
     # only the leader answers the console, with the plan it follows; the rogue may not ask
     assert [(a.sender, a.plan_version, a.schedule) for a in accepted["console"]] == \
-        [("B0", 1, SCENARIOS["A"][1])], accepted["console"]
+        [("B0", 1, scenario_schedule("A"))], accepted["console"]
     # the router drops the rogue's query: the leader's answer never reaches it (it hears only
     # its own queryable, inside its own session)
     assert all(a.plan_version == 99 for a in accepted["rogue"]), accepted["rogue"]

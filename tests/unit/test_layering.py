@@ -4,9 +4,9 @@ A *unit* is a sub-package (``edge_agent.core``), or the modules at the top of a 
 (``edge_agent.<top>``: the agent itself).  Each unit may import only the units of its row of
 ``ALLOWED`` (and itself), so dependencies run one way: ``edge_agent`` ← ``leader_console`` ←
 ``deploy``, and inside each, lowest first.  The costly or I/O libraries are imported only by
-the units of ``LIBRARIES``; ``edge_agent.config`` and ``edge_agent.core`` import nothing but the
-standard library, numpy and pydantic.  A function-level import says why (``measured lazy
-import``).  No function is longer than 80 lines and no class longer than 250.
+the units of ``LIBRARIES``; ``edge_agent.clock``, ``edge_agent.config`` and ``edge_agent.core``
+import nothing but the standard library, numpy and pydantic.  A function-level import says why
+(``measured lazy import``).  No function is longer than 80 lines and no class longer than 250.
 """
 
 from __future__ import annotations
@@ -21,13 +21,13 @@ PACKAGES = ("edge_agent", "leader_console", "deploy")
 E, L = "edge_agent", "leader_console"
 
 EDGE_AGENT = {  # lowest first
-    "config": (),
-    "core": ("config",),
-    "clock": ("config",),
+    "clock": (),
+    "config": ("clock",),
+    "core": ("clock", "config"),
     "net": ("config", "core", "clock"),
-    "plant": ("config", "core"),
-    "dashboard": ("config", "net"),
-    "bms": ("config", "core", "plant"),
+    "plant": ("clock", "config", "core"),
+    "dashboard": ("clock", "config", "net"),
+    "bms": ("clock", "config", "core", "plant"),
     "meter": ("config", "core", "clock", "net"),
     "<top>": ("config", "core", "clock", "net", "plant", "dashboard"),
 }
@@ -61,7 +61,8 @@ LIBRARIES = {
     "openleadr": {f"{L}.openadr"},
     "matplotlib": {f"{L}.simulation"},
 }
-PURE = {f"{E}.config": {"pydantic"}, f"{E}.core": {"numpy", "pydantic"}}
+PURE = {f"{E}.clock": {"numpy"}, f"{E}.config": {"pydantic"},
+        f"{E}.core": {"numpy", "pydantic"}}
 MAX_FUNCTION_LINES, MAX_CLASS_LINES = 80, 250
 
 

@@ -6,22 +6,22 @@ import logging
 from pathlib import Path
 
 import pytest
+from campus_time import at, scenario_schedule
 
 from edge_agent.config.campus import load_campus
-from edge_agent.core.schedule import SCENARIOS
 from edge_agent.core.thermal import BuildingParameters
 from edge_agent.core.trajectory import TrajectoryGenerator
 from edge_agent.leader_checkpoint import LeaderCheckpointFile, capture, resume
 
 H = 5.0
-T16 = 16 * 3600.0
+T16 = at("16:00")
 LOG = logging.getLogger("test")
 
 
 def _generator(campus_loop: bool) -> TrajectoryGenerator:
     campus = load_campus()
     params = BuildingParameters.from_config(campus.buildings)
-    return TrajectoryGenerator(SCENARIOS["A"][1], params, 0, H, campus_loop=campus_loop)
+    return TrajectoryGenerator(scenario_schedule("A"), params, 0, H, campus_loop=campus_loop)
 
 
 @pytest.mark.parametrize("campus_loop", [False, True])

@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 import numpy as np
+from campus_time import at, scenario_schedule
 from numpy.testing import assert_allclose
 
 from edge_agent.core.consensus import ConsensusCore, PlanReference, initial_row
 from edge_agent.core.modes import get_mode
-from edge_agent.core.schedule import SCENARIOS
 from leader_console.simulation.kpi import day_of_baseline
 from leader_console.simulation.simulate import Campus, Outage, SimulationOptions, simulate
 
-T16 = 16 * 3600.0
+T16 = at("16:00")
 
 
 def test_renormalized_weights_keep_the_in_degree(campus: Campus) -> None:
@@ -31,7 +31,7 @@ def test_renormalized_weights_keep_the_in_degree(campus: Campus) -> None:
 def test_isolated_follower_returns_to_its_baseline_at_its_ramp_limit(campus: Campus) -> None:
     """B3 hears only B1; B1's data stops at 16:20: B3 must go back to baseline, ramp-limited,
     while B5 (three hops down, through B4 that also hears B2) keeps following the leader."""
-    result = simulate(campus, SCENARIOS["A"][1], SimulationOptions(
+    result = simulate(campus, scenario_schedule("A"), SimulationOptions(
         outages=(Outage("B1", T16 + 1200),)))
     b3 = campus.graph.ids.index("B3")
     t = result.time

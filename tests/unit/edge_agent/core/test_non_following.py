@@ -8,16 +8,17 @@ import json
 
 import numpy as np
 import pytest
+from campus_time import at
 from numpy.testing import assert_allclose
 
 from edge_agent.core.schedule import CommitmentSchedule
 from edge_agent.core.trajectory import TrajectoryGenerator
-from edge_agent.meter.campus_meter import REJOIN_TICKS, FollowingWatch
+from edge_agent.meter.campus_meter import REJOIN_TICKS, FollowingWatch, Reading
 from edge_agent.net.wire import BuildingState, CampusMeter, Decoder, PowerReading
 from leader_console.simulation.simulate import Campus
 
 H = 5.0
-T16 = 16 * 3600.0
+T16 = at("16:00")
 SCHEDULE = CommitmentSchedule.request(300.0, T16, 3600.0, ramp_s=300.0)
 AMBIENT = 32.0
 B3 = 3
@@ -92,7 +93,7 @@ def test_nothing_is_redistributed_outside_an_event(campus: Campus) -> None:
 def test_the_wire_says_who_follows_and_still_reads_v1() -> None:
     reading = PowerReading(sender="B3", seq=0, tick=4, campus_time_s=60.0, wall_time_s=1.0,
                            power_kw=80.0, following=False)
-    assert json.loads(reading.encode())["schema_version"] == 2
+    assert json.loads(reading.encode())["schema_version"] == 3
     decoded = Decoder().decode(reading.encode(), PowerReading, "k", expected_sender="B3")
     assert decoded is not None and decoded.following is False
     old = {k: v for k, v in json.loads(reading.encode()).items() if k != "following"}
@@ -110,11 +111,18 @@ def test_the_wire_says_who_follows_and_still_reads_v1() -> None:
         sender="B1", seq=0, tick=0, campus_time_s=0.0, wall_time_s=1.0, comfort_index=0.5,
         comfort_rate=0.0, input_effect=0.0, temperature_c=24.0, power_kw=100.0,
         ramp_kw_per_s=0.0, measured_comfort_index=0.5).encode())
-    assert decoder.decode(json.dumps({**state, "schema_version": 2}).encode(), BuildingState,
+    assert decoder.decode(json.dumps({**state, "schema_version": 3}).encode(), BuildingState,
                           "s") is None
     assert decoder.counts()["version"] == 2
-    with pytest.raises(ValueError, match="schema_version 2 of BuildingState"):
-        BuildingState.model_validate({**state, "schema_version": 2})
+    with pytest.raises(ValueError, match="less than or equal to 2"):
+        BuildingState.model_validate({**state, "schema_version": 3})
+    # a v2 reading (before the quality and the leader's plan) is a measured one, without a plan
+    v2 = {k: v for k, v in json.loads(reading.encode()).items()
+          if k not in ("quality", "plan_version", "commitment_kw")}
+    decoded = Decoder().decode(json.dumps({**v2, "schema_version": 2}).encode(), PowerReading,
+                               "k")
+    assert decoded is not None and decoded.quality == "measured"
+    assert decoded.commitment_kw is None
 
 
 def test_a_rejoining_building_is_counted_by_its_meter_until_its_share_is_back(
@@ -139,11 +147,13 @@ def test_a_rejoining_building_is_counted_by_its_meter_until_its_share_is_back(
 
 
 def test_the_meter_lists_who_does_not_follow_and_who_rejoined_lately() -> None:
+    def reading(kw: float, following: bool) -> Reading:
+        return Reading(kw, following, "measured", None)
     watch = FollowingWatch()
-    follows = {"B2": (150.0, True), "B3": (80.0, True)}
+    follows = {"B2": reading(150.0, True), "B3": reading(80.0, True)}
     assert watch.lists(0, follows) == ({}, {})
-    assert watch.lists(1, {**follows, "B3": (85.0, False)}) == ({"B3": 85.0}, {})
-    assert watch.lists(2, {**follows, "B3": (90.0, True)}) == ({}, {"B3": 90.0})
+    assert watch.lists(1, {**follows, "B3": reading(85.0, False)}) == ({"B3": 85.0}, {})
+    assert watch.lists(2, {**follows, "B3": reading(90.0, True)}) == ({}, {"B3": 90.0})
     assert watch.lists(2 + REJOIN_TICKS - 1, follows) == ({}, {"B3": 80.0})
     assert watch.lists(2 + REJOIN_TICKS, follows) == ({}, {})
-    assert watch.lists(99, {"B2": None, "B3": (80.0, True)}) == ({}, {})
+    assert watch.lists(99, {"B2": None, "B3": reading(80.0, True)}) == ({}, {})

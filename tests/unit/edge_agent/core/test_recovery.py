@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from campus_time import scenario_schedule
 from numpy.testing import assert_allclose
 
 from edge_agent.core.recovery import (
@@ -20,7 +21,7 @@ from edge_agent.core.recovery import (
     terminal_switch,
     time_to_comfort,
 )
-from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule
+from edge_agent.core.schedule import CommitmentSchedule
 
 # Table 1's campus: S_a = Σ 2Δθ n/(ηR), S_b = Σ 2Δθ C n/η
 AGG = Aggregate(decay=685.3, slope=3.283e7)
@@ -94,7 +95,7 @@ def test_old_plans_stay_valid_and_recover_with_the_default() -> None:
     schedule = CommitmentSchedule.model_validate_json(old)
     assert schedule.recovery == RecoveryChoice()
     assert schedule.recovery.enabled and not schedule.recovers  # ends at 300 kW: no recovery
-    c = SCENARIOS["C"][1]
+    c = scenario_schedule("C")
     assert c.recovers
     assert c.scaled(0.5).recovery == c.recovery  # no explicit cap to scale
     capped = c.model_copy(update={"recovery": RecoveryChoice(cap_kw=200.0)})

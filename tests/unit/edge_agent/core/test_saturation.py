@@ -8,11 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 from campus_files import heat_wave_file
+from campus_time import at, scenario_schedule
 
 from edge_agent.config.campus import parse_campus
 from edge_agent.core import saturation
 from edge_agent.core.recovery import RecoveryChoice
-from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule
+from edge_agent.core.schedule import CommitmentSchedule
 from leader_console.planning.feasibility import feasibility
 from leader_console.planning.preview import preview
 from leader_console.simulation.kpi import event_kpis
@@ -66,7 +67,7 @@ def test_the_accepted_commitment_is_met_at_38_degc(hot: tuple[Path, Campus]) -> 
     _, campus = hot
     # recovery off here: at 38 °C the campus can draw only ~28 kW above baseline, so the
     # default recovery takes six hours to simulate (tests/integration/test_heat_wave_cli.py)
-    schedule = SCENARIOS["A"][1].model_copy(update={"recovery": RecoveryChoice(enabled=False)})
+    schedule = scenario_schedule("A").model_copy(update={"recovery": RecoveryChoice(enabled=False)})
     assert preview(campus, schedule).feasible
     result = simulate(campus, schedule, SimulationOptions(sensor_noise=0.01))
     kpis = event_kpis(result, "A")
@@ -88,10 +89,10 @@ def test_the_leaders_generator_asks_who_follows_for_each_plan(tmp_path: Path) ->
         '           { time = "12:00", temperature = "38.0 degC" }]'))
     config = load_campus(path)
     campus = Campus.from_config(config)
-    night = CommitmentSchedule.request(100.0, 3600.0, 3600.0)
+    night = CommitmentSchedule.request(100.0, at("01:00"), 3600.0)
     generator = TrajectoryGenerator(night, campus.params, campus.leader, 5.0,
                                     following_for=saturation.for_campus(config))
     flexibility = campus.params.flexibility
     assert generator.aggregate.slope_capacity == pytest.approx(float(np.sum(flexibility)))
-    generator.replace_schedule(SCENARIOS["A"][1])  # 16:00, 38 °C
+    generator.replace_schedule(scenario_schedule("A"))  # 16:00, 38 °C
     assert generator.aggregate.slope_capacity == pytest.approx(float(np.sum(flexibility[:3])))

@@ -3,16 +3,16 @@
 from __future__ import annotations
 
 import pytest
+from campus_time import CALENDAR, at, scenario_schedule
 from numpy.testing import assert_allclose
 
-from edge_agent.config.units import parse_clock
-from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule, parse_change, parse_power
+from edge_agent.core.schedule import CommitmentSchedule, parse_change, parse_power
 
-T16 = parse_clock("16:00")
+T16 = at("16:00")
 
 
 def test_scenarios_as_in_the_paper() -> None:
-    a, b, c = (SCENARIOS[k][1] for k in "ABC")
+    a, b, c = (scenario_schedule(k) for k in "ABC")
     assert_allclose(a.level([T16 - 1, T16 + 150, T16 + 300, T16 + 3599, T16 + 3900]),
                     [0, 150, 300, 300, 0])
     # B: revised to 100 kW after 120 s, from the 120 kW reached by then
@@ -24,10 +24,26 @@ def test_scenarios_as_in_the_paper() -> None:
 
 def test_parsing_requests() -> None:
     assert parse_power("300kW") == 300 and parse_power("0.5 MW") == 500
-    change = parse_change("16:02=100kW", 300.0)
+    change = parse_change("16:02=100kW", 300.0, CALENDAR, T16)
     assert (change.time_s, change.level_kw) == (T16 + 120, 100)
+    # HH:MM is the next such local time after the event's start: tomorrow's 15:00
+    assert parse_change("15:00=0kW", 300.0, CALENDAR, T16).time_s == at("15:00") + 86400
+    assert parse_change("2026-07-16T09:00=50kW", 300.0, CALENDAR, T16).level_kw == 50
     with pytest.raises(ValueError):
-        parse_change("16:02", 300.0)
+        parse_change("16:02", 300.0, CALENDAR, T16)
     with pytest.raises(ValueError):
         CommitmentSchedule.model_validate({"changes": [{"time_s": 10, "level_kw": 1},
                                                        {"time_s": 5, "level_kw": 0}]})
+
+
+def test_a_scenario_is_a_pattern_by_local_time_for_any_day() -> None:
+    import datetime as dt
+
+    from edge_agent.core.schedule import SCENARIOS
+    winter = SCENARIOS["A"].on(CALENDAR, dt.date(2026, 1, 14))  # PST: UTC−8
+    summer = scenario_schedule("A")  # PDT: UTC−7
+    assert CALENDAR.format(winter.start_s) == "2026-01-14 16:00 PST"
+    assert CALENDAR.format(summer.start_s) == "2026-07-15 16:00 PDT"
+    assert winter.end_s - winter.start_s == summer.end_s - summer.start_s == 3900.0
+    assert summer.describe(CALENDAR) == ("2026-07-15 16:00 PDT → 300 kW (ramp 300 s); "
+                                         "17:00 → 0 kW (ramp 300 s)")

@@ -109,7 +109,9 @@ def ambient_rate(profile: AmbientProfile, t: float) -> float:
 
 def test_ambient_profile_interpolates_and_holds() -> None:
     profile = AmbientProfile(np.array([0.0, 3600.0]), np.array([20.0, 22.0]))
-    assert_allclose(profile(np.array([-10.0, 1800.0, 7200.0])), [20.0, 21.0, 22.0])
+    # by local time of day, the same every day: 10 s before midnight holds the evening's 22
+    assert_allclose(profile(np.array([-10.0, 1800.0, 7200.0])), [22.0, 21.0, 22.0])
+    assert_allclose(profile(np.array([1800.0 + 86400.0 * 400])), [21.0])
     assert_allclose(ambient_rate(profile, 1800.0), 2.0 / 3600)
     assert_allclose(ambient_rate(profile, 7200.0), 0.0)
 

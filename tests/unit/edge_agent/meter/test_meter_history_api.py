@@ -18,9 +18,7 @@ from edge_agent.meter.history import (
     Interval,
     IntervalAccumulator,
     MeterHistory,
-    calendar_time,
-    day_of,
-    midnight,
+    MeterReading,
 )
 
 
@@ -107,10 +105,10 @@ def test_a_version_1_file_is_migrated_keeping_its_data(tmp_path: Path) -> None:
     db.execute("PRAGMA user_version = 1")
     db.commit()
     db.close()
-    with pytest.raises(HistoryError, match="older than v2; open it once for writing"):
+    with pytest.raises(HistoryError, match="older than v3; open it once for writing"):
         MeterHistory(path, readonly=True)
     with MeterHistory(path) as history:
-        assert history.schema_version == SCHEMA_VERSION == 2
+        assert history.schema_version == SCHEMA_VERSION == 3
         assert history.read(0, 1e9) == [Interval(120.0, 600.0, 10.0, 12, True, None)]
         history.mark_event_day(dt.date(2026, 7, 1), "DR event")
         assert history.event_days() == {dt.date(2026, 7, 1): "DR event"}
@@ -140,9 +138,10 @@ def test_counterfactual_table(tmp_path: Path) -> None:
 
 def test_accumulator_builds_minutes_from_ticks() -> None:
     acc = IntervalAccumulator(step_s=5.0)
-    out = [acc.add(60.0 + 5 * k, 100.0 + k, complete=True) for k in range(12)]
+    out = [acc.add(MeterReading(60.0 + 5 * k, 100.0 + k, complete=True)) for k in range(12)]
     assert out == [None] * 12
-    first = acc.add(120.0, 0.0, complete=False)  # the next minute's first reading closes it
+    # the next minute's first reading closes it
+    first = acc.add(MeterReading(120.0, 0.0, complete=False))
     assert first is not None
     assert first.start_s == 60.0 and first.samples == 12 and first.complete
     assert_allclose(first.mean_kw, 105.5)  # mean of 100 … 111
@@ -155,15 +154,54 @@ def test_accumulator_builds_minutes_from_ticks() -> None:
 def test_accumulator_marks_a_minute_with_missing_ticks_incomplete() -> None:
     acc = IntervalAccumulator(step_s=5.0)
     for k in range(6, 12):  # started mid-minute
-        acc.add(5.0 * k, 50.0, complete=True)
-    partial = acc.add(60.0, 50.0, True)
+        acc.add(MeterReading(5.0 * k, 50.0, complete=True))
+    partial = acc.add(MeterReading(60.0, 50.0, True))
     assert partial is not None and partial.samples == 6 and not partial.complete
     assert_allclose(partial.energy_kwh, 50.0 / 60.0)
 
 
-def test_calendar_time_maps_campus_seconds_onto_the_epochs_date() -> None:
-    epoch = dt.datetime(2026, 7, 1, 9, 30).timestamp()  # wall time the run started
-    t = calendar_time(epoch, 16 * 3600.0)
-    assert dt.datetime.fromtimestamp(t) == dt.datetime(2026, 7, 1, 16, 0)
-    assert day_of(t) == dt.date(2026, 7, 1)
-    assert midnight(dt.date(2026, 7, 2)) - midnight(dt.date(2026, 7, 1)) in (82800, 86400, 90000)
+def test_a_held_or_modelled_reading_makes_the_minute_not_measured() -> None:
+    """Every reading of the minute there, but one building's was held for two ticks and
+    another's modelled once: the interval says who, and is not complete (never a guess)."""
+    acc = IntervalAccumulator(step_s=5.0)
+    for k in range(12):
+        held = ("B3",) if k in (4, 5) else ()
+        modelled = ("B1",) if k == 0 else ()
+        acc.add(MeterReading(600.0 + 5 * k, 700.0, True, held=held, modelled=modelled,
+                             commitment_kw=300.0 if k >= 6 else 0.0, plan_version=1))
+    interval = acc.flush()
+    assert interval is not None and interval.samples == 12
+    assert not interval.complete
+    assert interval.held == ("B3",) and interval.modelled == ("B1",)
+    assert_allclose(interval.commitment_kw, 150.0)  # the mean of what the leader followed
+    assert interval.plan_version == 1
+
+
+def test_followed_commitment_and_quality_are_stored_and_dispatched_days_found(
+        tmp_path: Path) -> None:
+    with MeterHistory(tmp_path / "h.sqlite") as history:
+        history.append(Interval(600.0, 700.0, 700.0 / 60, 12, False, held=("B3", "B4"),
+                                modelled=("B1",), commitment_kw=150.0, plan_version=2))
+        history.append(Interval(660.0, 650.0, 650.0 / 60, 12, True, commitment_kw=0.0))
+        rows = history.read(0.0, 1e4)
+        assert rows[0].held == ("B3", "B4") and rows[0].modelled == ("B1",)
+        assert rows[0].commitment_kw == 150.0 and rows[0].plan_version == 2
+        assert rows[1].held == () and rows[1].commitment_kw == 0.0
+        assert history.dispatched(0.0, 1e4) == [(600.0, 150.0, 2)]
+
+
+def test_a_version_2_file_is_migrated_to_version_3(tmp_path: Path) -> None:
+    path = tmp_path / "v2.sqlite"
+    db = sqlite3.connect(path)
+    for statements in MIGRATIONS[:2]:
+        for statement in statements:
+            db.execute(statement)
+    db.execute("INSERT INTO intervals (start_s, energy_kwh, mean_kw, samples, complete) "
+               "VALUES (60.0, 10.0, 600.0, 12, 1)")
+    db.execute("PRAGMA user_version = 2")
+    db.commit()
+    db.close()
+    with MeterHistory(path) as history:
+        assert history.schema_version == SCHEMA_VERSION == 3
+        (row,) = history.read(0.0, 120.0)
+    assert row.complete and row.held == () and row.commitment_kw is None

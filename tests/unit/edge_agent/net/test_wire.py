@@ -6,8 +6,8 @@ from __future__ import annotations
 import json
 
 import pytest
+from campus_time import scenario_schedule
 
-from edge_agent.core.schedule import SCENARIOS
 from edge_agent.net.wire import BuildingState, CampusMeter, Decoder, LeaderPlan
 
 
@@ -29,7 +29,7 @@ def test_state_round_trip_is_bit_exact() -> None:
 
 
 def test_plan_carries_a_schedule() -> None:
-    schedule = SCENARIOS["B"][1]
+    schedule = scenario_schedule("B")
     plan = LeaderPlan(sender="console", seq=0, tick=0, campus_time_s=0.0, wall_time_s=0.0,
                       plan_version=2, schedule=schedule)
     decoded = Decoder().decode(plan.encode(), LeaderPlan, "dr/c/leader/plan")
@@ -42,7 +42,7 @@ def test_plan_carries_a_schedule() -> None:
     (json.dumps({"sender": "B1"}).encode(), "schema"),
     (json.dumps({**json.loads(make_state().encode()), "extra": 1}).encode(), "schema"),
     (json.dumps({**json.loads(make_state().encode()), "power_kw": "inf"}).encode(), "schema"),
-    (json.dumps({**json.loads(make_state().encode()), "schema_version": 2}).encode(), "version"),
+    (json.dumps({**json.loads(make_state().encode()), "schema_version": 3}).encode(), "version"),
     (make_state(sender="B2").encode(), "sender"),
 ])
 def test_decoder_counts_rejections_and_never_raises(payload: bytes, reason: str) -> None:

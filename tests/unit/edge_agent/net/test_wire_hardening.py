@@ -6,8 +6,8 @@ import json
 from typing import Any
 
 import pytest
+from campus_time import scenario_schedule
 
-from edge_agent.core.schedule import SCENARIOS
 from edge_agent.net.wire import (
     MAX_PAYLOAD_BYTES,
     REJECT_REASONS,
@@ -99,7 +99,7 @@ def test_messages_from_the_future_are_refused_before_they_poison_freshness() -> 
 
 
 def test_plan_and_meter_ranges() -> None:
-    schedule = json.loads(SCENARIOS["A"][1].model_dump_json())
+    schedule = json.loads(scenario_schedule("A").model_dump_json())
     plan = dict(sender="console", seq=0, tick=-1, campus_time_s=0.0, wall_time_s=0.0,
                 plan_version=1, schedule=schedule)
     decoder = Decoder()

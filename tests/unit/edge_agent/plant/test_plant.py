@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from campus_time import at
 
 from edge_agent.config.campus import CampusConfig
 from edge_agent.core.thermal import (
@@ -18,18 +19,18 @@ from edge_agent.core.thermal import (
 from edge_agent.plant.base import Plant, PlantStateError
 from edge_agent.plant.simulated import SimulatedPlant
 
-T16 = 16 * 3600.0
+T16 = at("16:00")
 
 
 def make(campus_config: CampusConfig, t0: float, state: Path | None) -> SimulatedPlant:
     params = BuildingParameters.from_config(campus_config.buildings).subset([3])
-    return SimulatedPlant(params, AmbientProfile.from_config(campus_config.ambient),
+    return SimulatedPlant(params, AmbientProfile.of_campus(campus_config),
                           TemperatureSensor(), t0, state_file=state)
 
 
 def test_simulated_plant_is_the_thermal_plant(campus_config: CampusConfig) -> None:
     params = BuildingParameters.from_config(campus_config.buildings)
-    ambient = AmbientProfile.from_config(campus_config.ambient)
+    ambient = AmbientProfile.of_campus(campus_config)
     t0, h = 15 * 3600.0, 5.0
     plant = SimulatedPlant(params.subset([2]), ambient, TemperatureSensor(), t0, seed=1)
     assert isinstance(plant, Plant)

@@ -3,25 +3,26 @@
 from __future__ import annotations
 
 import contextlib
-import datetime as dt
 import io
 import json
 from pathlib import Path
 
 import pytest
+from campus_time import at
 
 from leader_console.cli import main
 
 
 @pytest.fixture(scope="module")
 def history(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """One simulated 11-day history for the module (the tests only read it)."""
+    """One simulated history of 11 business days for the module (the tests only read it):
+    2026-07-03, the observed Independence Day, is not a business day."""
     path = tmp_path_factory.mktemp("history") / "ucr-campus-meter.sqlite"
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
         assert main(["simulate", "--history-days", "11", "--event-date", "2026-07-15",
                      "--history", str(path)]) == 0
-    assert "15840 intervals of 1 min, 2026-07-01 to 2026-07-15" in out.getvalue()
+    assert "15840 intervals of 1 min, 2026-06-30 to 2026-07-15" in out.getvalue()
     return path
 
 
@@ -54,9 +55,9 @@ def test_baseline_and_settle_commands(history: Path, tmp_path: Path,
 
 
 @pytest.mark.parametrize(("args", "message"), [
-    (["settle", "2026-08-03", "16:00-17:00"], "outside the history (2026-07-01 to 2026-07-15)"),
-    (["settle", "2026-07-03", "16:00-17:00"], "caiso-10in10 needs 10 similar days before "
-                                              "2026-07-03 within 45 days; the history has 2"),
+    (["settle", "2026-08-03", "16:00-17:00"], "outside the history (2026-06-30 to 2026-07-15)"),
+    (["settle", "2026-07-02", "16:00-17:00"], "caiso-10in10 needs 10 similar days before "
+                                              "2026-07-02 within 45 days; the history has 2"),
     (["settle", "2026-07-15"], "EVENT is an OpenADR event id or DATE HH:MM-HH:MM"),
     (["settle", "evt-7"], "no VEN store at"),
     (["baseline", "--event", "2026-07-15", "16-17"], "expected a time of day"),
@@ -107,7 +108,7 @@ def test_settle_an_openadr_event_of_the_ven_store(history: Path, tmp_path: Path,
     from leader_console.openadr.signals import OadrEvent, RequestInterval
     from leader_console.openadr.store import VenStore
 
-    start = dt.datetime(2026, 7, 15, 16, 0).timestamp()
+    start = at("16:00")  # the campus's local 16:00
     event = OadrEvent(event_id="evt-9", modification_number=0, status="far",
                       signal_name="LOAD_DISPATCH", signal_type="delta",
                       intervals=(RequestInterval(start_s=start, duration_s=3600.0,

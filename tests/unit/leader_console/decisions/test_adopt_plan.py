@@ -5,13 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from campus_time import scenario_schedule
 
-from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule
+from edge_agent.core.schedule import CommitmentSchedule
 from edge_agent.net.wire import AcceptedPlan, Decoder
 from leader_console.decisions.adopt import adopted_decision, reconcile
 from leader_console.decisions.log import Decision, DecisionLog
 
-A = SCENARIOS["A"][1]
+A = scenario_schedule("A")
 REVISED = A.with_change(16 * 3600 + 1800, 100.0)
 T = 16.2 * 3600
 

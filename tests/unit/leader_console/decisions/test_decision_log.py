@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule
+from campus_time import at, scenario_schedule
+
+from edge_agent.core.schedule import CommitmentSchedule
 from leader_console.decisions.log import Decision, DecisionLog
 
 
@@ -16,7 +18,7 @@ def decision(version: int, schedule: CommitmentSchedule) -> Decision:
 
 def test_event_log_is_durable_and_skips_a_torn_line(tmp_path: Path) -> None:
     log = DecisionLog(tmp_path / "decisions.jsonl")
-    a = SCENARIOS["A"][1]
+    a = scenario_schedule("A")
     log.append(decision(1, a))
     log.append(decision(2, a.with_change(16 * 3600 + 1800, 100.0)))
     with log.path.open("a") as handle:
@@ -25,6 +27,6 @@ def test_event_log_is_durable_and_skips_a_torn_line(tmp_path: Path) -> None:
     assert [d.plan_version for d in decisions] == [1, 2]
     assert len(problems) == 1 and "unreadable" in problems[0]
     assert log.next_version("ucr-campus") == 3
-    active = log.active("ucr-campus", 16.6 * 3600)
+    active = log.active("ucr-campus", at("16:36"))
     assert active is not None and active.plan_version == 2
-    assert log.active("ucr-campus", 18 * 3600) is None  # the plan has ended
+    assert log.active("ucr-campus", at("18:00")) is None  # the plan has ended

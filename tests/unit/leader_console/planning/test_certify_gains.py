@@ -5,9 +5,9 @@ from __future__ import annotations
 from dataclasses import replace
 
 import pytest
+from campus_time import scenario_schedule
 
 from edge_agent.core.modes import get_mode
-from edge_agent.core.schedule import SCENARIOS
 from leader_console.planning.certify import certify, observer_gains_covered
 from leader_console.simulation.simulate import Campus
 
@@ -26,7 +26,7 @@ def test_both_sides_of_each_condition(k1: float, k2: float, moreno: bool, levant
 
 def observer_check(campus: Campus, k1: float, k2: float) -> tuple[bool, str]:
     control = campus.control.model_copy(update={"observer_k1": k1, "observer_k2": k2})
-    cert = certify(replace(campus, control=control), get_mode("paper"), SCENARIOS["A"][1])
+    cert = certify(replace(campus, control=control), get_mode("paper"), scenario_schedule("A"))
     (check,) = [c for c in cert.checks if c.name.startswith("observer gains")]
     return check.holds, check.detail
 

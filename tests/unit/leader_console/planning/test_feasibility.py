@@ -3,20 +3,20 @@
 from __future__ import annotations
 
 import numpy as np
+from campus_time import at, scenario_schedule
 from numpy.testing import assert_allclose
 
-from edge_agent.config.units import parse_clock
-from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule
+from edge_agent.core.schedule import CommitmentSchedule
 from edge_agent.core.trajectory import leader_trajectory
 from leader_console.planning.feasibility import feasibility
 from leader_console.simulation.simulate import Campus
 
-T16 = parse_clock("16:00")
+T16 = at("16:00")
 
 
 def test_feasibility_ceiling(campus: Campus) -> None:
     model, ambient = campus.params, campus.ambient
-    c = SCENARIOS["C"][1]
+    c = scenario_schedule("C")
     check = feasibility(c, model, 0, ambient)
     # docs/design.md, campus facts: roughly 500–570 kW
     assert check.feasible and 500 < check.ceiling_kw < 570

@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import pytest
+from campus_time import scenario_schedule
 
-from edge_agent.core.schedule import SCENARIOS
 from leader_console.planning.preview import preview
 from leader_console.simulation.simulate import Campus
 
 
 def test_preview_of_scenario_c(campus: Campus) -> None:
-    p = preview(campus, SCENARIOS["C"][1])
+    p = preview(campus, scenario_schedule("C"))
     assert p.feasible and 500 < p.ceiling_kw < 570 and p.binding_building == "B1"
     assert [s.commitment_kw for s in p.stages] == [300, 500, 0]
     for stage in p.stages[:2]:

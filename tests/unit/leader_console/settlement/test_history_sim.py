@@ -10,7 +10,7 @@ import numpy as np
 from numpy.testing import assert_allclose
 
 from edge_agent.core.schedule import SCENARIOS
-from edge_agent.meter.history import MeterHistory, midnight
+from edge_agent.meter.history import MeterHistory
 from leader_console.settlement.history_sim import (
     HistoryOptions,
     day_ambient,
@@ -39,7 +39,7 @@ def test_day_ambient_moves_the_peak_and_keeps_the_coldest_point(campus: Campus) 
 
 
 def test_no_event_load_is_the_models_clipped_baseline_power(campus: Campus) -> None:
-    load, theta = no_event_load(campus, campus.ambient)
+    load, theta = no_event_load(campus, campus.ambient, EVENT_DAY)
     minute = 16 * 60  # 16:00–16:01 at 30 °C: Σ n(θ − θset)/(ηR) over Table 1
     expected = sum(n * (30.0 - s) / (2.5 * r) for n, s, r in
                    [(100, 25, 1.5), (80, 23, 1.25), (100, 24, 1.25), (70, 25, 1.0),
@@ -50,7 +50,7 @@ def test_no_event_load_is_the_models_clipped_baseline_power(campus: Campus) -> N
 
 
 def test_event_day_is_the_counterfactual_minus_the_simulated_reduction(campus: Campus) -> None:
-    _, schedule = SCENARIOS["A"]  # 300 kW 16:00–17:00, 5 min ramps
+    schedule = SCENARIOS["A"].on(campus.calendar, EVENT_DAY)  # 300 kW 16:00–17:00, 5 min ramps
     quiet = HistoryOptions(days=3, event_day=EVENT_DAY, day_noise=0.0, slow_noise=0.0,
                            white_noise=0.0, peak_std_c=0.0)
     sim = simulate_history(campus, schedule, quiet)
@@ -67,13 +67,13 @@ def test_event_day_is_the_counterfactual_minus_the_simulated_reduction(campus: C
 
 
 def test_written_history_holds_the_days_and_the_truth(campus: Campus, tmp_path: Path) -> None:
-    _, schedule = SCENARIOS["A"]
+    schedule = SCENARIOS["A"].on(campus.calendar, EVENT_DAY)
     sim = simulate_history(campus, schedule, HistoryOptions(days=4, event_day=EVENT_DAY))
     path = tmp_path / "h.sqlite"
     with MeterHistory(path) as history:
-        assert write_history(history, sim, 5.0) == 4 * 1440
+        assert write_history(history, sim, 5.0, campus) == 4 * 1440
     with MeterHistory(path, readonly=True) as history:
-        start = midnight(EVENT_DAY)
+        start = campus.calendar.midnight(EVENT_DAY)
         rows = history.read(start + 16 * 3600.0, start + 16 * 3600.0 + 60.0)
         assert rows[0].samples == 12 and rows[0].complete and rows[0].ambient_c is not None
         assert_allclose(rows[0].mean_kw, sim.metered_kw[-1][16 * 60])
@@ -83,7 +83,7 @@ def test_written_history_holds_the_days_and_the_truth(campus: Campus, tmp_path: 
 
 
 def test_weekend_days_draw_less_when_included(campus: Campus) -> None:
-    _, schedule = SCENARIOS["A"]
+    schedule = SCENARIOS["A"].on(campus.calendar, EVENT_DAY)
     quiet = HistoryOptions(days=7, event_day=EVENT_DAY, weekends=True, day_noise=0.0,
                            slow_noise=0.0, white_noise=0.0, peak_std_c=0.0)
     sim = simulate_history(campus, schedule, quiet)

@@ -14,22 +14,23 @@ from leader_console.simulation.simulate import Campus
 EVENT_DAY = dt.date(2026, 7, 15)
 
 
-def test_event_window_runs_from_the_first_change_to_the_last() -> None:
-    _, c = SCENARIOS["C"]
-    window = event_window(c, EVENT_DAY)
+def test_event_window_runs_from_the_first_change_to_the_last(campus: Campus) -> None:
+    c = SCENARIOS["C"].on(campus.calendar, EVENT_DAY)
+    window = event_window(c, campus.calendar)
     assert window.label() == "2026-07-15 16:00-18:00"
 
 
 def test_predicted_credit_on_a_history_like_the_plan_day(campus: Campus, tmp_path: Path) -> None:
-    _, schedule = SCENARIOS["A"]
+    schedule = SCENARIOS["A"].on(campus.calendar, EVENT_DAY)
     path = tmp_path / "h.sqlite"
     with MeterHistory(path) as history:  # 10 ordinary days, then the day we plan for
         write_history(history, simulate_history(
-            campus, schedule, HistoryOptions(days=11, event_day=EVENT_DAY)), 5.0)
+            campus, schedule, HistoryOptions(days=11, event_day=EVENT_DAY)), 5.0, campus)
     with MeterHistory(path, readonly=True) as history:
-        credited = predicted_credit(history, schedule, EVENT_DAY, campus)
-        pjm = predicted_credit(history, schedule, EVENT_DAY, campus, "pjm-high4of5")
-        too_early = predicted_credit(history, schedule, dt.date(2026, 7, 6), campus)
+        credited = predicted_credit(history, schedule, campus)
+        pjm = predicted_credit(history, schedule, campus, "pjm-high4of5")
+        too_early = predicted_credit(
+            history, SCENARIOS["A"].on(campus.calendar, dt.date(2026, 7, 6)), campus)
     # the commitment's mean over 16:00–17:00 with its 5 min ramp in: 300·(55 + 2.5)/60 kW;
     # on a day like the history's the settlement rules credit that within 5 %
     committed = 300.0 * 57.5 / 60.0

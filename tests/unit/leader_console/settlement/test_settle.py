@@ -11,15 +11,19 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from edge_agent.clock.calendar import UTC
 from edge_agent.core.schedule import CommitmentSchedule
-from edge_agent.meter.history import Interval, MeterHistory, midnight
+from edge_agent.meter.history import Interval, MeterHistory
 from leader_console.decisions.log import Decision, DecisionLog, logged_commitment
 from leader_console.openadr.settlement import from_ven, ven_event
 from leader_console.settlement.baseline import BaselineError, EventWindow
 from leader_console.settlement.settle import render, settle
 
+midnight = UTC.midnight  # these tests check the rules on a UTC campus
+
 EVENT_DAY = dt.date(2026, 7, 15)  # a Wednesday
 WINDOW = EventWindow(EVENT_DAY, 16 * 3600.0, 17 * 3600.0)
+T16 = midnight(EVENT_DAY) + 16 * 3600.0  # the campus instant of 16:00 that day
 
 
 def _write_day(history: MeterHistory, day: dt.date, kw: np.ndarray,
@@ -50,7 +54,7 @@ def history(tmp_path: Path) -> Iterator[MeterHistory]:
 
 
 def test_settle_per_interval_and_totals(history: MeterHistory) -> None:
-    schedule = CommitmentSchedule.request(300.0, 16 * 3600.0, 3600.0, 0.0)
+    schedule = CommitmentSchedule.request(300.0, T16, 3600.0, 0.0)
     result = settle(history, WINDOW, "caiso-10in10", schedule.level, "test", 900.0)
     assert [r.start_s / 3600 for r in result.rows] == [16.0, 16.25, 16.5, 16.75]
     assert_allclose([r.baseline_kw for r in result.rows], 1000.0)
@@ -81,10 +85,10 @@ def test_settle_hourly_with_unknown_commitment(history: MeterHistory) -> None:
 
 def test_commitment_comes_from_the_decision_log(tmp_path: Path) -> None:
     log = DecisionLog(tmp_path / "decisions.jsonl")
-    schedule = CommitmentSchedule.request(250.0, 16 * 3600.0, 3600.0, 300.0)
-    made = dt.datetime(2026, 7, 15, 15, 50).timestamp()
+    schedule = CommitmentSchedule.request(250.0, T16, 3600.0, 300.0)
+    made = T16 - 600.0
     log.append(Decision(campus="ucr-campus", operator="fm", action="start", plan_version=1,
-                        wall_time_s=made, campus_time_s=15 * 3600.0, schedule=schedule,
+                        wall_time_s=made, campus_time_s=made, schedule=schedule,
                         request="start --reduce 250kW", preview={}))
     found, source = logged_commitment(log, "ucr-campus", WINDOW)
     assert found == schedule and "plan v1" in source
@@ -100,7 +104,7 @@ def test_a_ven_event_without_a_store_is_a_clear_error(tmp_path: Path) -> None:
 
 
 def _ven_row(status: str) -> SimpleNamespace:
-    start = dt.datetime(2026, 7, 15, 16, 0).timestamp()
+    start = T16
     intervals = (SimpleNamespace(start_s=start, duration_s=1800.0, reduce_kw=300.0),
                  SimpleNamespace(start_s=start + 1800.0, duration_s=1800.0, reduce_kw=100.0))
     event = SimpleNamespace(start_s=start, duration_s=3600.0, intervals=intervals)
@@ -108,7 +112,7 @@ def _ven_row(status: str) -> SimpleNamespace:
 
 
 def test_ven_event_window_and_commitment() -> None:
-    t = np.array([16 * 3600.0 + 60.0, 16 * 3600.0 + 2400.0, 17 * 3600.0 + 60.0])
+    t = np.array([T16 + 60.0, T16 + 2400.0, T16 + 3660.0])
     row = _ven_row("opted-in")
     answer = SimpleNamespace(commit_kw=250.0, who="fm", automatic=False)
     window, committed, source = from_ven("evt-1", row, (row, answer))
@@ -123,3 +127,21 @@ def test_ven_event_window_and_commitment() -> None:
     assert_allclose(out(t), 0.0) and source.endswith("opted out")
     _, unknown, source = from_ven("evt-1", _ven_row("pending"), None)
     assert unknown is None and source.startswith("unknown")
+
+
+def test_the_commitment_is_what_the_leader_followed_in_the_meter_history(tmp_path: Path) -> None:
+    """Whoever made the plan (a console, another console, the VEN), the history records what
+    the leader followed each minute; settle takes that, and the day is a dispatched day."""
+    from leader_console.settlement.baseline import dispatched_days
+    from leader_console.settlement.settle import followed_commitment
+    with MeterHistory(tmp_path / "h.sqlite") as history:
+        history.extend(Interval(T16 + 60.0 * m, 700.0, 700.0 / 60, 12, True,
+                                commitment_kw=150.0 if m < 30 else 300.0, plan_version=3)
+                       for m in range(60))
+        followed, source = followed_commitment(history, WINDOW)
+        assert followed is not None and "plan v3" in source
+        assert_allclose(followed(np.array([T16 + 600.0, T16 + 2700.0])), [150.0, 300.0])
+        assert dispatched_days(history, EventWindow(EVENT_DAY + dt.timedelta(days=7),
+                                                    16 * 3600.0, 17 * 3600.0)) == {EVENT_DAY}
+        empty = EventWindow(EVENT_DAY + dt.timedelta(days=1), 16 * 3600.0, 17 * 3600.0)
+        assert followed_commitment(history, empty)[0] is None

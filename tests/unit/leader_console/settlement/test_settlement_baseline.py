@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from edge_agent.meter.history import Interval, MeterHistory, midnight
+from edge_agent.clock.calendar import UTC
+from edge_agent.meter.history import Interval, MeterHistory
 from leader_console.settlement.baseline import (
     BaselineError,
     DayLoads,
@@ -19,6 +20,8 @@ from leader_console.settlement.baseline import (
     high_4_of_5,
     window_baseline,
 )
+
+midnight = UTC.midnight  # these tests check the rules on a UTC campus
 
 EVENT_DAY = dt.date(2026, 7, 15)  # a Wednesday
 WINDOW = EventWindow(EVENT_DAY, 16 * 3600.0, 17 * 3600.0)  # adjustment window 12:00–15:00

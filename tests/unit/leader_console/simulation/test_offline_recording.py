@@ -8,10 +8,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from campus_time import scenario_schedule
 from numpy.testing import assert_allclose
 from rerun.chunk import RrdReader
 
-from edge_agent.core.schedule import SCENARIOS
 from edge_agent.dashboard import schema as d
 from leader_console.simulation.recording import (
     read_scalar_series,
@@ -30,7 +30,7 @@ def rerun_on(monkeypatch: pytest.MonkeyPatch) -> None:
 # (a) -----------------------------------------------------------------------------------------
 def test_simulation_recording_holds_the_values_the_simulator_used(
         campus: Campus, tmp_path: Path) -> None:
-    result = simulate(campus, SCENARIOS["A"][1],
+    result = simulate(campus, scenario_schedule("A"),
                       SimulationOptions(mode="meter-campus", lead_s=300, tail_s=300))
     path = write_simulation_rrd(result, tmp_path / "a.rrd", scenario="A")
     series = read_scalar_series(path)

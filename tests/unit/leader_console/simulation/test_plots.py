@@ -6,11 +6,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from campus_time import CALENDAR, at, scenario_schedule
 from matplotlib import image
 
 from edge_agent.config.campus import load_campus
-from edge_agent.config.units import parse_clock
-from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule
+from edge_agent.core.schedule import CommitmentSchedule
 from leader_console.simulation.plots import FIGURE_NAMES, scenario_name, thin, write_figures
 from leader_console.simulation.simulate import Campus, SimulationOptions, SimulationResult, simulate
 
@@ -20,7 +20,7 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 @pytest.fixture(scope="module")
 def short_result() -> SimulationResult:
     campus = Campus.from_config(load_campus())
-    schedule = CommitmentSchedule.request(300.0, parse_clock("16:00"), 600.0, ramp_s=120.0)
+    schedule = CommitmentSchedule.request(300.0, at("16:00"), 600.0, ramp_s=120.0)
     return simulate(campus, schedule, SimulationOptions(
         mode="meter-campus", sensor_noise=0.01, quantization=0.0, seed=0,
         lead_s=300.0, tail_s=300.0))
@@ -40,8 +40,8 @@ def test_write_figures_writes_five_nonblank_pngs(short_result: SimulationResult,
 
 
 def test_scenario_is_recognised_for_titles() -> None:
-    assert scenario_name(SCENARIOS["B"][1]) == "B"
-    assert scenario_name(CommitmentSchedule.request(1.0, 0.0, 60.0)) is None
+    assert scenario_name(scenario_schedule("B"), CALENDAR) == "B"
+    assert scenario_name(CommitmentSchedule.request(1.0, 0.0, 60.0), CALENDAR) is None
 
 
 def test_thin_keeps_the_extremes_of_a_chattering_signal() -> None:

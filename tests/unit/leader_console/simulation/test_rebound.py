@@ -6,9 +6,10 @@ from typing import Any
 
 import numpy as np
 import pytest
+from campus_time import scenario_schedule
 
 from edge_agent.core.recovery import RecoveryChoice
-from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule
+from edge_agent.core.schedule import CommitmentSchedule
 from leader_console.planning.preview import preview
 from leader_console.simulation.kpi import event_kpis
 from leader_console.simulation.rebound import plan_recovery, snap_back
@@ -27,7 +28,7 @@ def run(campus: Campus, schedule: CommitmentSchedule, **options: Any
 
 @pytest.fixture(scope="module")
 def scenario_c(campus: Campus) -> tuple[SimulationResult, dict[str, Any]]:
-    return run(campus, SCENARIOS["C"][1])
+    return run(campus, scenario_schedule("C"))
 
 
 def test_default_cap_is_held_and_comfort_returns_when_predicted(
@@ -53,7 +54,7 @@ def test_default_cap_is_held_and_comfort_returns_when_predicted(
 def test_without_recovery_comfort_stays_up_and_the_snap_back_peaks(
         campus: Campus, scenario_c: tuple[SimulationResult, dict[str, Any]]) -> None:
     result, kpis = scenario_c
-    _, off = run(campus, with_choice(SCENARIOS["C"][1], enabled=False))
+    _, off = run(campus, with_choice(scenario_schedule("C"), enabled=False))
     assert not off["recovery"]["enabled"]
     assert off["recovery"]["time_to_comfort_s"] is None  # 30 min later ε is still ~0.58
     assert off["recovery"]["comfort_gap_end"] > 0.07
@@ -64,7 +65,7 @@ def test_without_recovery_comfort_stays_up_and_the_snap_back_peaks(
 
 
 def test_recover_by_time_sets_the_cap_and_is_met(campus: Campus) -> None:
-    schedule = with_choice(SCENARIOS["A"][1], within_s=3600.0)
+    schedule = with_choice(scenario_schedule("A"), within_s=3600.0)
     plan = plan_recovery(schedule, campus.params, campus.leader, campus.ambient)
     assert plan.feasible and 150.0 < plan.cap_kw < plan.max_cap_kw
     assert abs(plan.time_to_comfort_s - 3600.0) < 1.0
@@ -75,7 +76,7 @@ def test_recover_by_time_sets_the_cap_and_is_met(campus: Campus) -> None:
 
 
 def test_impossible_pairs_are_refused(campus: Campus) -> None:
-    c = SCENARIOS["C"][1]
+    c = scenario_schedule("C")
     pair = plan_recovery(with_choice(c, cap_kw=250.0, within_s=7200.0), campus.params,
                          campus.leader, campus.ambient)
     assert not pair.feasible and "needs more than the cap of 250 kW" in pair.problem

@@ -6,8 +6,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from campus_time import MIDNIGHT, scenario_schedule
 
-from edge_agent.core.schedule import SCENARIOS
 from leader_console.simulation.kpi import event_kpis
 from leader_console.simulation.simulate import Campus, SimulationOptions, SimulationResult, simulate
 
@@ -16,7 +16,7 @@ def run(campus: Campus, scenario: str, **options: Any) -> tuple[SimulationResult
     # the leader still recovers after the event; simulating only its first 30 min keeps these
     # tests quick (simulation/test_rebound.py follows the recovery to its end)
     options.setdefault("follow_recovery", False)
-    result = simulate(campus, SCENARIOS[scenario][1], SimulationOptions(**options))
+    result = simulate(campus, scenario_schedule(scenario), SimulationOptions(**options))
     return result, event_kpis(result, scenario)
 
 
@@ -85,15 +85,15 @@ def test_scenario_b_revision_and_c_second_stage_take_effect(campus: Campus) -> N
     result, _ = run(campus, "B")
     reduction = (result.counterfactual - result.power).sum(axis=1)
     t = result.time
-    at = lambda clock: reduction[np.searchsorted(t, clock)]  # noqa: E731
+    at = lambda clock: reduction[np.searchsorted(t, MIDNIGHT + clock)]  # noqa: E731
     assert abs(at(16.5 * 3600) - 100) < 3
     result, _ = run(campus, "C")
     reduction = (result.counterfactual - result.power).sum(axis=1)
     t = result.time
-    assert abs(reduction[np.searchsorted(t, 16.9 * 3600)] - 300) < 3
-    assert abs(reduction[np.searchsorted(t, 17.9 * 3600)] - 500) < 3
+    assert abs(reduction[np.searchsorted(t, MIDNIGHT + 16.9 * 3600)] - 300) < 3
+    assert abs(reduction[np.searchsorted(t, MIDNIGHT + 17.9 * 3600)] - 500) < 3
     # after the event the recovery draws up to its cap (250 kW) above baseline
-    assert -250 <= reduction[np.searchsorted(t, 18.4 * 3600)] < -230
+    assert -250 <= reduction[np.searchsorted(t, MIDNIGHT + 18.4 * 3600)] < -230
 
 
 def test_same_seed_same_result(campus: Campus) -> None:
