@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import logging
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,6 +25,7 @@ import zenoh
 
 from edge_agent.checkpoint import ObserverCheckpointFile
 from edge_agent.clock.campus_clock import CampusClock
+from edge_agent.clock.offset import ClockAlarm
 from edge_agent.config.campus import CampusConfig
 from edge_agent.config.digest import campus_digest
 from edge_agent.core import saturation
@@ -31,8 +33,9 @@ from edge_agent.core.consensus import ConsensusCore
 from edge_agent.core.graph import CommunicationGraph
 from edge_agent.core.modes import get_mode
 from edge_agent.core.schedule import CommitmentSchedule
-from edge_agent.core.thermal import BuildingParameters
+from edge_agent.core.thermal import AmbientProfile, BuildingParameters
 from edge_agent.core.trajectory import TrajectoryGenerator
+from edge_agent.core.weather import WeatherSource
 from edge_agent.leader import IDLE_SCHEDULE, LeaderReference
 from edge_agent.leader_checkpoint import LeaderCheckpointFile
 from edge_agent.link import AgentLink
@@ -45,6 +48,7 @@ from edge_agent.tick_record import TickRecord
 if TYPE_CHECKING:  # only with --rrd/--viewer, imported where used
     from edge_agent.dashboard.stream import DashboardStream
     from edge_agent.dashboard_feed import DashboardFeed
+    from edge_agent.net.metrics import AgentMetrics  # only with --metrics
 
 @dataclass(frozen=True)
 class AgentSettings:
@@ -64,6 +68,10 @@ class AgentSettings:
     on_tick: Callable[[], object] | None = None  # after every tick: the systemd watchdog
     # the leader: its accepted plan and trajectory state (edge_agent.leader_checkpoint)
     leader_state: Path | None = None
+    # the leader: the ambient its feasibility uses (its own outdoor-air point, --weather, or
+    # the campus file's profile: edge_agent/core/weather.py)
+    weather: WeatherSource | None = None
+    metrics: AgentMetrics | None = None  # --metrics: Prometheus (edge_agent/net/metrics.py)
 
 
 class EdgeAgent:
@@ -95,16 +103,17 @@ class EdgeAgent:
             campus_digest=campus_digest(campus))
         leader = None
         if self.is_leader:
+            weather = settings.weather or WeatherSource(AmbientProfile.of_campus(campus))
             leader = LeaderReference(TrajectoryGenerator(
                 settings.schedule or IDLE_SCHEDULE, params, graph.leader, self.step_s,
                 campus_loop=self.mode.campus_loop,
                 loop_time_constant=campus.control.campus_loop_time_constant,
                 loop_authority=campus.control.campus_loop_authority,
-                following_for=saturation.for_campus(campus)),
+                following_for=saturation.for_campus(campus, weather.ambient)),
                 self.link, self.mode.campus_loop, self.log,
                 None if settings.leader_state is None else LeaderCheckpointFile(
                     settings.leader_state, campus_digest(campus), self.log),
-                campus.calendar)
+                campus.calendar, weather)
         observer_file = None
         if settings.observer_state is not None and self.mode.estimator == "meter":
             observer_file = ObserverCheckpointFile(settings.observer_state, self.log)
@@ -119,6 +128,8 @@ class EdgeAgent:
             from edge_agent.dashboard_feed import DashboardFeed
             self.dashboard = DashboardFeed(dashboard, self.model, self.log)
         self.ticks_done = 0
+        # its own clock against its neighbours': an ERROR while it is off (clock/offset.py)
+        self.clock_alarm = ClockAlarm(self.decoder.clock, self.step_s / settings.clock.time_scale)
 
     @property
     def decoder(self) -> Decoder:
@@ -180,8 +191,13 @@ class EdgeAgent:
                 t = clock.tick_time(k, h)
                 if not clock.sleep_until(t, stop):
                     break
+                lag_s = time.time() - clock.wall_time(t)
+                stale_before = self.tick.stale_inputs
                 row = self.tick.run(k, t, self.ticks_done, stop)
                 self._keep(row, record)
+                self._measure(row, lag_s, self.tick.stale_inputs - stale_before)
+                if (alarm := self.clock_alarm.check()) is not None:
+                    self.log.log(*alarm)
                 if t >= next_progress:
                     self._progress(row)
                     next_progress = t + self.settings.progress_every_s
@@ -199,6 +215,16 @@ class EdgeAgent:
         self.ticks_done += 1
         if self.settings.on_tick is not None:
             self.settings.on_tick()
+
+    def _measure(self, row: TickRecord, lag_s: float, stale: int) -> None:
+        metrics = self.settings.metrics
+        if metrics is None:
+            return
+        leader = self.tick.leader
+        metrics.observe(lag_s, stale, row.following, row.isolated, row.guard, row.fault,
+                        row.power_kw, row.temperature_c, self.tick.plant_round_trip_s,
+                        None if leader is None else leader.followed_at(row.time_s),
+                        self.decoder.counts())
 
     def _progress(self, row: TickRecord) -> None:
         self.log.info("t=%s P=%.1f kW u=%+.3f kW/s stale=%d rejected=%s",

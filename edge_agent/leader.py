@@ -17,6 +17,7 @@ from edge_agent.clock.calendar import UTC, CampusCalendar
 from edge_agent.core.consensus import PlanReference
 from edge_agent.core.schedule import Change, CommitmentSchedule
 from edge_agent.core.trajectory import TrajectoryGenerator
+from edge_agent.core.weather import LiveReading, WeatherSource
 from edge_agent.leader_checkpoint import LeaderCheckpointFile, capture, resume
 from edge_agent.link import AgentLink
 
@@ -39,10 +40,14 @@ class LeaderReference:
 
     def __init__(self, generator: TrajectoryGenerator, link: AgentLink, campus_loop: bool,
                  log: logging.Logger, checkpoint: LeaderCheckpointFile | None = None,
-                 calendar: CampusCalendar = UTC) -> None:
+                 calendar: CampusCalendar = UTC, weather: WeatherSource | None = None) -> None:
         """``checkpoint``: the accepted plan and the trajectory's state, saved every tick and
-        resumed at the first (a restarted leader needs no console to resend its plan)."""
+        resumed at the first (a restarted leader needs no console to resend its plan);
+        ``weather``: what the feasibility of a new plan evaluates (fed the leader's own
+        outdoor-air readings)."""
         self.generator = generator
+        self.weather = weather
+        self._weather_named = ""
         self.calendar = calendar  # how its log lines show times
         self.link = link
         self.campus_loop = campus_loop
@@ -94,10 +99,22 @@ class LeaderReference:
                              ", ".join(sorted(outside)) or "none")
             self._outside = outside
 
-    def inputs(self, k: int, t: float, ambient: float, deadline: float, stop: threading.Event
-               ) -> LeaderInputs:
+    def _observe_weather(self, t: float, ambient: float, measured: bool) -> None:
+        if self.weather is None:
+            return
+        self.weather.advance(t)
+        if measured:
+            self.weather.observe(LiveReading(self.link.building, t, ambient))
+        source = self.weather.ambient().source.split(" (")[0]
+        if source != self._weather_named:
+            self.log.info("%s: feasibility weather: %s", self.calendar.format(t), source)
+            self._weather_named = source
+
+    def inputs(self, k: int, t: float, ambient: float, deadline: float, stop: threading.Event,
+               outdoor_air_measured: bool = False) -> LeaderInputs:
         if not self._resumed:
             self._resume(t)
+        self._observe_weather(t, ambient, outdoor_air_measured)
         self._apply_newest_plan()
         self.link.set_accepted(self.plan_version, self.generator.schedule, k, t)
         meter_kw: float | None = None

@@ -54,6 +54,8 @@ class ControlTick:
         self.fault: str | None = None  # the reading guard's verdict, published in the state
         self._following = True
         self.log = logging.getLogger(f"edge_agent.{building}")
+        # wall seconds of the last plant read and command (a BMS's round trips: the metrics)
+        self.plant_round_trip_s = {"read": 0.0, "command": 0.0}
 
     @property
     def plan_version(self) -> int | None:
@@ -106,7 +108,10 @@ class ControlTick:
         return rows, lags
 
     def run(self, k: int, t: float, ticks_done: int, stop: threading.Event) -> TickRecord:
-        verdict = self._guarded(self.plant.read(t))
+        began = time.perf_counter()
+        measurement = self.plant.read(t)
+        self.plant_round_trip_s["read"] = time.perf_counter() - began
+        verdict = self._guarded(measurement)
         reading = verdict.measurement  # never a bad value: the last good one is held
         temperature = np.array([reading.temperature_c])
         power = np.array([reading.power_kw])
@@ -120,16 +125,19 @@ class ControlTick:
         leader: LeaderInputs | None = None
         plan = PlanReference()
         if self.leader is not None:
-            leader = self.leader.inputs(k, t, reading.ambient_c, deadline, stop)
+            leader = self.leader.inputs(k, t, reading.ambient_c, deadline, stop,
+                                        reading.ambient_measured)
             self.stale_inputs += leader.stale
             plan = leader.plan
         result = self.core.step(temperature, power, reading.ambient_c, rows, plan, alive)
         ramp = float(result.ramp[0])
+        began = time.perf_counter()
         if verdict.following:
             self.plant.command_ramp(ramp, t, self.core.step_s)
         else:  # the BMS has the actuator: following = 0, the neighbours drop this building
             ramp = release_ramp(self.model, result, reading, self.core.step_s)
             self.plant.release(ramp, t, self.core.step_s)
+        self.plant_round_trip_s["command"] = time.perf_counter() - began
         shared = [float(v) for v in result.shared[0]]
         if not verdict.following:
             shared[3] = 0.0  # FOLLOWING

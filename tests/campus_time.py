@@ -32,3 +32,8 @@ def scenario_schedule(name: str, day: dt.date = REFERENCE_DAY) -> CommitmentSche
 def iso(t: float) -> str:
     """``t`` as the processes' ``--start`` takes it."""
     return CALENDAR.iso(t)
+
+
+def hhmm(t: float) -> str:
+    """``16:07:05``: the local time of day of ``t``, for test reports."""
+    return CALENDAR.format_time(t)

@@ -203,7 +203,7 @@ class RunningCampus:
         from edge_agent.core.modes import DEFAULT_MODE
 
         self.procs, self.campus, self.record_dir = procs, campus, record_dir
-        self.clock = CampusClock(epoch=time.time() + warmup_s, start_s=start_s,
+        self.clock = CampusClock(epoch=time.time() + warmup_s, origin_s=start_s,
                                  time_scale=time_scale)
         common = ["--time-scale", repr(time_scale), "--epoch", repr(self.clock.epoch),
                   "--start", iso(start_s), "--duration", repr(duration_s),

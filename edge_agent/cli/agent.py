@@ -34,19 +34,29 @@ from edge_agent.bms.points import PointsError
 from edge_agent.cli.args import (
     add_clock_arguments,
     add_log_level_argument,
+    add_metrics_argument,
     add_version_argument,
+    add_weather_argument,
     add_zenoh_arguments,
     positive_int,
+    weather_source,
     zenoh_options,
 )
 from edge_agent.cli.exit_codes import EXIT_RUNTIME, EXIT_USAGE
-from edge_agent.cli.lifecycle import Notifier, install_stop_handlers, run_service, setup_logging
+from edge_agent.cli.lifecycle import (
+    Notifier,
+    install_stop_handlers,
+    run_service,
+    serve_metrics,
+    setup_logging,
+)
 from edge_agent.clock.campus_clock import CampusClock
 from edge_agent.clock.offset import apply_injected_offset
 from edge_agent.config.campus import DEFAULT_CAMPUS, CampusConfig, ConfigError, load_campus
 from edge_agent.core.modes import DEFAULT_MODE, MODES
 from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule
 from edge_agent.core.thermal import AmbientProfile, BuildingParameters, TemperatureSensor
+from edge_agent.core.weather import WeatherSource
 from edge_agent.net.session import close_session, open_session
 from edge_agent.plant.base import Plant, PlantStateError
 from edge_agent.plant.replay import ReplayAdapter
@@ -101,6 +111,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--wait-fraction", type=float, default=0.4, metavar="F",
                         help="wait at most F of the period for neighbours' messages of the "
                              "previous tick (default 0.4)")
+    add_weather_argument(parser)
+    add_metrics_argument(parser)
     add_log_level_argument(parser)
     dash = parser.add_argument_group("dashboard (Rerun)")
     dash.add_argument("--rrd", type=Path, metavar="FILE.rrd",
@@ -157,8 +169,9 @@ def make_plant(args: argparse.Namespace, campus: CampusConfig, clock: CampusCloc
 
 
 def agent_settings(args: argparse.Namespace, clock: CampusClock,
-                   schedule: CommitmentSchedule | None) -> AgentSettings:
-    return AgentSettings(mode=args.mode, clock=clock, duration_s=args.duration,
+                   schedule: CommitmentSchedule | None, weather: WeatherSource | None = None
+                   ) -> AgentSettings:
+    return AgentSettings(weather=weather, mode=args.mode, clock=clock, duration_s=args.duration,
                          wait_fraction=args.wait_fraction, record=args.record, schedule=schedule,
                          observer_state=None if args.plant_state is None else
                          args.plant_state.with_name(args.plant_state.name + ".observer"),
@@ -214,11 +227,13 @@ def run_agent(args: argparse.Namespace, campus: CampusConfig, plant: Plant,
         dashboard = open_dashboard(args)
         if dashboard is not None:
             resources.callback(close_dashboard, dashboard, stop, log)
+        metrics = serve_metrics(args.metrics, campus.name, args.building, resources, log)
         session = open_session(options, log)
         resources.callback(close_session, session)
-        agent = EdgeAgent(campus, args.building, plant, session,
-                          dataclasses.replace(settings, on_tick=notifier.watchdog), log,
-                          dashboard)
+        settings_now = dataclasses.replace(
+            settings, on_tick=notifier.watchdog,
+            metrics=None if metrics is None else metrics.for_agent())
+        agent = EdgeAgent(campus, args.building, plant, session, settings_now, log, dashboard)
         resources.callback(agent.close)
         agent.declare()
         notifier.ready(f"{args.building}: session open, {options.describe()}")
@@ -230,7 +245,8 @@ def run_agent(args: argparse.Namespace, campus: CampusConfig, plant: Plant,
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
     log = setup_logging(args.building, args.log_level)
     apply_injected_offset()  # tests only: a host whose clock is off (edge_agent.clock.offset)
     try:
@@ -238,6 +254,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         campus.building(args.building)
         clock = CampusClock.from_args(args.epoch, args.start, args.time_scale, campus.calendar)
         schedule = load_schedule(args, campus, clock)
+        weather = None if campus.leader != args.building else weather_source(
+            parser, args, campus, campus.calendar.day_of(clock.campus_time()).year)
     except (ConfigError, KeyError, ValueError) as exc:
         log.error("%s", exc)
         return EXIT_USAGE
@@ -247,7 +265,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (PlantStateError, PointsError, RuntimeError) as exc:
         log.error("%s", exc)
         return EXIT_RUNTIME if isinstance(exc, RuntimeError) else EXIT_USAGE
-    return run_agent(args, campus, plant, agent_settings(args, clock, schedule), stop, log)
+    return run_agent(args, campus, plant, agent_settings(args, clock, schedule, weather), stop,
+                     log)
 
 
 if __name__ == "__main__":

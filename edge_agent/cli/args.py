@@ -16,7 +16,10 @@ from typing import Any
 import zenoh
 
 from edge_agent import __version__
-from edge_agent.config.campus import DEFAULT_CAMPUS
+from edge_agent.config.campus import DEFAULT_CAMPUS, CampusConfig
+from edge_agent.config.weather_file import WeatherFileError, read_weather_file
+from edge_agent.core.thermal import AmbientProfile
+from edge_agent.core.weather import WeatherSource, with_forecast
 from edge_agent.net.endpoint_policy import require_secure
 from edge_agent.net.session import DEFAULT_ROUTER, ZenohMode, ZenohOptions
 
@@ -104,3 +107,43 @@ def zenoh_options(args: argparse.Namespace) -> ZenohOptions:
         return options
     require_secure(config, getattr(args, "insecure", False))
     return options
+
+
+def add_weather_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--weather", type=Path, metavar="FILE",
+                        help="a forecast of the outdoor temperature (CSV time,temperature_c or "
+                             "EPW) for feasibility and previews; a live outdoor-air point wins "
+                             "over it, it wins over the campus file's daily profile")
+
+
+def weather_source(parser: argparse.ArgumentParser, args: argparse.Namespace,
+                   campus: CampusConfig, year: int) -> WeatherSource:
+    """The campus's weather: ``--weather`` (a typical-year EPW laid onto ``year``) over its
+    daily profile; a bad file is one argparse line."""
+    profile = AmbientProfile.of_campus(campus)
+    path: Path | None = getattr(args, "weather", None)
+    if path is None:
+        return WeatherSource(profile)
+    try:
+        times, temps = read_weather_file(path, campus.calendar, year)
+    except WeatherFileError as exc:
+        parser.error(f"--weather: {exc}")
+    return WeatherSource(profile, with_forecast(profile, times, temps, path.name))
+
+
+def metrics_endpoint(text: str) -> tuple[str, int]:
+    """``PORT`` (loopback only) or ``HOST:PORT`` (``0.0.0.0:9101`` for a remote scraper)."""
+    host, _, port = text.rpartition(":")
+    try:
+        number = int(port)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not PORT or HOST:PORT") from None
+    if not 0 <= number < 65536:
+        raise argparse.ArgumentTypeError(f"port {number} is outside 0 … 65535")
+    return host.strip("[]") or "127.0.0.1", number
+
+
+def add_metrics_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--metrics", type=metrics_endpoint, metavar="[HOST:]PORT",
+                        help="serve Prometheus metrics at http://HOST:PORT/metrics (PORT alone: "
+                             "loopback only; docs/deploy.md, \"Metrics\")")

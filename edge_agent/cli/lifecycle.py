@@ -8,6 +8,7 @@
   ``WatchdogSec=`` restarts a hung loop, not only a dead process), ``STOPPING=1`` at the end;
   a no-op outside systemd (no ``$NOTIFY_SOCKET``).
 - :func:`run_service`: the one runner of the agent, the campus meter and the router.
+- :func:`serve_metrics`: ``--metrics``, the Prometheus endpoint, closed with the rest.
 - :func:`stop_by_pid`: how a launcher or a test stops the children it started.
 """
 
@@ -25,8 +26,12 @@ from collections.abc import Callable, Sequence
 from contextlib import ExitStack
 from dataclasses import dataclass, field
 from types import FrameType
+from typing import TYPE_CHECKING
 
 from edge_agent.cli.exit_codes import EXIT_OK, EXIT_RUNTIME
+
+if TYPE_CHECKING:
+    from edge_agent.net.metrics import MetricsServer
 
 
 def setup_logging(name: str, level: str) -> logging.Logger:
@@ -142,6 +147,24 @@ def run_service(log: logging.Logger, body: Body) -> int:
                 notifier.stopping()
     finally:
         log.info("stopped")
+
+
+def serve_metrics(endpoint: tuple[str, int] | None, campus: str, process: str,
+                  resources: ExitStack, log: logging.Logger) -> MetricsServer | None:
+    """The process's Prometheus endpoint (``--metrics``; None without it), closed on exit; a
+    port in use is a RuntimeError (one line, exit 1)."""
+    if endpoint is None:
+        return None
+    # measured lazy import: prometheus-client costs a process ~0.15 s and ~12 MB
+    from edge_agent.net.metrics import MetricsServer
+    try:
+        server = MetricsServer(endpoint, campus, process)
+    except OSError as exc:
+        raise RuntimeError(f"--metrics {endpoint[0]}:{endpoint[1]}: {exc.strerror or exc}"
+                           ) from None
+    resources.callback(server.close)
+    log.info("metrics on http://%s:%d/metrics", endpoint[0], server.port)
+    return server
 
 
 def stop_by_pid(children: Sequence[tuple[str, subprocess.Popen[bytes]]], grace_s: float = 3.0,

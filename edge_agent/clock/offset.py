@@ -8,6 +8,11 @@ largest value over the last ``window`` messages estimates δ (the message that w
 biased low by the smallest latency.  An estimate beyond ``WARN_S`` in magnitude is flagged:
 ``leader-console status`` names the building, the campus dashboard logs it.
 
+A process also judges its own clock (:class:`ClockAlarm`): the median over its peers of their
+offsets, negated, is its own offset when the others keep time; beyond ``OWN_FRACTION`` of the
+control period it ticks that much early or late against them, and it logs an ERROR saying so
+(again every ``repeat_s`` while it lasts, and once when it is back).
+
 ``CAMPUS_DR_TEST_CLOCK_OFFSET_S`` (tests only, docs/deploy.md): a process started with it
 behaves as a host whose clock is off by that many seconds — :func:`apply_injected_offset`
 shifts its ``time.time`` (campus clock, envelopes, everything) by that amount.
@@ -15,13 +20,16 @@ shifts its ``time.time`` (campus clock, envelopes, everything) by that amount.
 
 from __future__ import annotations
 
+import logging
 import math
 import os
+import statistics
 import threading
 import time
 from collections import deque
 
 WARN_S = 0.2  # NTP/chrony on a LAN keeps hosts within milliseconds: 0.2 s means it is not running
+OWN_FRACTION = 0.1  # of the control period: a tick that early or late is a clock to fix
 OFFSET_ENV = "CAMPUS_DR_TEST_CLOCK_OFFSET_S"
 
 
@@ -55,6 +63,45 @@ class OffsetEstimator:
     def flagged(self) -> dict[str, float]:
         """Senders whose clock is off by more than ``warn_s`` (either way)."""
         return {s: v for s, v in self.offsets().items() if abs(v) > self.warn_s}
+
+
+class ClockAlarm:
+    """This process's own clock against its peers': ERROR lines while it is off."""
+
+    def __init__(self, estimator: OffsetEstimator, period_wall_s: float,
+                 repeat_s: float = 600.0, fraction: float = OWN_FRACTION) -> None:
+        self.estimator = estimator
+        self.limit_s = max(fraction * period_wall_s, estimator.warn_s)
+        self.repeat_s = repeat_s
+        self._said_at: float | None = None  # wall time of the last ERROR, None while fine
+
+    def own_offset(self) -> tuple[float, int] | None:
+        """(this clock's offset estimate [s], peers it rests on), None before any message."""
+        offsets = list(self.estimator.offsets().values())
+        return (-statistics.median(offsets), len(offsets)) if offsets else None
+
+    def check(self, now_wall_s: float | None = None) -> tuple[int, str] | None:
+        """(log level, line) to log now: ERROR for the clock off, WARNING for back; else
+        None."""
+        now = time.time() if now_wall_s is None else now_wall_s
+        estimate = self.own_offset()
+        if estimate is None:
+            return None
+        offset, peers = estimate
+        if abs(offset) <= self.limit_s:
+            if self._said_at is None:
+                return None
+            self._said_at = None
+            return logging.WARNING, (f"clock back within ±{self.limit_s:g} s of its {peers} "
+                                     f"peers ({offset:+.3f} s)")
+        if self._said_at is not None and now - self._said_at < self.repeat_s:
+            return None
+        self._said_at = now
+        side = "late" if offset < 0 else "early"
+        return logging.ERROR, (
+            f"CLOCK OFF: this host's clock is {offset:+.2f} s against the median of its {peers} "
+            f"peers (limit ±{self.limit_s:g} s): it ticks {abs(offset):.2f} s {side}; is "
+            "NTP/chrony running here?")
 
 
 def apply_injected_offset(environ: dict[str, str] | None = None) -> float:

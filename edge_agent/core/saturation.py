@@ -87,14 +87,17 @@ def for_event(model: BuildingParameters, ambient: AmbientProfile, start_s: float
     return participating(model, float(np.max(ambient(times))), source, target, leader)[0]
 
 
-def for_campus(config: Any) -> Callable[[Any], BoolArray]:
-    """``schedule ↦ who follows through it`` for a campus file (a ``CampusConfig``), at its
-    ambient profile: what the leader's trajectory generator asks of each new plan."""
+def for_campus(config: Any, weather: Callable[[], AmbientProfile] | None = None
+               ) -> Callable[[Any], BoolArray]:
+    """``schedule ↦ who follows through it`` for a campus file (a ``CampusConfig``), at the
+    best ambient there is when the plan arrives (``weather``, default the campus file's
+    profile): what the leader's trajectory generator asks of each new plan."""
     params = BuildingParameters.from_config(config.buildings)
     graph = CommunicationGraph.from_config(config)
-    ambient = AmbientProfile.of_campus(config)
+    profile = AmbientProfile.of_campus(config)
 
     def following(schedule: Any) -> BoolArray:
+        ambient = profile if weather is None else weather()
         return for_event(params, ambient, schedule.start_s, schedule.end_s, graph.source,
                          graph.target, graph.leader)
     return following

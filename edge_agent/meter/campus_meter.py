@@ -21,13 +21,18 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import zenoh
 
 from edge_agent.clock.campus_clock import CampusClock
+from edge_agent.clock.offset import ClockAlarm
 from edge_agent.meter.history import IntervalAccumulator, MeterHistory, MeterReading
 from edge_agent.net import keys
 from edge_agent.net.wire import CampusMeter, Decoder, PowerReading
+
+if TYPE_CHECKING:
+    from edge_agent.net.metrics import MeterMetrics  # only with --metrics
 
 REJOIN_TICKS = 24  # ticks a building that follows again is listed as rejoining (2 min)
 
@@ -77,11 +82,13 @@ class CampusMeterProcess:
     def __init__(self, campus_name: str, ids: list[str], step_s: float, clock: CampusClock,
                  session: zenoh.Session, wait_fraction: float, log: logging.Logger,
                  campus_digest: str | None = None,
-                 on_tick: Callable[[], object] | None = None) -> None:
+                 on_tick: Callable[[], object] | None = None,
+                 metrics: MeterMetrics | None = None) -> None:
         self.campus_name, self.ids, self.step_s, self.clock = campus_name, ids, step_s, clock
         self.session, self.wait_fraction, self.log = session, wait_fraction, log
         self.digest = campus_digest
         self.on_tick = on_tick  # after every published tick: the systemd watchdog
+        self.metrics = metrics  # --metrics: Prometheus (edge_agent/net/metrics.py)
         self.decoder = Decoder(log, campus_digest=campus_digest)
         # per tick, per building
         self.readings: dict[int, dict[str, Reading]] = {}
@@ -92,6 +99,8 @@ class CampusMeterProcess:
         self.incomplete = 0
         self.history: MeterHistory | None = None  # appends 1-min intervals when set
         self.watch = FollowingWatch()
+        # its own clock against the buildings': an ERROR while it is off (clock/offset.py)
+        self.clock_alarm = ClockAlarm(self.decoder.clock, step_s / clock.time_scale)
 
     def on_power(self, sample: zenoh.Sample) -> None:
         message = self.decoder.decode_building(sample.payload.to_bytes(), PowerReading,
@@ -116,6 +125,7 @@ class CampusMeterProcess:
             t = self.clock.tick_time(k, h)
             if not self.clock.sleep_until(t, stop):
                 break
+            lag_s = time.time() - self.clock.wall_time(t)
             deadline = self.clock.wall_time(t) + self.wait_fraction * h / self.clock.time_scale
             tick, values = self._collect(k, deadline, stop)
             present = [v for v in values.values() if v is not None]
@@ -130,20 +140,37 @@ class CampusMeterProcess:
                                   not_following=out, rejoining=back,
                                   campus_digest=self.digest)
             publisher.put(message.encode())
+            reading = self._history_reading(t, message, tick, values)
             if self.history is not None:
-                done = minutes.add(self._history_reading(t, message, tick, values))
+                done = minutes.add(reading)
                 if done is not None:
                     self.history.append(done)
+            if self.metrics is not None:
+                self._measure(lag_s, reading, tick, values)
             self.seq += 1
             self.published += 1
             if self.on_tick is not None:
                 self.on_tick()
+            if (alarm := self.clock_alarm.check()) is not None:
+                self.log.log(*alarm)
             k += 1
         partial = minutes.flush()  # stopped mid-minute: keep it, marked incomplete
         if self.history is not None and partial is not None:
             self.history.append(partial)
         self.log.info("published %d ticks, %d incomplete, rejected %s", self.published,
                       self.incomplete, self.decoder.counts())
+
+    def _measure(self, lag_s: float, reading: MeterReading, tick: dict[str, Reading],
+                 values: dict[str, Reading | None]) -> None:
+        """Buildings by quality: measured, held or modelled at this tick, or missing (none of
+        this tick: the sum used its newest reading, or nothing before any)."""
+        assert self.metrics is not None
+        qualities = {"measured": 0, "held": 0, "modelled": 0,
+                     "missing": len(values) - len(tick)}
+        for v in tick.values():
+            qualities[v.quality] += 1
+        self.metrics.observe(lag_s, reading.complete, reading.power_kw, qualities,
+                             reading.plan_version, self.decoder.counts())
 
     def _collect(self, k: int, deadline: float, stop: threading.Event
                  ) -> tuple[dict[str, Reading], dict[str, Reading | None]]:

@@ -23,6 +23,8 @@ import zenoh
 
 from edge_agent.config.campus import CampusConfig
 from edge_agent.config.digest import campus_digest
+from edge_agent.core.thermal import AmbientProfile
+from edge_agent.core.weather import LiveReading, WeatherSource
 from edge_agent.net import keys
 from edge_agent.net.session import ZenohOptions, close_session, open_session
 from edge_agent.net.wire import BuildingState, CampusMeter, Decoder
@@ -49,6 +51,21 @@ class CampusView:
             if not self.states:
                 return None
             return max(s.campus_time_s for s in self.states.values())
+
+    def outdoor_air(self) -> list[LiveReading]:
+        """The outdoor-air readings the buildings publish (those with an outdoor_air point)."""
+        with self.lock:
+            return [LiveReading(s.sender, s.campus_time_s, s.outdoor_air_c)
+                    for s in self.states.values() if s.outdoor_air_c is not None]
+
+    def weather(self, source: WeatherSource) -> AmbientProfile:
+        """``source`` after the newest outdoor-air readings: the best ambient there is now."""
+        for reading in self.outdoor_air():
+            source.observe(reading)
+        now = self.leader_time_s
+        if now is not None:
+            source.advance(now)
+        return source.ambient()
 
 
 class CampusLink:

@@ -1,6 +1,7 @@
 """The campus as ``leader-console status`` shows it: every building's state, the campus total
 against the model's counterfactual and the commitment, from one
-:class:`~leader_console.campus.link.CampusLink`."""
+:class:`~leader_console.campus.link.CampusLink`; and what a monitoring system is told by
+``status --check``: one line per problem."""
 
 from __future__ import annotations
 
@@ -12,6 +13,8 @@ import numpy as np
 
 from edge_agent.clock.offset import WARN_S
 from edge_agent.config.campus import CampusConfig
+from edge_agent.core.thermal import AmbientProfile
+from edge_agent.core.weather import WeatherSource
 from edge_agent.net.wire import Decoder
 from leader_console.campus.link import CampusView
 from leader_console.planning.counterfactual import CampusCounterfactual
@@ -46,9 +49,12 @@ def _senders(decoder: Decoder | None) -> tuple[dict[str, float], dict[str, str],
 
 
 def campus_status(campus: CampusConfig, view: CampusView, model: CampusCounterfactual,
-                  decoder: Decoder | None = None) -> dict[str, Any]:
+                  decoder: Decoder | None = None, weather: WeatherSource | None = None
+                  ) -> dict[str, Any]:
     """Status as plain data: per building, the campus total against baseline and commitment;
-    with the console's ``decoder``, each sender's clock offset and campus-file mismatch."""
+    with the console's ``decoder``, each sender's clock offset and campus-file mismatch; the
+    weather the console's previews would use (``weather``: its ``--weather`` over the
+    profile; a building's outdoor-air point wins)."""
     now = time.time()
     offsets, foreign, warn_s = _senders(decoder)
     with view.lock:
@@ -78,6 +84,7 @@ def campus_status(campus: CampusConfig, view: CampusView, model: CampusCounterfa
             other_campus_digest=foreign.get(building)))
     leader = states.get(campus.leader)
     total = sum(r.power_kw for r in rows if r.power_kw is not None)
+    ambient = view.weather(weather or WeatherSource(AmbientProfile.of_campus(campus)))
     return {
         "campus": campus.name,
         "campus_time": None if t is None else campus.calendar.format(t, seconds=True),
@@ -91,7 +98,44 @@ def campus_status(campus: CampusConfig, view: CampusView, model: CampusCounterfa
         "campus_digest": None if decoder is None else decoder.campus.digest,
         "clock_warn_s": warn_s,
         "meter_clock_offset_s": offsets.get("meter"),
+        "meter": None if meter is None else {"tick": meter.tick, "complete": meter.complete,
+                                             "buildings": meter.buildings},
+        "weather": ambient.source,
+        "outdoor_air_c": None if t is None else round(float(ambient(t)), 2),
     }
+
+
+def problems(status: dict[str, Any], stale_after_s: float) -> list[str]:
+    """What ``status --check`` reports, one line each: a building dead (no liveliness, or no
+    state for ``stale_after_s``), isolated or faulted; another campus file; the meter missing
+    or incomplete; a clock off."""
+    found = []
+    for row in status["buildings"]:
+        b = row["building"]
+        if not row["alive"] or row["age_s"] is None or row["age_s"] > stale_after_s:
+            age = "no state" if row["age_s"] is None else f"last state {row['age_s']:.0f} s ago"
+            found.append(f"{b}: dead ({age}{'' if row['alive'] else ', no liveliness'})")
+            continue
+        if row["isolated"]:
+            found.append(f"{b}: isolated from the leader (back to its baseline)")
+        if row["fault"]:
+            found.append(f"{b}: faulted ({row['fault']}"
+                         + (", not following" if not row["following"] else ", holding") + ")")
+        if row["other_campus_digest"]:
+            found.append(f"{b}: runs another campus file (digest {row['other_campus_digest']})")
+        if row["clock_flagged"]:
+            found.append(f"{b}: clock off by {row['clock_offset_s']:+.2f} s "
+                         f"(beyond ±{status['clock_warn_s']:g} s)")
+    meter = status["meter"]
+    if meter is None:
+        found.append("meter: no campus meter reading")
+    elif not meter["complete"]:
+        found.append(f"meter: incomplete at tick {meter['tick']} ({meter['buildings']} of "
+                     f"{len(status['buildings'])} buildings)")
+    offset = status["meter_clock_offset_s"]
+    if offset is not None and abs(offset) > status["clock_warn_s"]:
+        found.append(f"meter: clock off by {offset:+.2f} s (beyond ±{status['clock_warn_s']:g} s)")
+    return found
 
 
 def _fmt(value: float | None, spec: str) -> str:
@@ -142,4 +186,6 @@ def render_status(status: dict[str, Any], active_plan: str | None) -> str:
     lines.append(f"campus {total:.1f} kW ({status['campus_power_source']}) against model "
                  f"baseline {base:.1f} kW: reduction {base - total:.1f} kW, commitment "
                  f"{_fmt(status['commitment_kw'], '.1f')} kW")
+    lines.append(f"weather {_fmt(status['outdoor_air_c'], '.1f')} °C outdoors: "
+                 f"{status['weather']}")
     return "\n".join(lines)

@@ -15,7 +15,14 @@ import time
 from pathlib import Path
 from typing import Any
 
-from edge_agent.cli.args import add_campus_argument, add_zenoh_arguments, typed, zenoh_options
+from edge_agent.cli.args import (
+    add_campus_argument,
+    add_weather_argument,
+    add_zenoh_arguments,
+    typed,
+    weather_source,
+    zenoh_options,
+)
 from edge_agent.clock.calendar import CampusCalendar
 from edge_agent.config.campus import CampusConfig
 from edge_agent.core.recovery import DEFAULT_CAP_FRACTION, RecoveryChoice
@@ -26,6 +33,7 @@ from edge_agent.core.schedule import (
     parse_duration,
     parse_power,
 )
+from edge_agent.core.weather import WeatherSource
 from edge_agent.meter.history import default_history_path
 from leader_console.decisions.decide import ChangeRequest, DecisionSettings
 from leader_console.settlement.baseline import DEFAULT_METHOD, METHODS
@@ -241,7 +249,14 @@ def add_decision_arguments(parser: argparse.ArgumentParser) -> None:
     add_ack_timeout(parser)
     parser.add_argument("--operator", help="who decides (default: $USER)")
     add_credit_arguments(parser)
+    add_weather_argument(parser)
     add_zenoh_arguments(parser)
+
+
+def campus_weather(args: argparse.Namespace, campus: CampusConfig) -> WeatherSource:
+    """``--weather`` over the campus file's profile (a typical-year EPW on this year)."""
+    return weather_source(args.command_parser, args, campus,
+                          campus.calendar.day_of(time.time()).year)
 
 
 def decision_settings(args: argparse.Namespace, campus: CampusConfig) -> DecisionSettings:
@@ -251,4 +266,5 @@ def decision_settings(args: argparse.Namespace, campus: CampusConfig) -> Decisio
         override_ceiling=getattr(args, "override_ceiling", False),
         operator=getattr(args, "operator", None),
         credit=credit_choice(args, campus) if hasattr(args, "method") else None,
-        quiet=getattr(args, "json", False))
+        quiet=getattr(args, "json", False),
+        weather=campus_weather(args, campus) if hasattr(args, "weather") else None)

@@ -21,12 +21,15 @@ from typing import TYPE_CHECKING
 from edge_agent.cli.args import (
     add_campus_argument,
     add_json_argument,
+    add_weather_argument,
     add_zenoh_arguments,
     typed,
+    zenoh_options,
 )
-from edge_agent.cli.exit_codes import EXIT_INFEASIBLE, EXIT_OK
+from edge_agent.cli.exit_codes import EXIT_INFEASIBLE, EXIT_NO_CAMPUS, EXIT_OK
 from edge_agent.config.campus import load_campus
 from edge_agent.core.schedule import parse_power
+from leader_console.campus.link import console_session
 from leader_console.cli.args import (
     add_ack_timeout,
     add_change_arguments,
@@ -34,6 +37,7 @@ from leader_console.cli.args import (
     add_credit_arguments,
     add_decision_arguments,
     add_schedule_arguments,
+    campus_weather,
     change_request,
     credit_choice,
     decision_settings,
@@ -70,6 +74,13 @@ def add_plan(commands: Commands) -> None:
     add_schedule_arguments(plan)
     add_json_argument(plan, "the preview")
     add_credit_arguments(plan)
+    add_weather_argument(plan)
+    plan.add_argument("--live", action="store_true",
+                      help="listen to the running campus (up to --wait s) for its buildings' "
+                           "outdoor-air points and the campus time")
+    plan.add_argument("--wait", type=float, default=5.0, metavar="S",
+                      help="with --live: how long to wait for the buildings' states (default 5 s)")
+    add_zenoh_arguments(plan)
     plan.set_defaults(run=run_plan, command_parser=plan)
 
 
@@ -151,9 +162,20 @@ def finish(args: argparse.Namespace, outcome: Outcome) -> int:
 
 def run_plan(args: argparse.Namespace) -> int:
     config = load_campus(args.campus)
-    _, _, schedule = schedule_from_args(args.command_parser, args, config.calendar)
+    weather = campus_weather(args, config)
+    now: float | None = None
+    ambient = weather.ambient()
+    if args.live:
+        with console_session(zenoh_options(args), config) as link:
+            # every building's state if it comes in time, at least one
+            if not link.wait_for_states(args.wait, config.ids) and not link.view.states:
+                print(f"leader-console: no building's state within {args.wait:g} s: is the "
+                      "campus running and reachable?", file=sys.stderr)
+                return EXIT_NO_CAMPUS
+            ambient, now = link.view.weather(weather), link.view.leader_time_s
+    _, _, schedule = schedule_from_args(args.command_parser, args, config.calendar, now)
     credit = credit_choice(args, config).function()
-    result = preview(Campus.from_config(config), schedule, credit=credit)
+    result = preview(Campus.from_config(config).under(ambient), schedule, credit=credit)
     print(result.model_dump_json(indent=2) if args.json else render(result))
     return EXIT_OK if result.feasible else EXIT_INFEASIBLE
 

@@ -3,6 +3,7 @@
     leader-console status            one snapshot
     leader-console status --watch    refreshed in place until Ctrl-C
     leader-console status --json     one snapshot as JSON
+    leader-console status --check    one line per problem; exit 7 if there is any
 """
 
 from __future__ import annotations
@@ -14,12 +15,18 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from edge_agent.cli.args import add_campus_argument, add_zenoh_arguments, zenoh_options
-from edge_agent.cli.exit_codes import EXIT_NO_CAMPUS, EXIT_OK
-from edge_agent.config.campus import load_campus
-from leader_console.campus.link import console_session
-from leader_console.campus.status import campus_status, render_status
-from leader_console.cli.args import add_console_arguments
+from edge_agent.cli.args import (
+    add_campus_argument,
+    add_weather_argument,
+    add_zenoh_arguments,
+    zenoh_options,
+)
+from edge_agent.cli.exit_codes import EXIT_NO_CAMPUS, EXIT_OK, EXIT_PROBLEMS
+from edge_agent.config.campus import CampusConfig, load_campus
+from edge_agent.core.weather import WeatherSource
+from leader_console.campus.link import CampusLink, console_session
+from leader_console.campus.status import campus_status, problems, render_status
+from leader_console.cli.args import add_console_arguments, campus_weather
 from leader_console.decisions.adopt import adopt_leader_plan
 from leader_console.decisions.log import DecisionLog, default_log_path
 from leader_console.openadr.status import status_section
@@ -44,6 +51,13 @@ def register(commands: Commands) -> None:
     status.add_argument("--store", type=Path, default=None, metavar="FILE",
                         help="the VEN store, for the OpenADR events (default: <campus>-ven"
                              ".sqlite in the state directory)")
+    status.add_argument("--check", action="store_true",
+                        help="for a monitoring system: print one line per problem (a building "
+                             "dead, isolated or faulted, the meter missing or incomplete, a "
+                             "clock off) and exit 7 if there is any, 0 if none")
+    status.add_argument("--stale-after", type=float, default=30.0, metavar="S",
+                        help="--check: a building without a state for S s is dead (default 30)")
+    add_weather_argument(status)
     add_console_arguments(status)
     add_zenoh_arguments(status)
     status.set_defaults(run=run_status, command_parser=status)
@@ -54,6 +68,7 @@ def run_status(args: argparse.Namespace) -> int:
     log = DecisionLog(args.log or default_log_path(config.name))
     store = args.store or default_store_path(config.name)
     baseline = CampusCounterfactual.from_config(config)
+    weather = campus_weather(args, config)
     try:
         with console_session(zenoh_options(args), config) as link:
             if not link.wait_for_states(args.wait, config.ids if not args.watch else None) \
@@ -61,11 +76,13 @@ def run_status(args: argparse.Namespace) -> int:
                 print(f"leader-console: no building state within {args.wait:g} s: is the "
                       "campus running and reachable?", file=sys.stderr)
                 return EXIT_NO_CAMPUS
+            if args.check:
+                return check(config, link, baseline, weather, args)
             # a console started later learns the active plan from the leader (decisions/adopt)
             adopt_leader_plan(link.session, config, link.decoder, log,
                               link.view.leader_time_s or 0.0)
             while True:
-                current = campus_status(config, link.view, baseline, link.decoder)
+                current = campus_status(config, link.view, baseline, link.decoder, weather)
                 active = log.active(config.name, current["campus_time_s"] or 0.0)
                 current["active_plan"] = None if active is None else {
                     "plan_version": active.plan_version,
@@ -86,3 +103,23 @@ def run_status(args: argparse.Namespace) -> int:
                 time.sleep(args.interval)
     except KeyboardInterrupt:
         return EXIT_OK
+
+
+def check(config: CampusConfig, link: CampusLink, baseline: CampusCounterfactual,
+          weather: WeatherSource, args: argparse.Namespace) -> int:
+    """``status --check``: the problems, one line each (exit 7), or one line saying all is well."""
+    deadline = time.time() + args.wait
+    while link.view.meter is None and time.time() < deadline:  # the meter's first reading
+        time.sleep(0.05)
+    current = campus_status(config, link.view, baseline, link.decoder, weather)
+    found = problems(current, args.stale_after)
+    if args.json:
+        print(json.dumps({"campus": config.name, "campus_time": current["campus_time"],
+                          "problems": found}, indent=2))
+    else:
+        for line in found:
+            print(f"{config.name}: {line}")
+        if not found:
+            print(f"{config.name}: ok, {len(config.ids)} buildings alive, none isolated or "
+                  f"faulted, meter complete, clocks within ±{current['clock_warn_s']:g} s")
+    return EXIT_PROBLEMS if found else EXIT_OK

@@ -33,6 +33,8 @@ from edge_agent.cli.exit_codes import (
 from edge_agent.clock.calendar import UTC, CampusCalendar
 from edge_agent.config.campus import CampusConfig
 from edge_agent.core.schedule import CommitmentSchedule
+from edge_agent.core.thermal import AmbientProfile
+from edge_agent.core.weather import WeatherSource
 from edge_agent.net.session import ZenohOptions
 from leader_console.campus.link import console_session
 from leader_console.campus.publisher import PlanPublisher
@@ -70,6 +72,8 @@ class DecisionSettings:
     operator: str | None = None  # None: $USER
     credit: CreditChoice | None = None  # the predicted credit beside the preview
     quiet: bool = False  # --json: the preview goes to stderr, the result is one document
+    # --weather over the campus file's profile; the buildings' outdoor-air points win over both
+    weather: WeatherSource | None = None
 
     def log(self, campus: CampusConfig) -> DecisionLog:
         return DecisionLog(self.log_path or default_log_path(campus.name))
@@ -169,12 +173,21 @@ def _extended(schedule: CommitmentSchedule, change: ChangeRequest, at: float,
     return extended
 
 
+@dataclass(frozen=True)
+class Connected:
+    """A console session to a running campus, as a decision uses it."""
+
+    publisher: PlanPublisher
+    now_s: float  # the campus time the leader last published
+    ambient: AmbientProfile  # the best weather there is now (edge_agent/core/weather.py)
+
+
 @contextmanager
 def leader_session(settings: DecisionSettings, config: CampusConfig
-                   ) -> Iterator[tuple[PlanPublisher, float] | None]:
-    """A console session's plan publisher and the campus time the leader last published; None
-    (after saying so) if no leader state arrives within ``wait_s``.  The leader's accepted
-    plan, if newer than the log's, is adopted into the log first."""
+                   ) -> Iterator[Connected | None]:
+    """A console session's plan publisher, the campus time and weather; None (after saying
+    so) if no leader state arrives within ``wait_s``.  The leader's accepted plan, if newer
+    than the log's, is adopted into the log first."""
     with console_session(settings.zenoh, config) as link:
         if not link.wait_for_states(settings.wait_s):
             print(f"leader-console: no state from the leader {config.leader} within "
@@ -184,7 +197,8 @@ def leader_session(settings: DecisionSettings, config: CampusConfig
         else:
             now = link.view.leader_time_s or 0.0
             adopt_leader_plan(link.session, config, link.decoder, settings.log(config), now)
-            yield PlanPublisher(link.session, link), now
+            weather = settings.weather or WeatherSource(AmbientProfile.of_campus(config))
+            yield Connected(PlanPublisher(link.session, link), now, link.view.weather(weather))
 
 
 ChooseAction = Callable[[Decision | None, float], Action]  # by what runs now (OpenADR)
@@ -208,11 +222,11 @@ def _decide(action: Action | ChooseAction, settings: DecisionSettings, config: C
     with leader_session(settings, config) as connected:
         if connected is None:
             return Outcome(EXIT_NO_CAMPUS, {"outcome": "no-campus"})
-        publisher, now = connected
+        publisher, now = connected.publisher, connected.now_s
         active = log.active(config.name, now)
         if callable(action):
             action = action(active, now)
-        campus = Campus.from_config(config)
+        campus = Campus.from_config(config).under(connected.ambient)
         # the default rebound cap, fitted to what the campus can draw, is what the leader gets
         schedule = fitted(campus, new_schedule(action, change, active, now, requested,
                                                config.calendar))
@@ -261,7 +275,7 @@ def resend(settings: DecisionSettings, config: CampusConfig) -> Outcome:
     with leader_session(settings, config) as connected:
         if connected is None:
             return Outcome(EXIT_NO_CAMPUS, {"outcome": "no-campus"})
-        publisher, now = connected
+        publisher, now = connected.publisher, connected.now_s
         active = log.active(config.name, now)
         if active is None:
             print("leader-console: no active plan to resend", file=sys.stderr)

@@ -64,6 +64,7 @@ class Preview(_Frozen):
     binding_building: str
     binding_limit: str
     saturation: str = ""  # who cannot follow at the event's ambient (planner.Feasibility)
+    weather: str = "daily profile"  # the outdoor air evaluated (edge_agent/core/weather.py)
     stages: list[StagePreview]
     end_of_event: dict[str, BuildingEnd]
     predicted_rms_error_kw: float
@@ -86,7 +87,7 @@ class Preview(_Frozen):
     def summary(self) -> dict[str, Any]:
         """What the event log keeps of the preview a decision was based on."""
         return {"feasible": self.feasible, "ceiling_kw": round(self.ceiling_kw, 1),
-                "binding_building": self.binding_building,
+                "binding_building": self.binding_building, "weather": self.weather,
                 "stages": [(s.start, s.commitment_kw) for s in self.stages],
                 "end_temperatures_c": {k: round(v.temperature_c, 2)
                                        for k, v in self.end_of_event.items()},
@@ -144,7 +145,7 @@ def preview(campus: Campus, schedule: CommitmentSchedule, mode: str = DEFAULT_MO
     return Preview(schedule=schedule.describe(campus.calendar),
                    feasible=check.feasible and rebound.feasible,
                    recovery=rebound, within_ceiling=check.feasible,
-                   saturation=check.saturation_note(),
+                   saturation=check.saturation_note(), weather=campus.ambient.source,
                    ceiling_kw=check.ceiling_kw, binding_building=check.binding_building,
                    binding_limit=check.binding_limit, stages=stages, end_of_event=end_of_event,
                    predicted_rms_error_kw=float(np.sqrt(np.mean(error[in_event] ** 2))),
@@ -170,7 +171,8 @@ def _recovery_preview(campus: Campus, schedule: CommitmentSchedule, result: Any,
 def render(p: Preview) -> str:
     lines = [f"plan       {p.schedule}",
              f"ceiling    {p.ceiling_kw:.1f} kW ({p.binding_building} binds: {p.binding_limit})"
-             f" — {'feasible' if p.feasible else 'NOT FEASIBLE'}"]
+             f" — {'feasible' if p.feasible else 'NOT FEASIBLE'}",
+             f"weather    {p.weather}"]
     if p.saturation:
         lines.append(f"saturated  {p.saturation}")
     ids = list(p.end_of_event)

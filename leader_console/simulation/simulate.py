@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 
 import numpy as np
@@ -68,6 +68,11 @@ class Campus:
     def calendar(self) -> CampusCalendar:
         """The campus's local days and times (its ambient profile's)."""
         return self.ambient.calendar
+
+    def under(self, ambient: AmbientProfile) -> Campus:
+        """The campus under other weather (a forecast, a live reading: edge_agent/core/
+        weather.py), which the preview, the ceiling and the predicted credit then evaluate."""
+        return replace(self, ambient=ambient)
 
 
 @dataclass(frozen=True)

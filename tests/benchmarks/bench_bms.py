@@ -84,7 +84,9 @@ def protocol_round_trips(directory: Path, ticks: int) -> None:
         process = procs.start("bms-B3", [*VIRTUAL_BMS, "--building", "B3",
                                          "--bacnet-address", f"127.0.0.1/32:{bacnet}",
                                          "--device-instance", "3003", "--modbus-port",
-                                         str(modbus), "--time-scale", "60", "--start", "16:00"],
+                                         str(modbus), "--time-scale", "60",
+                                         "--epoch", repr(time.time()),
+                                          "--start", "16:00"],
                               stdout_pipe=True)
         if not ready(process, 30.0):
             raise RuntimeError(procs.log("bms-B3"))

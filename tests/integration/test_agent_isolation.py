@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 import zenoh
-from campus_time import iso
+from campus_time import at, iso
 from support import PY, processes, start_router
 
 from edge_agent.clock.campus_clock import CampusClock
@@ -43,8 +43,8 @@ def test_agent_uses_only_valid_in_neighbour_messages(tmp_path: Path,
     assert graph.neighbours_of("B3") == ["B1"]
     campus, h = campus_config.name, campus_config.control.step
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    start = 15 * 3600.0
-    clock = CampusClock(epoch=time.time() + 4.0, start_s=start, time_scale=SCALE)
+    start = at("15:00")
+    clock = CampusClock(epoch=time.time() + 4.0, origin_s=start, time_scale=SCALE)
     record = tmp_path / "B3.jsonl"
     with processes(tmp_path) as procs:
         start_router(procs, [endpoint])

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 import zenoh
-from campus_time import scenario_schedule
+from campus_time import iso, scenario_schedule
 from support import PY, processes, start_router
 
 from edge_agent.config.campus import CampusConfig
@@ -40,7 +40,7 @@ def test_agent_stops_within_a_second(tmp_path: Path, campus_config: CampusConfig
         try:
             session.liveliness().declare_subscriber(alive_key, on_alive, history=True)
             agent = procs.start("B4", [PY, "-m", "edge_agent.cli.agent", "--building", "B4",
-                                       "--connect", endpoint, "--start", "16:00"])
+                                       "--connect", endpoint])
             assert seen.wait(20), procs.log("B4")  # real time: one tick every 5 s
             seen.clear()
             time.sleep(0.5)
@@ -70,7 +70,7 @@ def test_leader_follows_the_plan_it_receives(tmp_path: Path, campus_config: Camp
         leader = procs.start("B0", [PY, "-m", "edge_agent.cli.agent", "--building", "B0",
                                     "--mode", "meter", "--connect", endpoint,
                                     "--time-scale", repr(scale), "--epoch", repr(epoch),
-                                    "--start", "15:58", "--duration", repr(duration),
+                                    "--start", iso(start), "--duration", repr(duration),
                                     "--record", str(record)])
         session = zenoh.open(ZenohOptions(mode="client", connect=[endpoint]).build())
         try:

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 from bms_devices import BacnetObjects, bms_devices
+from campus_time import at, iso
 from support import PY, processes
 
 from edge_agent.net.session import free_port
@@ -22,7 +23,8 @@ SETPOINT, HEARTBEAT = "analog-value,1", "analog-value,2"
 def agent_command(points: Path, *extra: str) -> list[str]:
     return [PY, "-m", "edge_agent.cli.agent", "--building", "B3", "--plant", "bms", "--points",
             str(points), "--zenoh-mode", "peer", "--listen", f"tcp/127.0.0.1:{free_port()}",
-            "--time-scale", "20", "--start", "16:00", *extra]
+            "--time-scale", "20", "--epoch", repr(time.time()), "--start", iso(at("16:00")),
+            *extra]
 
 
 def wait_for(condition: object, timeout_s: float) -> bool:

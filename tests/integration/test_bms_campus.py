@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from campus_time import at, scenario_schedule
+from campus_time import at, hhmm, iso, scenario_schedule
 from numpy.typing import NDArray
 from pymodbus.client import AsyncModbusTcpClient
 from support import (
@@ -45,7 +45,6 @@ from deploy.virtual_bms.campus import free_udp_port, plan_campus, start_all
 from deploy.virtual_bms.clients import BacnetClient, read_float32
 from edge_agent.clock.campus_clock import CampusClock
 from edge_agent.config.campus import DEFAULT_CAMPUS, CampusConfig
-from edge_agent.config.units import format_clock
 from edge_agent.net.session import free_port
 
 # exclusive: twelve processes at 60x, and the watchdog's wall-clock timeout is asserted
@@ -177,7 +176,7 @@ def test_operator_override_and_sigkill_over_virtual_bms(tmp_path: Path,
         virtual = plan_campus(campus_config, tmp_path, HEARTBEAT_S)
         epoch = time.time() + WARMUP_S
         start_all(virtual, lambda name, command: procs.start(name, command, stdout_pipe=True),
-                  DEFAULT_CAMPUS, DISTURB_SCALE, epoch, format_clock(start))
+                  DEFAULT_CAMPUS, DISTURB_SCALE, epoch, iso(start))
         ports = {b: (e.bacnet_port, e.modbus_port) for b, e in virtual.endpoints.items()}
         clock = CampusClock(epoch, start, DISTURB_SCALE)
 
@@ -226,11 +225,11 @@ def check_overrides(record: Any, schedule: Any, seen: dict[str, Any]) -> None:
         early = float(np.mean(np.abs(errors(o.on + 120.0, o.on + 240.0))))
         at_release = float(np.mean(np.abs(errors(o.off - 120.0, o.off))))
         print(f"\noverride at 8 on {o.building} ({'hold' if o.hold else 'own setpoint'}) "
-              f"{format_clock(o.on)}–{format_clock(o.off)}: campus error RMS {rms:.2f} kW, "
+              f"{hhmm(o.on)}–{hhmm(o.off)}: campus error RMS {rms:.2f} kW, "
               f"max {worst:.2f} kW ({100 * worst / schedule.peak_kw:.1f} %); mean |error| "
               f"{early:.2f} kW 2–4 min after the onset, {at_release:.2f} kW in the 2 min "
               f"before the release; rejoined {rejoined[0] - o.off:.0f} s after it, max "
-              f"|error| {bump:.2f} kW from the release to {format_clock(end)}")
+              f"|error| {bump:.2f} kW from the release to {hhmm(end)}")
         # held where DR had it, B3 still delivers; back on its own schedule it does not, and
         # the others carry its share from the tick the meter says so
         assert worst <= 0.05 * schedule.peak_kw
@@ -239,7 +238,7 @@ def check_overrides(record: Any, schedule: Any, seen: dict[str, Any]) -> None:
 def check_watchdog(campus_config: CampusConfig, seen: dict[str, Any], bms_log: str) -> None:
     row = next(b for b in campus_config.buildings if b.id == KILLED)
     baseline = row.tcl_count * (30.0 - row.setpoint) / (row.cop * row.thermal_resistance)
-    print(f"SIGKILL {KILLED} at {format_clock(KILL_AT)}: its BMS released priority 10 after "
+    print(f"SIGKILL {KILLED} at {hhmm(KILL_AT)}: its BMS released priority 10 after "
           f"{seen['released_after_s']:.2f} s (timeout {HEARTBEAT_S:g} s); power "
           f"{seen['kill_power']:.1f} → {seen['release_power']:.1f} → "
           f"{seen['after_power']:.1f} kW 3 min later (baseline {baseline:.1f} kW)")

@@ -12,6 +12,7 @@ from typing import Any
 
 import pytest
 from bms_devices import BacnetObjects, Devices, ModbusMeter, bms_devices
+from campus_time import at
 from numpy.testing import assert_allclose
 
 from edge_agent.bms.plant import BmsPlant
@@ -22,7 +23,7 @@ from edge_agent.reading_guard import ReadingGuard
 
 pytestmark = pytest.mark.integration
 
-T0 = 16 * 3600.0
+T0 = at("16:00")
 SETPOINT, HEARTBEAT = "analog-value,1", "analog-value,2"
 
 

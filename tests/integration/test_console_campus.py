@@ -50,7 +50,7 @@ def test_console_drives_scenarios_a_b_c(tmp_path: Path) -> None:
     campus_config = load_campus(campus_file)
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     log_path = tmp_path / "decisions.jsonl"
-    clock = CampusClock(epoch=time.time() + 6.0, start_s=START, time_scale=SCALE)
+    clock = CampusClock(epoch=time.time() + 6.0, origin_s=START, time_scale=SCALE)
     common = ["--time-scale", repr(SCALE), "--epoch", repr(clock.epoch),
               "--start", iso(START), "--duration", repr(END - START),
               "--campus", str(campus_file)]

@@ -19,12 +19,11 @@ from typing import Any
 
 import numpy as np
 import pytest
-from campus_time import at, iso, scenario_schedule
+from campus_time import at, hhmm, iso, scenario_schedule
 from support import PY, Processes, processes, start_router
 
 from edge_agent.clock.campus_clock import CampusClock
 from edge_agent.config.campus import CampusConfig
-from edge_agent.config.units import format_clock
 from edge_agent.core.modes import DEFAULT_MODE
 from edge_agent.core.schedule import CommitmentSchedule
 from edge_agent.net.session import free_port
@@ -45,7 +44,7 @@ class Campus:
                  prefix_for: Callable[[str], list[str] | None] = lambda _: None,
                  leader_plan: list[str] | None = None, warmup_s: float = 5.0) -> None:
         self.procs, self.config, self.tmp = procs, config, tmp
-        self.clock = CampusClock(epoch=time.time() + warmup_s, start_s=start_s,
+        self.clock = CampusClock(epoch=time.time() + warmup_s, origin_s=start_s,
                                  time_scale=scale)
         common = ["--time-scale", repr(scale), "--epoch", repr(self.clock.epoch),
                   "--start", iso(start_s), "--duration", repr(duration_s),
@@ -201,7 +200,7 @@ def test_event_runs_to_its_end_without_console_or_router(tmp_path: Path,
     reduction = (baseline - record.power)[during].sum(axis=1)
     isolated = {b: any(r["isolated"] for r in rows_of(tmp_path / f"{b}.jsonl").values())
                 for b in campus_config.ids}
-    print(f"(b) {victim} killed at {format_clock(kill_s)}: campus reduction after "
+    print(f"(b) {victim} killed at {hhmm(kill_s)}: campus reduction after "
           f"{reduction.mean():.1f} kW (commitment 300), |P - baseline| from 17:20 per "
           f"building {np.round(offset, 2).tolist()} kW, isolated {isolated}")
     assert offset.max() < 5.0, offset

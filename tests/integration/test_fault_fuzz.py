@@ -194,7 +194,7 @@ def run_pair(tmp: Path, campus: CampusConfig, attack: bool) -> dict[str, Any]:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     schedule_file = tmp / "schedule.json"
     schedule_file.write_text(SCHEDULE.model_dump_json())
-    clock = CampusClock(epoch=time.time() + 4.0, start_s=START, time_scale=SCALE)
+    clock = CampusClock(epoch=time.time() + 4.0, origin_s=START, time_scale=SCALE)
     common = ["--mode", "meter", "--time-scale", repr(SCALE), "--epoch", repr(clock.epoch),
               "--start", iso(START), "--duration", repr(DURATION),
               "--zenoh-mode", "client", "--connect", endpoint]

@@ -25,11 +25,10 @@ from typing import Any
 
 import numpy as np
 import pytest
-from campus_time import at, iso, scenario_schedule
+from campus_time import at, hhmm, iso, scenario_schedule
 from support import PY, ROOT, RunningCampus, processes, start_router
 
 from edge_agent.config.campus import CampusConfig
-from edge_agent.config.units import format_clock
 from edge_agent.net.session import free_port
 from leader_console.decisions.log import DecisionLog
 from leader_console.simulation.records import assemble, read_record
@@ -159,8 +158,8 @@ def test_leader_restarted_without_resend_and_a_late_console_adopts_its_plan(
     result = plateau_delivery(paths, revised_s)
     gap_s = after[0]["time_s"] - read_record(tmp_path / "B0.jsonl")[-1]["time_s"]
     print(f"leader restart: down {gap_s:.0f} campus s (restarted at "
-          f"{format_clock(restarted_at)}, {gap_s / SCALE:.1f} s of wall time), first reference ε "
-          f"{after[0]['reference'][0]:.4f}; late console revised at {format_clock(revised_s)}",
+          f"{hhmm(restarted_at)}, {gap_s / SCALE:.1f} s of wall time), first reference ε "
+          f"{after[0]['reference'][0]:.4f}; late console revised at {hhmm(revised_s)}",
           result)
     # the energy delivered over the plateau: within 2 % of the commitment (the outage's
     # transient shows in the RMS, printed)

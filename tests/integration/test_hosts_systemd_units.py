@@ -5,9 +5,12 @@ units document it); anything else it reports fails the test."""
 
 from __future__ import annotations
 
+import os
 import shutil
+import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -39,3 +42,36 @@ def test_unit_verifies(tmp_path: Path, unit: str) -> None:
         assert "Restart=always" in text and "StateDirectory=campus-dr" in text
     else:
         assert "Type=notify" in text and "WatchdogSec=" in text and "Restart=on-failure" in text
+    exec_start = next(line for line in text.splitlines() if line.startswith("ExecStart="))
+    # one time law: no unit passes a clock (tick k is at UTC k·h on every host)
+    assert "--epoch" not in exec_start and "--start" not in exec_start
+    if unit != "campus-dr-router@.service":  # their durable state where the programs look
+        assert "StateDirectory=campus-dr" in text
+        assert "Environment=CAMPUS_DR_STATE=%S/campus-dr" in text
+    if unit == "campus-dr-meter.service":  # the deployed campus keeps its own history
+        assert exec_start.split()[-2:] == ["--history", "$METRICS_FLAGS"]
+
+
+def test_the_meter_units_history_is_where_settle_looks(tmp_path: Path) -> None:
+    """``campus-meter --history`` (no file), as the unit runs it, keeps the history as
+    <campus>-meter.sqlite in $CAMPUS_DR_STATE, which ``leader-console settle`` reads."""
+    state = tmp_path / "state"
+    env = {**os.environ, "CAMPUS_DR_STATE": str(state)}
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    result = subprocess.run(
+        [sys.executable, "-m", "edge_agent.cli.meter", "--history", "--duration", "120",
+         "--time-scale", "60", "--start", "2026-07-15T16:00",
+         "--epoch", repr(time.time()), "--insecure",
+         "--zenoh-mode", "peer", "--listen", f"tcp/127.0.0.1:{port}"],
+        env=env, capture_output=True, text=True, timeout=60, check=False, cwd=ROOT)
+    assert result.returncode == 0, result.stderr
+    settle = subprocess.run([sys.executable, "-m", "leader_console.cli", "settle",
+                             "2026-07-15", "16:00-16:01"],
+                            env=env, capture_output=True, text=True, timeout=60, check=False,
+                            cwd=ROOT)
+    history = state / "ucr-campus-meter.sqlite"
+    assert history.exists()
+    # settle opened that file (no building ran, so it holds no interval yet)
+    assert f"the meter history {history} is empty" in settle.stderr, settle.stderr

@@ -147,7 +147,7 @@ def test_vtn_events_answered_by_manager_and_policy(tmp_path: Path) -> None:
 def start_campus(procs: Any, tmp_path: Path, campus_file: Path, ids: list[str],
                  zenoh: list[str]) -> CampusClock:
     """The campus meter and the six agents on an accelerated clock starting in 8 s."""
-    clock = CampusClock(epoch=time.time() + 8.0, start_s=START, time_scale=SCALE)
+    clock = CampusClock(epoch=time.time() + 8.0, origin_s=START, time_scale=SCALE)
     common = ["--time-scale", repr(SCALE), "--epoch", repr(clock.epoch),
               "--start", iso(START), "--duration", repr(END - START),
               "--campus", str(campus_file)]

@@ -120,7 +120,7 @@ def test_bad_readings_never_reach_the_observer(campus_config: CampusConfig,
                            seed=3)
     plant = FaultyPlant(inner, FAULTS)
     plant.heat = {40: 1.3, 41: 1.3, 42: 1.3}  # 25 °C → ~28.9 °C > 25 + 2 + 1 (guard)
-    clock = CampusClock(epoch=time.time() + 0.5, start_s=START, time_scale=SCALE)
+    clock = CampusClock(epoch=time.time() + 0.5, origin_s=START, time_scale=SCALE)
     record = tmp_path / "B0.jsonl"
     settings = AgentSettings(mode="meter", clock=clock, duration_s=61 * H, record=record,
                              reading_guard=GuardSettings(hold_periods=HOLD,

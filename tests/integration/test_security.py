@@ -88,7 +88,7 @@ def test_rogue_identity_publishes_nothing_that_takes_effect(
     good = pki["good"]
     endpoint = f"tls/127.0.0.1:{free_port()}"
     campus = campus_config.name
-    clock = CampusClock(epoch=time.time() + 4.0, start_s=START, time_scale=SCALE)
+    clock = CampusClock(epoch=time.time() + 4.0, origin_s=START, time_scale=SCALE)
     common = ["--mode", "meter", "--time-scale", repr(SCALE), "--epoch", repr(clock.epoch),
               "--start", iso(START), "--duration", repr(DURATION),
               "--zenoh-mode", "client", "--connect", endpoint]

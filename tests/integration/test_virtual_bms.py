@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
+from campus_time import at, iso
 from pymodbus.client import AsyncModbusTcpClient
 from support import Processes, processes
 
@@ -32,7 +33,8 @@ def start_bms(procs: Processes, building: str, *extra: str) -> tuple[int, int]:
     bacnet, modbus = free_udp_port(), free_port()
     command = [*VIRTUAL_BMS, "--building", building,
                "--bacnet-address", f"127.0.0.1/32:{bacnet}", "--device-instance", "3003",
-               "--modbus-port", str(modbus), "--time-scale", repr(SCALE), "--start", "16:00",
+               "--modbus-port", str(modbus), "--time-scale", repr(SCALE),
+               "--epoch", repr(time.time()), "--start", iso(at("16:00")),
                "--heartbeat-timeout", repr(TIMEOUT_S), *extra]
     process = procs.start(f"bms-{building}", command, stdout_pipe=True)
     assert ready(process, 30.0), procs.log(f"bms-{building}")

@@ -60,6 +60,8 @@ LIBRARIES = {
     "pymodbus": {f"{E}.bms", "deploy"},
     "openleadr": {f"{L}.openadr"},
     "matplotlib": {f"{L}.simulation"},
+    "prometheus_client": {f"{E}.net"},
+    "holidays": {f"{L}.settlement"},
 }
 PURE = {f"{E}.clock": {"numpy"}, f"{E}.config": {"pydantic"},
         f"{E}.core": {"numpy", "pydantic"}}

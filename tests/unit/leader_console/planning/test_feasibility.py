@@ -31,3 +31,23 @@ def test_feasibility_ceiling(campus: Campus) -> None:
     need = model.counterfactual_power(ambient(times)[:, None]) - model.reduction_for_state(
         comfort[:, None], rate[:, None])
     assert_allclose(need.min(), 0.0, atol=1e-6 * refused.ceiling_kw)
+
+
+def test_the_ceiling_follows_a_hotter_forecast_as_a_hotter_campus(campus: Campus) -> None:
+    """issue 19: with a forecast 4 °C hotter than the profile, the ceiling is the one of the
+    campus whose profile is 4 °C hotter, not the profile's."""
+    from campus_time import CALENDAR, REFERENCE_DAY
+
+    from edge_agent.core.weather import with_forecast
+
+    profile = campus.ambient
+    times = [CALENDAR.local_instant(REFERENCE_DAY, float(s)) for s in profile.times]
+    forecast = with_forecast(profile, times, profile.temperatures + 4.0, "hot.csv")
+    schedule = CommitmentSchedule.request(300.0, T16, 3600.0)
+    edges = (campus.graph.source, campus.graph.target)
+    usual = feasibility(schedule, campus.params, 0, profile, edges=edges)
+    hot = feasibility(schedule, campus.under(forecast).params, 0, campus.under(forecast).ambient,
+                      edges=edges)
+    hotter_campus = feasibility(schedule, campus.params, 0, profile.shifted(4.0), edges=edges)
+    assert_allclose(hot.ceiling_kw, hotter_campus.ceiling_kw, rtol=1e-12)
+    assert abs(hot.ceiling_kw - usual.ceiling_kw) > 5.0  # it moved with the air
