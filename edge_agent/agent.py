@@ -193,9 +193,9 @@ class EdgeAgent:
                     break
                 lag_s = time.time() - clock.wall_time(t)
                 stale_before = self.tick.stale_inputs
-                row = self.tick.run(k, t, self.ticks_done, stop)
+                row = self.tick.run(k, t, self.ticks_done, stop, lag_s)
                 self._keep(row, record)
-                self._measure(row, lag_s, self.tick.stale_inputs - stale_before)
+                self._measure(row, self.tick.stale_inputs - stale_before)
                 if (alarm := self.clock_alarm.check()) is not None:
                     self.log.log(*alarm)
                 if t >= next_progress:
@@ -216,12 +216,12 @@ class EdgeAgent:
         if self.settings.on_tick is not None:
             self.settings.on_tick()
 
-    def _measure(self, row: TickRecord, lag_s: float, stale: int) -> None:
+    def _measure(self, row: TickRecord, stale: int) -> None:
         metrics = self.settings.metrics
         if metrics is None:
             return
         leader = self.tick.leader
-        metrics.observe(lag_s, stale, row.following, row.isolated, row.guard, row.fault,
+        metrics.observe(row.lag_s, stale, row.following, row.isolated, row.guard, row.fault,
                         row.power_kw, row.temperature_c, self.tick.plant_round_trip_s,
                         None if leader is None else leader.followed_at(row.time_s),
                         self.decoder.counts())

@@ -107,7 +107,9 @@ class ControlTick:
                 self.stale_inputs += 1
         return rows, lags
 
-    def run(self, k: int, t: float, ticks_done: int, stop: threading.Event) -> TickRecord:
+    def run(self, k: int, t: float, ticks_done: int, stop: threading.Event, lag_s: float = 0.0
+            ) -> TickRecord:
+        """Tick k at campus instant t, started ``lag_s`` wall seconds after it."""
         began = time.perf_counter()
         measurement = self.plant.read(t)
         self.plant_round_trip_s["read"] = time.perf_counter() - began
@@ -166,4 +168,4 @@ class ControlTick:
             plan_version=self.plan_version,
             alive={s: bool(alive[e]) for e, s in enumerate(self.neighbours)},
             guard=int(result.guard[0]), isolated=bool(result.isolated[0]),
-            update_wall_s=time.time(), fault=self.fault, following=shared[3])
+            update_wall_s=time.time(), fault=self.fault, following=shared[3], lag_s=lag_s)

@@ -42,6 +42,7 @@ class TickRecord:
     update_wall_s: float  # wall time the tick's state was published
     fault: str | None = None  # the reading guard's verdict (edge_agent/reading_guard.py)
     following: float = 1.0  # as published: 0 while isolated, guarded or faulted
+    lag_s: float = 0.0  # wall s from the tick's instant to its start (hosts agree: docs/keys.md)
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)

@@ -146,7 +146,7 @@ def make_plant(args: argparse.Namespace, campus: CampusConfig, clock: CampusCloc
     """The CSV replay of ``--replay``, else the simulated building (restored from
     ``--plant-state`` if there is one; PlantStateError if it cannot be used)."""
     if args.replay:
-        return ReplayAdapter(args.replay)
+        return ReplayAdapter(args.replay, campus.calendar)
     if args.plant == "bms":  # PointsError (exit 2) or RuntimeError (the BMS does not answer)
         if args.points is None:
             raise PointsError("--plant bms needs --points FILE (the point list)")

@@ -41,7 +41,6 @@ from edge_agent.meter.campus_meter import CampusMeterProcess
 from edge_agent.meter.history import HistoryError, MeterHistory, default_history_path
 from edge_agent.net.session import close_session, open_session
 
-
 DEFAULT_HISTORY = Path("<state directory>")  # --history without a file
 
 

@@ -10,19 +10,21 @@ a day-level factor, a slow AR(1) term and white noise; a weekend day (when inclu
 ``weekend_factor`` of that (fewer occupants: lower internal gains, which the thermal model of
 the paper does not have).
 
-On the event day the event itself is run by the in-process simulator (the same observer and
-controller code the buildings run) at that day's ambient; the metered load during the
-simulated span is the noisy no-event load minus the reduction the simulator delivered (its
-rebound included).  The true counterfactual — the noisy no-event load of the event day — is
-stored in the history's ``simulated_counterfactual`` table, so each baseline's error is
-measurable.
+On each event day (one or several schedules, each on its own day) the event itself is run
+by the in-process simulator (the same observer and controller code the buildings run) at that
+day's ambient; the metered load during the simulated span is the noisy no-event load minus
+the reduction the simulator delivered (its rebound included).  The history records, as the
+campus meter does, the commitment the leader followed each minute of an event day (plan
+v1, v2, … in the order of the schedules), so the dispatched days are known from the history
+itself.  The true counterfactual of the last event day — its noisy no-event load — is stored
+in the history's ``simulated_counterfactual`` table, so each baseline's error is measurable.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import datetime as dt
-from collections.abc import Callable, Collection
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,7 +43,7 @@ MINUTES = 1440
 @dataclass(frozen=True)
 class HistoryOptions:
     days: int = 11  # ending with the event day
-    event_day: dt.date = dt.date(2026, 7, 15)
+    event_day: dt.date = dt.date(2026, 7, 15)  # the last day (an event's, or of no event)
     weekends: bool = False  # False: business days only (N weekdays); True: N calendar days
     weekend_factor: float = 0.85  # weekend load / weekday load (fewer people, lower gains)
     peak_std_c: float = 1.0  # day-to-day spread of the daily peak ambient
@@ -60,8 +62,15 @@ class SimulatedHistory:
     peak_c: dict[dt.date, float]
     event_day: dt.date
     metered_kw: FloatArray  # (days, 1440)
-    counterfactual_kw: FloatArray  # (1440,) the event day without the event
+    counterfactuals: dict[dt.date, FloatArray]  # (1440,) each event day without its event
     ambient_c: FloatArray  # (days, 1440)
+    events: dict[dt.date, CommitmentSchedule]  # what the leader followed, by day
+
+    @property
+    def counterfactual_kw(self) -> FloatArray:
+        """The last day's no-event load (its own load if it had no event)."""
+        last = self.counterfactuals.get(self.event_day)
+        return self.metered_kw[-1] if last is None else last
 
 
 def history_days(options: HistoryOptions, holidays: Collection[dt.date] = ()
@@ -135,14 +144,22 @@ def event_reduction(campus: Campus, schedule: CommitmentSchedule, mode: str | No
     return np.where(covered >= INTERVAL_S - 1e-6, total / np.maximum(covered, 1e-9), 0.0)
 
 
-def simulate_history(campus: Campus, schedule: CommitmentSchedule, options: HistoryOptions,
+def simulate_history(campus: Campus,
+                     schedules: CommitmentSchedule | Sequence[CommitmentSchedule],
+                     options: HistoryOptions,
                      progress: Callable[[float], None] | None = None) -> SimulatedHistory:
+    """The history's days, each event of ``schedules`` run on its own day (which must be one
+    of them: a business day unless ``weekends``)."""
     rng = np.random.default_rng(options.seed)
     span = [options.event_day - dt.timedelta(days=k) for k in range(3 * options.days + 7)]
     days = history_days(options, campus_holidays(campus.holidays, span))
+    listed = [schedules] if isinstance(schedules, CommitmentSchedule) else list(schedules)
+    events = {campus.calendar.day_of(s.start_s): s for s in listed}
+    if len(events) < len(listed) or not set(events) <= set(days):
+        raise ValueError(f"each event on its own day of the history ({days[0]} to "
+                         f"{days[-1]}); got {sorted(events)} for {len(listed)} events")
     profile_peak = float(campus.ambient.temperatures.max())
-    metered, ambient, peaks = [], [], {}
-    counterfactual = np.zeros(MINUTES)
+    metered, ambient, peaks, counterfactuals = [], [], {}, {}
     for k, d in enumerate(days):
         peak = profile_peak + options.peak_std_c * rng.standard_normal()
         if d == options.event_day and options.event_peak_offset_c is not None:
@@ -152,35 +169,45 @@ def simulate_history(campus: Campus, schedule: CommitmentSchedule, options: Hist
         load, theta = no_event_load(campus, weather, d)
         load = load * load_noise(options, rng) * (options.weekend_factor
                                                   if d.weekday() >= 5 else 1.0)
-        if d == options.event_day:
-            counterfactual = load.copy()
-            day_campus = dataclasses.replace(campus, ambient=weather)
-            load = load - event_reduction(day_campus, schedule, options.mode)
+        if d in events:
+            counterfactuals[d] = load.copy()
+            load = load - event_reduction(campus.under(weather), events[d], options.mode)
         metered.append(load)
         ambient.append(theta)
         if progress is not None:
             progress((k + 1) / len(days))
     return SimulatedHistory(days=days, peak_c=peaks, event_day=options.event_day,
-                            metered_kw=np.array(metered), counterfactual_kw=counterfactual,
-                            ambient_c=np.array(ambient))
+                            metered_kw=np.array(metered), counterfactuals=counterfactuals,
+                            ambient_c=np.array(ambient), events=events)
+
+
+def followed_levels(campus: Campus, day: dt.date, schedule: CommitmentSchedule) -> FloatArray:
+    """(1440,) the leader's R*(t), mean over each minute of ``day``, as the meter records it."""
+    starts = minute_instants(campus, day)
+    offsets = (np.arange(12) + 0.5) * INTERVAL_S / 12
+    return np.asarray(schedule.level(starts[:, None] + offsets).mean(axis=1), dtype=np.float64)
 
 
 def write_history(history: MeterHistory, sim: SimulatedHistory, step_s: float,
                   campus: Campus, progress: Callable[[float], None] | None = None) -> int:
     """Store a simulated history (one transaction per day); returns the intervals written."""
     samples = round(INTERVAL_S / step_s)
+    versions = {d: k + 1 for k, d in enumerate(sorted(sim.events))}
     written = 0
     for k, (d, kw, theta) in enumerate(zip(sim.days, sim.metered_kw, sim.ambient_c,
                                            strict=True)):
         if progress is not None:
             progress(k / len(sim.days))
         starts = minute_instants(campus, d)
+        version = versions.get(d)
+        levels = None if version is None else followed_levels(campus, d, sim.events[d])
         written += history.extend(
             Interval(start_s=float(starts[m]), mean_kw=float(kw[m]),
                      energy_kwh=float(kw[m]) * INTERVAL_S / 3600.0, samples=samples,
-                     complete=True, ambient_c=float(theta[m])) for m in range(MINUTES))
+                     complete=True, ambient_c=float(theta[m]),
+                     commitment_kw=None if levels is None else float(levels[m]),
+                     plan_version=version) for m in range(MINUTES))
     history.store_counterfactual(minute_instants(campus, sim.event_day), sim.counterfactual_kw)
-    history.mark_event_day(sim.event_day, "simulated DR event")
     if progress is not None:
         progress(1.0)
     return written

@@ -47,7 +47,9 @@ def test_baseline_and_settle_commands(history: Path, tmp_path: Path,
     settled = json.loads(capsys.readouterr().out)
     assert [i["start"] for i in settled["intervals"]] == ["16:00:00", "16:15:00", "16:30:00",
                                                           "16:45:00"]
-    assert settled["commitment_source"].startswith("unknown")
+    # the history records what the leader followed, as the campus meter does
+    assert settled["commitment_source"] == "the meter history: what the leader followed (plan v1)"
+    assert settled["totals"]["committed_kwh"] == pytest.approx(300.0 * 57.5 / 60.0)
     # Scenario A sheds 300 kW (5 min ramp in): the credit is near it on a day like the others
     assert 240.0 < settled["totals"]["mean_credited_kw"] < 320.0
     assert main(["settle", "2026-07-15", "16:00-17:00", "--history", str(history), *log]) == 0

@@ -7,6 +7,7 @@ import datetime as dt
 from pathlib import Path
 
 import numpy as np
+import pytest
 from numpy.testing import assert_allclose
 
 from edge_agent.core.schedule import SCENARIOS
@@ -79,7 +80,13 @@ def test_written_history_holds_the_days_and_the_truth(campus: Campus, tmp_path: 
         assert_allclose(rows[0].mean_kw, sim.metered_kw[-1][16 * 60])
         truth = history.counterfactual(start, start + 86400.0)
         assert_allclose(truth.mean_kw, sim.counterfactual_kw)
-        assert history.event_days() == {EVENT_DAY: "simulated DR event"}
+        # as the campus meter does: what the leader followed, each minute of the event day
+        dispatched = history.dispatched(start - 3 * 86400.0, start + 86400.0)
+        assert {campus.calendar.day_of(s) for s, _, _ in dispatched} == {EVENT_DAY}
+        assert {v for _, _, v in dispatched} == {1}
+        levels = [kw for s, kw, _ in dispatched if start + 16.5 * 3600 <= s < start + 17 * 3600]
+        assert_allclose(levels, 300.0)
+        assert history.event_days() == {}
 
 
 def test_weekend_days_draw_less_when_included(campus: Campus) -> None:
@@ -89,3 +96,21 @@ def test_weekend_days_draw_less_when_included(campus: Campus) -> None:
     sim = simulate_history(campus, schedule, quiet)
     saturday = sim.days.index(dt.date(2026, 7, 11))
     assert_allclose(sim.metered_kw[saturday], 0.85 * sim.metered_kw[saturday - 1])
+
+
+def test_several_events_each_on_its_day(campus: Campus, tmp_path: Path) -> None:
+    days = (dt.date(2026, 7, 13), EVENT_DAY)
+    schedules = [SCENARIOS["A"].on(campus.calendar, d) for d in days]
+    sim = simulate_history(campus, schedules, HistoryOptions(days=4, event_day=EVENT_DAY))
+    assert set(sim.events) == set(sim.counterfactuals) == set(days)
+    for d in days:
+        reduction = sim.counterfactuals[d] - sim.metered_kw[sim.days.index(d)]
+        assert abs(reduction[16 * 60 + 10:17 * 60].mean() - 300.0) < 6.0
+    with MeterHistory(tmp_path / "h.sqlite") as history:
+        write_history(history, sim, 5.0, campus)
+        dispatched = history.dispatched(0.0, 4e9)
+    assert {(campus.calendar.day_of(s), v) for s, _, v in dispatched} == {(days[0], 1),
+                                                                           (days[1], 2)}
+    with pytest.raises(ValueError, match="each event on its own day"):
+        simulate_history(campus, [schedules[0], schedules[0]], HistoryOptions(
+            days=4, event_day=EVENT_DAY))
