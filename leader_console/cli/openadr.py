@@ -222,7 +222,7 @@ def run_ven(args: argparse.Namespace) -> int:
 
 
 async def serve(service: Any) -> None:
-    """Run the VEN until SIGTERM or SIGINT, then close openleadr's scheduler and session."""
+    """Run the VEN until SIGTERM or SIGINT, then close its sessions."""
     task = asyncio.current_task()
     assert task is not None
     loop = asyncio.get_running_loop()
@@ -231,7 +231,4 @@ async def serve(service: Any) -> None:
     try:
         await service.run()
     finally:
-        if service.client.scheduler.running:
-            service.client.scheduler.shutdown(wait=False)
-        if service.client.client_session is not None:
-            await service.client.client_session.close()
+        await service.close()

@@ -41,6 +41,8 @@ from openleadr.messaging import (  # noqa: E402
     validate_xml_signature,
 )
 
+from leader_console.openadr.store import EventRow, Response  # noqa: E402
+
 log = logging.getLogger("leader_console.openadr.service")
 
 EventsHandler = Callable[[list[dict[str, Any]], str | None], Awaitable[None]]
@@ -84,6 +86,12 @@ class CampusVenClient(OpenADRClient):  # type: ignore[misc]
             return
 
     # sent -----------------------------------------------------------------------------
+    async def send_answer(self, row: EventRow | None, response: Response) -> bool:
+        """The stored answer as ``oadrCreatedEvent`` (the outbox's call)."""
+        return await self.send_created_event(row.request_id if row else None,
+                                             response.event_id, response.modification_number,
+                                             response.opt_type)
+
     async def send_created_event(self, request_id: str | None, event_id: str,
                                  modification_number: int, opt_type: str,
                                  response_code: int = 200) -> bool:

@@ -1,9 +1,10 @@
 """What the VEN owes the VTN, sent when it is reachable: answers first, then reports.
 
-Answers (``oadrCreatedEvent``) go in the order they were decided; one the VTN refuses keeps the
-VTN's reason and is not resent. Reports go oldest first; one older than the maximum age by the
-time it could be sent, or refused by the VTN, is marked ``unsent`` with the reason. An
-unreachable VTN stops the round (the rest waits in the store for the next).
+Answers (2.0b: ``oadrCreatedEvent``; 3: the answer report) go in the order they were
+decided; one the VTN refuses keeps the VTN's reason and is not resent. Reports go oldest
+first; one older than the maximum age by the time it could be sent, or refused by the VTN, is
+marked ``unsent`` with the reason. An unreachable VTN stops the round (the rest waits in the
+store for the next).
 """
 
 from __future__ import annotations
@@ -11,15 +12,26 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable
+from typing import Any, Protocol
 
-from leader_console.openadr.client import CampusVenClient
-from leader_console.openadr.store import VenStore
+from leader_console.openadr.store import EventRow, Response, VenStore
 
 log = logging.getLogger("leader_console.openadr.service")
 
 
+class VtnClient(Protocol):
+    """What the outbox needs of a VEN's client (2.0b: ``client.py``; 3: ``v3/client.py``).
+    ``last_error`` after a failed send says ``unreachable: …`` or ``refused: …``."""
+
+    last_error: str | None
+
+    async def send_answer(self, row: EventRow | None, response: Response) -> bool: ...
+
+    async def send_report(self, stored: dict[str, Any]) -> bool: ...
+
+
 class Outbox:
-    def __init__(self, store: VenStore, client: CampusVenClient, note: Callable[[str], None],
+    def __init__(self, store: VenStore, client: VtnClient, note: Callable[[str], None],
                  report_max_age: float) -> None:
         self.store, self.client, self.note = store, client, note
         self.report_max_age = report_max_age
@@ -30,9 +42,7 @@ class Outbox:
             if response.error is not None and not response.error.startswith("unreachable"):
                 continue  # refused by the VTN: kept with its reason, not retried
             row = self.store.event(response.event_id, response.modification_number)
-            sent = await self.client.send_created_event(
-                row.request_id if row else None, response.event_id,
-                response.modification_number, response.opt_type)
+            sent = await self.client.send_answer(row, response)
             error = self.client.last_error
             self.store.mark_response(response.id, time.time() if sent else None, error)
             if sent:

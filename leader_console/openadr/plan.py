@@ -51,9 +51,12 @@ class Term:
     @classmethod
     def of(cls, event: OadrEvent, clock: CampusTimeMap, commit_kw: float | None = None
            ) -> Term:
+        if not event.resolved:
+            raise ValueError(f"event {event.event_id}: absolute levels not yet resolved "
+                             "against the campus baseline")
         cap = float("inf") if commit_kw is None else commit_kw
         return cls(event.event_id, tuple(
-            (clock.campus(i.start_s), clock.campus(i.end_s), min(i.reduce_kw, cap))
+            (clock.campus(i.start_s), clock.campus(i.end_s), min(i.shed_kw, cap))
             for i in event.intervals))
 
     def level(self, t: float) -> float:

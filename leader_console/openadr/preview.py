@@ -1,5 +1,9 @@
 """The preview of an OpenADR event: the plan it would make with what runs, as ``plan`` shows it.
 
+An absolute level (OpenADR 3's dispatch setpoint or import capacity limit) is first resolved
+against the campus baseline, the model's counterfactual that ``status`` and the leader measure
+the reduction from (its mean over the interval for a setpoint, its peak for a limit, so that
+the campus stays under the limit throughout); the resolved event replaces the stored one.
 The event is mapped to campus time, added to the events already opted in, merged with the
 running plan from now on, and previewed by :func:`leader_console.planning.preview.preview` (with the
 predicted credit when a meter history exists). The store keeps the summary (with the event's
@@ -9,13 +13,18 @@ campus-time pieces, which every later answer reuses) and the rendered text.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from pathlib import Path
+
+import numpy as np
 
 from edge_agent.config.campus import CampusConfig
 from leader_console.decisions.decide import DecisionSettings
 from leader_console.openadr.answer import on_event_day, opted_in_terms
 from leader_console.openadr.plan import CampusTimeMap, Term, combined, merged
+from leader_console.openadr.signals import OadrEvent
 from leader_console.openadr.store import EventRow, VenStore
+from leader_console.planning.counterfactual import CampusCounterfactual
 from leader_console.planning.preview import preview, render
 from leader_console.simulation.simulate import Campus
 
@@ -26,7 +35,10 @@ def preview_event(settings: DecisionSettings, ramp_s: float, config: CampusConfi
     assert row.event is not None
     store = VenStore(store_path)
     try:
-        term = Term.of(row.event, clock)
+        event = resolved_event(config, clock, row.event)
+        if event is not row.event:
+            store.set_event(event)
+        term = Term.of(event, clock)
         others = opted_in_terms(store, leave_out=row.event_id)
         now = clock.campus(time.time())
         active = settings.log(config).active(config.name, now)
@@ -41,7 +53,7 @@ def preview_event(settings: DecisionSettings, ramp_s: float, config: CampusConfi
         credit = on_event_day(settings, row).credit
         result = preview(campus, schedule, credit=None if credit is None else credit.function())
         summary = {**result.summary(), "pieces": term.pieces, "peak_kw": schedule.peak_kw,
-                   "event_peak_kw": row.event.peak_kw,
+                   "event_peak_kw": event.peak_kw,
                    "predicted_rms_error_kw": round(result.predicted_rms_error_kw, 2)}
         store.set_preview(row.event_id, row.modification_number, summary, render(result))
     finally:
@@ -50,3 +62,25 @@ def preview_event(settings: DecisionSettings, ramp_s: float, config: CampusConfi
             f"{schedule.peak_kw:.1f} kW, ceiling {result.ceiling_kw:.1f} kW "
             f"({'feasible' if result.feasible else 'NOT FEASIBLE'}), answer within "
             f"{(row.deadline_s or time.time()) - time.time():.0f} s")
+
+
+BASELINE_STEP_S = 60.0  # campus s between the samples of the baseline over an interval
+
+
+def campus_baseline(config: CampusConfig, clock: CampusTimeMap
+                    ) -> Callable[[float, float, str], float]:
+    """The campus baseline [kW] over a wall-clock interval: the mean of the model's
+    counterfactual for a ``setpoint``, its peak for a ``limit``."""
+    model = CampusCounterfactual.from_config(config)
+
+    def baseline(start_s: float, end_s: float, kind: str) -> float:
+        a, b = clock.campus(start_s), clock.campus(end_s)
+        samples = np.array([model.total_kw(float(t)) for t in np.linspace(
+            a, b, max(2, int((b - a) / BASELINE_STEP_S) + 1))])
+        return float(samples.max() if kind == "limit" else samples.mean())
+    return baseline
+
+
+def resolved_event(config: CampusConfig, clock: CampusTimeMap, event: OadrEvent) -> OadrEvent:
+    """``event`` with its absolute levels resolved against the campus baseline."""
+    return event if event.resolved else event.against_baseline(campus_baseline(config, clock))

@@ -40,7 +40,7 @@ def ven_event(store_path: Path, event_id: str) -> tuple[EventWindow, Any, str]:
 
 def from_ven(event_id: str, row: Any, accepted: Any) -> tuple[EventWindow, Any, str]:
     """The window and commitment of a VEN store row (``.event`` with ``start_s``,
-    ``duration_s``, ``intervals`` of ``start_s``/``duration_s``/``reduce_kw``; ``.status``)
+    ``duration_s``, ``intervals`` of ``start_s``/``duration_s``/``shed_kw``; ``.status``)
     and its accepted answer (``(row, response)`` with ``response.commit_kw``, ``.who``,
     ``.automatic``), or None."""
     event = row.event if accepted is None else (accepted[0].event or row.event)
@@ -63,7 +63,7 @@ def from_ven(event_id: str, row: Any, accepted: Any) -> tuple[EventWindow, Any, 
             return np.where((t >= window.start_s) & (t < window.end_s), level, 0.0)
         return window, committed, f"VEN event {event_id}: {level:g} kW committed by {who}"
     spans = [(float(i.start_s) - base, float(i.start_s) - base + float(i.duration_s),
-              float(i.reduce_kw)) for i in event.intervals]
+              float(i.shed_kw)) for i in event.intervals]
 
     def requested(t: FloatArray) -> FloatArray:
         out = np.zeros_like(t)

@@ -18,10 +18,11 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
 from datetime import datetime, timedelta
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 SCALES = {"none": 1e-3, "k": 1.0, "M": 1e3}  # W × SCALES → kW (siScaleCode)
 SUPPORTED = {("LOAD_DISPATCH", "delta"), ("SIMPLE", "level")}
@@ -46,17 +47,53 @@ class SignalConfig(BaseModel):
 
 
 class RequestInterval(BaseModel):
-    """One interval of the event: from ``start_s`` for ``duration_s``, shed ``reduce_kw``."""
+    """One interval of the event: from ``start_s`` for ``duration_s``, shed ``reduce_kw``.
+
+    An OpenADR 3 dispatch setpoint or import capacity limit asks for a campus power
+    (``level_kw``, ``level_kind``) instead: the reduction is the campus baseline's excess over
+    it, known once the campus clock is (:meth:`OadrEvent.against_baseline`, at the preview);
+    until then ``reduce_kw`` is None."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
     start_s: float  # unix
     duration_s: float = Field(gt=0)
-    payload: float  # as sent (delta in the signal's unit, or the SIMPLE level)
-    reduce_kw: float = Field(ge=0)
+    payload: float  # as sent (delta in the signal's unit, the SIMPLE level, the setpoint)
+    reduce_kw: float | None = Field(default=None, ge=0)
+    level_kw: float | None = Field(default=None, ge=0)  # the campus power asked / allowed
+    level_kind: Literal["setpoint", "limit"] | None = None
+    baseline_kw: float | None = Field(default=None, ge=0)  # what the reduction is taken from
+    interval_id: int | None = None  # OpenADR 3: the event interval's id (reports name it)
+
+    @model_validator(mode="after")
+    def _asks_something(self) -> RequestInterval:
+        if self.reduce_kw is None and (self.level_kw is None or self.level_kind is None):
+            raise ValueError("an interval needs reduce_kw, or level_kw with its level_kind")
+        return self
 
     @property
     def end_s(self) -> float:
         return self.start_s + self.duration_s
+
+    @property
+    def shed_kw(self) -> float:
+        """The reduction asked (0 until an absolute level is resolved against the baseline)."""
+        return 0.0 if self.reduce_kw is None else self.reduce_kw
+
+    def against(self, baseline_kw: float) -> RequestInterval:
+        """An absolute level resolved: shed the baseline's excess over it (never more load)."""
+        if self.level_kw is None:
+            return self
+        return self.model_copy(update={"baseline_kw": round(baseline_kw, 3),
+                                       "reduce_kw": round(max(0.0, baseline_kw
+                                                              - self.level_kw), 3)})
+
+    def describe(self) -> str:
+        if self.reduce_kw is not None and self.level_kw is None:
+            return f"{self.reduce_kw:g} kW for {self.duration_s:g} s"
+        asked = f"{self.level_kind} {self.level_kw:g} kW"
+        shed = "" if self.reduce_kw is None else f" (shed {self.reduce_kw:g} kW of " \
+            f"{self.baseline_kw:g} kW)"
+        return f"{asked}{shed} for {self.duration_s:g} s"
 
 
 class OadrEvent(BaseModel):
@@ -80,10 +117,23 @@ class OadrEvent(BaseModel):
 
     @property
     def peak_kw(self) -> float:
-        return max((i.reduce_kw for i in self.intervals), default=0.0)
+        return max((i.shed_kw for i in self.intervals), default=0.0)
+
+    @property
+    def resolved(self) -> bool:
+        """Every interval's reduction is known (absolute levels resolved against a baseline)."""
+        return all(i.reduce_kw is not None for i in self.intervals)
+
+    def against_baseline(self, baseline_kw: Callable[[float, float, str], float]
+                         ) -> OadrEvent:
+        """Absolute levels resolved: ``baseline_kw(start, end, kind)`` is the campus baseline
+        over a wall-clock interval (its mean for a setpoint, its peak for a limit)."""
+        return self.model_copy(update={"intervals": tuple(
+            i.against(baseline_kw(i.start_s, i.end_s, i.level_kind))
+            if i.level_kind is not None else i for i in self.intervals)})
 
     def describe(self) -> str:
-        levels = ", ".join(f"{i.reduce_kw:g} kW for {i.duration_s:g} s" for i in self.intervals)
+        levels = ", ".join(i.describe() for i in self.intervals)
         return (f"event {self.event_id} mod {self.modification_number} {self.signal_name}/"
                 f"{self.signal_type} ({self.status}): {levels}")
 

@@ -14,6 +14,11 @@ crash loses nothing already acknowledged.
   has been told (``sent_s``) or why not yet (``error``).
 * ``reports``: every report the VTN asked for, ``pending`` until sent, ``sent``, or
   ``unsent`` with the reason.
+* ``notifications``: every notice given to the manager (an event arrived, its deadline is
+  near, the policy answered), by which channel, and what came of it.
+
+Schema 2 (OpenADR 3) adds the event as the VTN sent it (``source_json``: its interval ids and
+report descriptors) and the notifications; a schema 1 file is migrated when opened.
 """
 
 from __future__ import annotations
@@ -28,12 +33,12 @@ from typing import Any
 from edge_agent.config.state import state_file
 from leader_console.openadr.signals import OadrEvent
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS events (
     event_id TEXT NOT NULL, modification_number INTEGER NOT NULL, received_s REAL NOT NULL,
     request_id TEXT, status TEXT NOT NULL, deadline_s REAL, event_json TEXT,
-    refused_reason TEXT, preview_json TEXT, preview_text TEXT,
+    refused_reason TEXT, preview_json TEXT, preview_text TEXT, source_json TEXT,
     PRIMARY KEY (event_id, modification_number));
 CREATE TABLE IF NOT EXISTS responses (
     id INTEGER PRIMARY KEY AUTOINCREMENT, event_id TEXT NOT NULL,
@@ -44,7 +49,12 @@ CREATE TABLE IF NOT EXISTS reports (
     id INTEGER PRIMARY KEY AUTOINCREMENT, report_request_id TEXT NOT NULL,
     created_s REAL NOT NULL, payload_json TEXT NOT NULL, state TEXT NOT NULL,
     reason TEXT, attempts INTEGER NOT NULL DEFAULT 0, sent_s REAL);
+CREATE TABLE IF NOT EXISTS notifications (
+    id INTEGER PRIMARY KEY AUTOINCREMENT, event_id TEXT NOT NULL,
+    modification_number INTEGER NOT NULL, kind TEXT NOT NULL, channel TEXT NOT NULL,
+    created_s REAL NOT NULL, outcome TEXT NOT NULL, detail TEXT);
 """
+_MIGRATIONS = {1: "ALTER TABLE events ADD COLUMN source_json TEXT"}  # from version k to k+1
 
 
 @dataclass(frozen=True)
@@ -75,9 +85,13 @@ class EventRow:
     refused_reason: str | None
     preview: dict[str, Any] | None
     preview_text: str | None
+    source: dict[str, Any] | None = None  # OpenADR 3: the event as the VTN sent it
 
     def display_status(self, now_s: float) -> str:
-        """``active``/``completed`` for an opted-in event by the wall clock, else its status."""
+        """``previewing`` for a pending event not yet previewed (it cannot be answered yet);
+        ``active``/``completed`` for an opted-in event by the wall clock; else its status."""
+        if self.status == "pending" and self.preview is None:
+            return "previewing"
         if self.status == "opted-in" and self.event is not None:
             if now_s >= self.event.end_s:
                 return "completed"
@@ -97,6 +111,18 @@ class Report:
     attempts: int
 
 
+@dataclass(frozen=True)
+class Notification:
+    id: int
+    event_id: str
+    modification_number: int
+    kind: str  # arrived / reminder / answered
+    channel: str  # command / mail / log
+    created_s: float
+    outcome: str  # queued / ok / failed
+    detail: str | None
+
+
 class VenStore:
     def __init__(self, path: Path) -> None:
         self.path = path
@@ -106,11 +132,18 @@ class VenStore:
         self._db.row_factory = sqlite3.Row
         self._db.execute("PRAGMA journal_mode=WAL")
         version = self._db.execute("PRAGMA user_version").fetchone()[0]
-        if version not in (0, SCHEMA_VERSION):
+        if version > SCHEMA_VERSION:
             raise ValueError(f"{path}: VEN store schema {version}, this version reads "
                              f"{SCHEMA_VERSION}")
-        self._db.executescript(_SCHEMA)
-        self._db.execute(f"PRAGMA user_version={SCHEMA_VERSION}")
+        with self._db:  # one transaction: two processes opening an old file migrate it once
+            self._db.execute("BEGIN IMMEDIATE")
+            version = self._db.execute("PRAGMA user_version").fetchone()[0]
+            for step in range(version, SCHEMA_VERSION) if version else ():
+                self._db.execute(_MIGRATIONS[step])  # a new file gets the whole schema below
+            for statement in _SCHEMA.split(";"):
+                if statement.strip():
+                    self._db.execute(statement)
+            self._db.execute(f"PRAGMA user_version={SCHEMA_VERSION}")
 
     def close(self) -> None:
         self._db.close()
@@ -118,8 +151,8 @@ class VenStore:
     # events -----------------------------------------------------------------------------
     def record_event(self, event_id: str, modification_number: int, *, event: OadrEvent | None,
                      request_id: str | None, status: str, deadline_s: float | None = None,
-                     refused_reason: str | None = None, received_s: float | None = None
-                     ) -> bool:
+                     refused_reason: str | None = None, received_s: float | None = None,
+                     source: dict[str, Any] | None = None) -> bool:
         """Store a modification once; False if it was already there (a repeated delivery).
         Older pending modifications of the same event become ``superseded``."""
         with self._db:
@@ -133,11 +166,19 @@ class VenStore:
                 "AND modification_number<?", (event_id, modification_number))
             self._db.execute(
                 "INSERT INTO events (event_id, modification_number, received_s, request_id, "
-                "status, deadline_s, event_json, refused_reason) VALUES (?,?,?,?,?,?,?,?)",
+                "status, deadline_s, event_json, refused_reason, source_json) "
+                "VALUES (?,?,?,?,?,?,?,?,?)",
                 (event_id, modification_number, time.time() if received_s is None else
                  received_s, request_id, status, deadline_s,
-                 None if event is None else event.model_dump_json(), refused_reason))
+                 None if event is None else event.model_dump_json(), refused_reason,
+                 None if source is None else json.dumps(source)))
         return True
+
+    def set_event(self, event: OadrEvent) -> None:
+        """Replace a stored modification's event (its absolute levels resolved)."""
+        self._db.execute("UPDATE events SET event_json=? WHERE event_id=? AND "
+                         "modification_number=?", (event.model_dump_json(), event.event_id,
+                                                   event.modification_number))
 
     def set_preview(self, event_id: str, modification_number: int, summary: dict[str, Any],
                     text: str) -> None:
@@ -158,7 +199,8 @@ class VenStore:
             OadrEvent.model_validate_json(r["event_json"]),
             refused_reason=r["refused_reason"],
             preview=None if r["preview_json"] is None else json.loads(r["preview_json"]),
-            preview_text=r["preview_text"])
+            preview_text=r["preview_text"],
+            source=None if r["source_json"] is None else json.loads(r["source_json"]))
 
     def events(self, latest_only: bool = True) -> list[EventRow]:
         """Every event in order of arrival (its latest modification, or all of them)."""
@@ -234,6 +276,19 @@ class VenStore:
             "VALUES (?,?,?,'pending')", (report_request_id, time.time(), json.dumps(payload)))
         return int(cursor.lastrowid or 0)
 
+    def add_report_once(self, report_request_id: str, payload: dict[str, Any]) -> bool:
+        """Store a report unless one with this id exists (a restarted VEN makes each once)."""
+        with self._db:
+            self._db.execute("BEGIN IMMEDIATE")
+            if self._db.execute("SELECT 1 FROM reports WHERE report_request_id=?",
+                                (report_request_id,)).fetchone():
+                return False
+            self._db.execute(
+                "INSERT INTO reports (report_request_id, created_s, payload_json, state) "
+                "VALUES (?,?,?,'pending')", (report_request_id, time.time(),
+                                             json.dumps(payload)))
+        return True
+
     def reports(self, state: str | None = None) -> list[Report]:
         rows = self._db.execute("SELECT * FROM reports" + (" WHERE state=?" if state else "")
                                 + " ORDER BY id", (state,) if state else ()).fetchall()
@@ -246,6 +301,31 @@ class VenStore:
         self._db.execute("UPDATE reports SET state=?, reason=?, attempts=attempts+1, "
                          "sent_s=CASE WHEN ?='sent' THEN ? ELSE sent_s END WHERE id=?",
                          (state, reason, state, time.time(), report_id))
+
+
+    # notifications ------------------------------------------------------------------------
+    def add_notification(self, event_id: str, modification_number: int, kind: str,
+                         channel: str, outcome: str, detail: str | None = None) -> int:
+        cursor = self._db.execute(
+            "INSERT INTO notifications (event_id, modification_number, kind, channel, "
+            "created_s, outcome, detail) VALUES (?,?,?,?,?,?,?)",
+            (event_id, modification_number, kind, channel, time.time(), outcome, detail))
+        return int(cursor.lastrowid or 0)
+
+    def set_notification_outcome(self, notification_id: int, outcome: str,
+                                 detail: str | None) -> None:
+        self._db.execute("UPDATE notifications SET outcome=?, detail=? WHERE id=?",
+                         (outcome, detail, notification_id))
+
+    def notified(self, event_id: str, modification_number: int, kind: str) -> bool:
+        """Whether this notice was already given (by any channel): each is given once."""
+        return self._db.execute(
+            "SELECT 1 FROM notifications WHERE event_id=? AND modification_number=? AND kind=?",
+            (event_id, modification_number, kind)).fetchone() is not None
+
+    def notifications(self) -> list[Notification]:
+        return [Notification(**dict(r)) for r in self._db.execute(
+            "SELECT * FROM notifications ORDER BY id").fetchall()]
 
 
 def default_store_path(campus: str) -> Path:

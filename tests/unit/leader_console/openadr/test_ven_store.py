@@ -52,13 +52,15 @@ def test_events_answers_and_reports_survive_reopening(tmp_path: Path) -> None:
     again.mark_report(report, "unsent", "older than 3600 s")
     assert [(r.state, r.reason, r.attempts) for r in again.reports()] == [
         ("unsent", "older than 3600 s", 1)]
-    assert latest.display_status(T0 - 1) == "pending"
+    assert latest.display_status(T0 - 1) == "previewing"  # not answerable yet
+    again.set_preview("E1", 1, {"pieces": []}, "text")
+    assert again.event("E1").display_status(T0 - 1) == "pending"  # type: ignore[union-attr]
     assert accepted[0].display_status(T0 + 10) == "active"
     assert accepted[0].display_status(T0 + 4000) == "completed"
     again.close()
     db = sqlite3.connect(path)
     assert db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
-    assert db.execute("PRAGMA user_version").fetchone()[0] == 1
+    assert db.execute("PRAGMA user_version").fetchone()[0] == 2
 
 
 def test_a_newer_modification_supersedes_a_pending_one(tmp_path: Path) -> None:

@@ -101,8 +101,8 @@ def test_a_ven_event_without_a_store_is_a_clear_error(tmp_path: Path) -> None:
 
 def _ven_row(status: str) -> SimpleNamespace:
     start = dt.datetime(2026, 7, 15, 16, 0).timestamp()
-    intervals = (SimpleNamespace(start_s=start, duration_s=1800.0, reduce_kw=300.0),
-                 SimpleNamespace(start_s=start + 1800.0, duration_s=1800.0, reduce_kw=100.0))
+    intervals = (SimpleNamespace(start_s=start, duration_s=1800.0, shed_kw=300.0),
+                 SimpleNamespace(start_s=start + 1800.0, duration_s=1800.0, shed_kw=100.0))
     event = SimpleNamespace(start_s=start, duration_s=3600.0, intervals=intervals)
     return SimpleNamespace(event=event, status=status)
 
