@@ -1,7 +1,9 @@
-"""The OpenADR commands: ``ven`` (the campus's VEN, a long-running service) and ``respond``
-(the manager's answer to a pending event).
+"""The OpenADR commands: ``ven`` (the campus's VEN, 2.0b or 3, a long-running service) and
+``respond`` (the manager's answer to a pending event).
 
     leader-console ven --vtn-url https://vtn.example/OpenADR2/Simple/2.0b --ven-name campus ...
+    leader-console ven --openadr 3 --vtn-url https://vtn.example/openadr3 --client-id campus \
+        --client-secret-file secret.txt ...
     leader-console respond EVT-17 --opt-in --commit 250kW
 """
 
@@ -12,7 +14,9 @@ import asyncio
 import ipaddress
 import json
 import logging
+import shlex
 import signal
+import ssl
 import sys
 import time
 from pathlib import Path
@@ -20,16 +24,19 @@ from typing import TYPE_CHECKING, Any
 from urllib.parse import urlparse
 
 from edge_agent.cli.args import add_campus_argument, add_json_argument, typed, zenoh_options
-from edge_agent.cli.exit_codes import EXIT_OK, EXIT_USAGE
+from edge_agent.cli.exit_codes import EXIT_OK, EXIT_REFUSED, EXIT_USAGE
 from edge_agent.config.campus import CampusConfig, load_campus
 from edge_agent.core.schedule import parse_duration, parse_power
 from leader_console.campus.link import console_session
 from leader_console.cli.args import add_decision_arguments, decision_settings
+from leader_console.cli.progress import ProgressBar
 from leader_console.decisions.log import operator_name
 from leader_console.openadr.answer import answer
+from leader_console.openadr.mail import MailSettings
+from leader_console.openadr.notify import NotifySettings
 from leader_console.openadr.policy import PolicyError, load_policy
 from leader_console.openadr.signals import SignalConfig
-from leader_console.openadr.store import VenStore, default_store_path
+from leader_console.openadr.store import EventRow, VenStore, default_store_path
 
 if TYPE_CHECKING:
     Commands = argparse._SubParsersAction[argparse.ArgumentParser]
@@ -43,26 +50,38 @@ def register(commands: Commands) -> None:
 def add_ven(commands: Commands) -> None:
     duration = typed(parse_duration, "duration")
     ven = commands.add_parser(
-        "ven", help="run the campus's OpenADR 2.0b VEN (a long-running service)",
-        description="Register with the utility's VTN, receive DR events, preview each one and "
-                    "keep it pending until the manager answers with `respond` (or the policy "
-                    "does), send the answers and the campus meter's TELEMETRY_USAGE reports. "
-                    "Plain http is allowed only for a loopback VTN unless --insecure.",
-        epilog="example: leader-console ven --vtn-url https://vtn.utility.example/OpenADR2/"
+        "ven", help="run the campus's OpenADR VEN, 2.0b or 3 (a long-running service)",
+        description="Receive the utility's DR events (OpenADR 2.0b: register with the VTN; "
+                    "OpenADR 3: OAuth2 client credentials, programs and events), preview each "
+                    "one and keep it pending until the manager answers with `respond` (or the "
+                    "policy does), tell the manager (--notify, --mail-to), send the answers "
+                    "and the campus meter's reports. Plain http is allowed only for a loopback "
+                    "VTN unless --insecure.",
+        epilog="examples: leader-console ven --vtn-url https://vtn.utility.example/OpenADR2/"
                "Simple/2.0b --ven-name campus --cert ven.pem --key ven.key --vtn-ca ca.pem "
-               "--vtn-fingerprint AB:CD:...")
+               "--vtn-fingerprint AB:CD:... ; leader-console ven --openadr 3 --vtn-url "
+               "https://vtn.utility.example/openadr3/3.1.0 --client-id campus "
+               "--client-secret-file secret.txt --program DR-CAMPUS")
     add_campus_argument(ven)
-    ven.add_argument("--vtn-url", required=True, metavar="URL")
-    ven.add_argument("--ven-name", required=True, metavar="NAME")
-    ven.add_argument("--ven-id", default=None, metavar="ID",
-                     help="the venID the utility assigned (default: the VTN assigns one)")
-    ven.add_argument("--cert", type=Path, metavar="FILE", help="VEN certificate (PEM)")
-    ven.add_argument("--key", type=Path, metavar="FILE", help="VEN private key (PEM)")
+    ven.add_argument("--openadr", choices=("2.0b", "3"), default="2.0b",
+                     help="the VTN's OpenADR version (default 2.0b)")
+    ven.add_argument("--vtn-url", required=True, metavar="URL",
+                     help="2.0b: the simpleHttp base URL; 3: the API's base URL")
+    ven.add_argument("--ven-name", default=None, metavar="NAME",
+                     help="2.0b: the VEN name the utility registered (required); 3: the "
+                          "reports' clientName (default: the campus name)")
     ven.add_argument("--vtn-ca", type=Path, metavar="FILE",
                      help="CA bundle that signed the VTN's certificate (PEM)")
-    ven.add_argument("--vtn-fingerprint", metavar="F",
-                     help="the VTN certificate's fingerprint: its messages' signatures are "
-                          "checked against it")
+    v2 = ven.add_argument_group("OpenADR 2.0b")
+    v2.add_argument("--ven-id", default=None, metavar="ID",
+                    help="the venID the utility assigned (default: the VTN assigns one)")
+    v2.add_argument("--cert", type=Path, metavar="FILE", help="VEN certificate (PEM)")
+    v2.add_argument("--key", type=Path, metavar="FILE", help="VEN private key (PEM)")
+    v2.add_argument("--vtn-fingerprint", metavar="F",
+                    help="the VTN certificate's fingerprint: its messages' signatures are "
+                         "checked against it")
+    add_v3_arguments(ven, duration)
+    add_notify_arguments(ven, duration)
     # --insecure comes with the Zenoh arguments: for the VEN it also allows plain http, or no
     # client certificate, towards a VTN off loopback (one flag for every unauthenticated link)
     ven.add_argument("--policy", type=Path, metavar="FILE",
@@ -89,6 +108,49 @@ def add_ven(commands: Commands) -> None:
     ven.set_defaults(run=run_ven, command_parser=ven)
 
 
+def add_v3_arguments(ven: argparse.ArgumentParser, duration: Any) -> None:
+    v3 = ven.add_argument_group("OpenADR 3 (docs/openadr.md)")
+    v3.add_argument("--client-id", metavar="ID", help="the OAuth2 client id the utility gave")
+    v3.add_argument("--client-secret-file", type=Path, metavar="FILE",
+                    help="file holding the OAuth2 client secret (readable by its owner only)")
+    v3.add_argument("--token-url", metavar="URL",
+                    help="the OAuth2 token endpoint (default: the VTN's /auth/server, else "
+                         "its /auth/token)")
+    v3.add_argument("--scope", metavar="SCOPES", help="OAuth2 scopes to ask for, if any")
+    v3.add_argument("--program", action="append", default=[], metavar="NAME",
+                    help="a program the campus is enrolled in (repeatable; default: every "
+                         "program the VTN shows this VEN)")
+    v3.add_argument("--poll-interval", type=duration, default=10.0, metavar="DURATION",
+                    help="time between reads of the events (default 10s)")
+    v3.add_argument("--webhook-listen", metavar="HOST:PORT",
+                    help="listen for the VTN's notifications here (a subscription is made)")
+    v3.add_argument("--webhook-url", metavar="URL",
+                    help="the address the VTN posts notifications to (with --webhook-listen)")
+
+
+def add_notify_arguments(ven: argparse.ArgumentParser, duration: Any) -> None:
+    said = ven.add_argument_group(
+        "telling the manager", "when an event arrives, when its deadline is near and it is "
+                               "unanswered, when the policy answers (each logged in the store)")
+    said.add_argument("--notify", metavar="CMD",
+                      help="run CMD (split like a shell line, no shell) with the event as JSON "
+                           "on standard input")
+    said.add_argument("--notify-timeout", type=duration, default=30.0, metavar="DURATION",
+                      help="kill a notify command that runs longer (default 30s)")
+    said.add_argument("--remind-before", type=duration, default=1800.0, metavar="DURATION",
+                      help="remind this long before an unanswered deadline (default 30min)")
+    said.add_argument("--mail-to", action="append", default=[], metavar="ADDRESS",
+                      help="mail the notices to ADDRESS (repeatable; needs --smtp)")
+    said.add_argument("--smtp", metavar="HOST:PORT", help="the SMTP relay")
+    said.add_argument("--mail-from", metavar="ADDRESS", default=None,
+                      help="the sender (default: ven@<campus>)")
+    said.add_argument("--smtp-starttls", action="store_true",
+                      help="STARTTLS (required off loopback unless --insecure)")
+    said.add_argument("--smtp-user", metavar="USER", help="log in to the relay as USER")
+    said.add_argument("--smtp-password-file", type=Path, metavar="FILE",
+                      help="the relay password (with --smtp-user)")
+
+
 def add_respond(commands: Commands) -> None:
     respond = commands.add_parser(
         "respond", help="answer a pending OpenADR event: opt in (commit) or opt out",
@@ -109,6 +171,10 @@ def add_respond(commands: Commands) -> None:
     respond.add_argument("--store", type=Path, metavar="FILE",
                          help="the VEN store (default: <campus>-ven.sqlite in the state "
                               "directory)")
+    respond.add_argument("--wait-preview", type=typed(parse_duration, "--wait-preview"),
+                         default=120.0, metavar="DURATION",
+                         help="wait this long for the VEN's preview of a new event (default "
+                              "2min)")
     add_decision_arguments(respond)
     add_json_argument(respond, "the answer (the preview goes to stderr)")
     respond.set_defaults(run=run_respond, command_parser=respond)
@@ -116,6 +182,42 @@ def add_respond(commands: Commands) -> None:
 
 def store_of(args: argparse.Namespace, config: CampusConfig) -> Path:
     return Path(args.store) if getattr(args, "store", None) else default_store_path(config.name)
+
+
+def wait_for_preview(store: VenStore, row: EventRow, timeout_s: float) -> EventRow:
+    """The event once the VEN has previewed it (a new event cannot be answered before), or as
+    it is after ``timeout_s``; progress on stderr."""
+    if row.status != "pending" or row.preview is not None:
+        return row
+    started = time.monotonic()
+    bar = ProgressBar(f"waiting for the VEN's preview of {row.event_id}", delay_s=0.0)
+    print(f"leader-console: event {row.event_id} is being previewed by the VEN; waiting up to "
+          f"{timeout_s:g} s", file=sys.stderr)
+    while time.monotonic() - started < timeout_s:
+        time.sleep(0.25)
+        bar(min((time.monotonic() - started) / timeout_s, 0.999))
+        latest = store.event(row.event_id, row.modification_number) or row
+        if latest.preview is not None or latest.status != "pending":
+            bar(1.0)
+            return latest
+    return store.event(row.event_id, row.modification_number) or row
+
+
+def check_answerable(row: EventRow, args: argparse.Namespace) -> str | None:
+    """Why ``row`` cannot be answered as asked (None if it can)."""
+    if row.event is None or row.status not in ("pending", "opted-in", "opted-out"):
+        return f"event {row.event_id} is {row.status}" + (
+            f" ({row.refused_reason})" if row.refused_reason else "")
+    if time.time() >= row.event.end_s:
+        return f"event {row.event_id} is over"
+    if row.preview is None:
+        return (f"event {row.event_id} has no preview yet (the VEN previews it once the campus "
+                "clock is known); try again, or a longer --wait-preview")
+    if args.commit is not None and (args.opt_out or args.commit > row.event.peak_kw + 1e-9
+                                    or args.commit <= 0):
+        return (f"--commit must be with --opt-in, above 0 and at most the request "
+                f"({row.event.peak_kw:g} kW)")
+    return None
 
 
 def run_respond(args: argparse.Namespace) -> int:
@@ -133,19 +235,11 @@ def run_respond(args: argparse.Namespace) -> int:
             print(f"leader-console: no event {args.event!r} to answer (events: {known})",
                   file=sys.stderr)
             return EXIT_USAGE
-        if row.event is None or row.status not in ("pending", "opted-in", "opted-out"):
-            print(f"leader-console: event {row.event_id} is {row.status}"
-                  + (f" ({row.refused_reason})" if row.refused_reason else ""), file=sys.stderr)
-            return EXIT_USAGE
-        assert row.event is not None
-        if time.time() >= row.event.end_s:
-            print(f"leader-console: event {row.event_id} is over", file=sys.stderr)
-            return EXIT_USAGE
-        if args.commit is not None and (args.opt_out or args.commit > row.event.peak_kw
-                                        or args.commit <= 0):
-            print(f"leader-console: --commit must be with --opt-in, above 0 and at most the "
-                  f"request ({row.event.peak_kw:g} kW)", file=sys.stderr)
-            return EXIT_USAGE
+        row = wait_for_preview(store, row, args.wait_preview)
+        problem = check_answerable(row, args)
+        if problem is not None:
+            print(f"leader-console: {problem}", file=sys.stderr)
+            return EXIT_REFUSED if "no preview yet" in problem else EXIT_USAGE
         who = args.operator or operator_name()
         code = answer(decision_settings(args, config), args.ramp, config, store, row,
                       bool(args.opt_in), args.commit, who, False, "the manager's answer")
@@ -162,17 +256,24 @@ def run_respond(args: argparse.Namespace) -> int:
         store.close()
 
 
+def _loopback(host: str | None) -> bool:
+    try:
+        return ipaddress.ip_address(host or "").is_loopback
+    except ValueError:
+        return host == "localhost"
+
+
 def _check_transport(args: argparse.Namespace) -> str | None:
     url = urlparse(args.vtn_url)
     if url.scheme not in ("http", "https") or not url.hostname:
         return f"--vtn-url: expected http(s)://host[:port]/path, got {args.vtn_url!r}"
-    try:
-        loopback = ipaddress.ip_address(url.hostname).is_loopback
-    except ValueError:
-        loopback = url.hostname == "localhost"
-    if url.scheme == "http" and not loopback and not args.insecure:
-        return ("--vtn-url: plain http to a non-loopback VTN; OpenADR 2.0b requires TLS "
-                "(https with --cert/--key/--vtn-ca), or pass --insecure")
+    if url.scheme == "http" and not _loopback(url.hostname) and not args.insecure:
+        return (f"--vtn-url: plain http to a non-loopback VTN; OpenADR {args.openadr} requires "
+                "TLS (https), or pass --insecure")
+    if args.openadr == "3":
+        return _check_v3(args)
+    if args.ven_name is None:
+        return "--ven-name: required for OpenADR 2.0b (the name the utility registered)"
     if (args.cert is None) != (args.key is None):
         return "--cert and --key go together"
     if url.scheme == "https" and args.cert is None and not args.insecure:
@@ -184,18 +285,71 @@ def _check_transport(args: argparse.Namespace) -> str | None:
     return None
 
 
+def _check_v3(args: argparse.Namespace) -> str | None:
+    if args.client_id is None or args.client_secret_file is None:
+        return "--openadr 3 needs --client-id and --client-secret-file (OAuth2 credentials)"
+    if any(getattr(args, o) is not None for o in ("cert", "key", "ven_id", "vtn_fingerprint")):
+        return "--cert/--key/--ven-id/--vtn-fingerprint are OpenADR 2.0b's; 3 uses OAuth2"
+    if (args.webhook_listen is None) != (args.webhook_url is None):
+        return "--webhook-listen and --webhook-url go together"
+    if args.webhook_listen is not None:
+        host, _, port = args.webhook_listen.rpartition(":")
+        if not host or not port.isdigit():
+            return f"--webhook-listen: expected HOST:PORT, got {args.webhook_listen!r}"
+        if urlparse(args.webhook_url).scheme not in ("http", "https"):
+            return f"--webhook-url: expected an http(s) URL, got {args.webhook_url!r}"
+    for option in ("client_secret_file", "vtn_ca"):
+        path = getattr(args, option)
+        if path is not None and not path.exists():
+            return f"--{option.replace('_', '-')}: no such file {path}"
+    return None
+
+
+def read_secret(path: Path, option: str) -> str:
+    """A secret file's content; refused if others may read it or it is empty."""
+    if path.stat().st_mode & 0o077:
+        raise ValueError(f"{option}: {path} is readable by others; chmod 600 it")
+    secret = path.read_text().strip()
+    if not secret:
+        raise ValueError(f"{option}: {path} is empty")
+    return secret
+
+
+def notify_settings(args: argparse.Namespace, campus: str) -> NotifySettings:
+    """The notice channels from the arguments (ValueError naming the option)."""
+    mail = None
+    if args.mail_to:
+        if args.smtp is None:
+            raise ValueError("--mail-to needs --smtp HOST:PORT")
+        host, _, port = args.smtp.rpartition(":")
+        if not host or not port.isdigit():
+            raise ValueError(f"--smtp: expected HOST:PORT, got {args.smtp!r}")
+        if not args.smtp_starttls and not _loopback(host) and not args.insecure:
+            raise ValueError("--smtp: a relay off loopback needs --smtp-starttls (or --insecure)")
+        password = None
+        if args.smtp_password_file is not None:
+            password = read_secret(args.smtp_password_file, "--smtp-password-file")
+        mail = MailSettings(host=host, port=int(port),
+                            sender=args.mail_from or f"ven@{campus}", to=tuple(args.mail_to),
+                            starttls=args.smtp_starttls, user=args.smtp_user,
+                            password=password)
+    command = tuple(shlex.split(args.notify)) if args.notify else None
+    return NotifySettings(command=command, remind_before_s=args.remind_before,
+                          timeout_s=args.notify_timeout, mail=mail)
+
+
 def run_ven(args: argparse.Namespace) -> int:
     config = load_campus(args.campus)
     problem = _check_transport(args)
-    if problem:
-        print(f"leader-console: {problem}", file=sys.stderr)
-        return EXIT_USAGE
-    # measured lazy import: openleadr costs ~0.9 s, paid only by the VEN
-    from leader_console.openadr.service import VenService
     try:
         policy = load_policy(args.policy) if args.policy else None
-    except PolicyError as exc:
-        print(f"leader-console: --policy {exc}", file=sys.stderr)
+        args.notify_settings = notify_settings(args, config.name)
+        secret = read_secret(args.client_secret_file, "--client-secret-file") \
+            if problem is None and args.openadr == "3" else ""
+    except (PolicyError, ValueError) as exc:
+        problem = problem or (f"--policy {exc}" if isinstance(exc, PolicyError) else str(exc))
+    if problem:
+        print(f"leader-console: {problem}", file=sys.stderr)
         return EXIT_USAGE
     logging.basicConfig(stream=sys.stderr, level=logging.INFO,
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
@@ -205,11 +359,9 @@ def run_ven(args: argparse.Namespace) -> int:
     args.store = store.path
     try:
         with console_session(zenoh_options(args), config) as link:
-            service = VenService(args, decision_settings(args, config), config, store, link,
-                                 None if policy is None else policy.policy,
-                                 SignalConfig() if policy is None else policy.signals)
-            print(f"VEN {args.ven_name} for campus {config.name}: VTN {args.vtn_url}, store "
-                  f"{store.path}", flush=True)
+            service = make_service(args, config, store, link, policy, secret)
+            print(f"VEN {args.ven_name or config.name} (OpenADR {args.openadr}) for campus "
+                  f"{config.name}: VTN {args.vtn_url}, store {store.path}", flush=True)
             try:
                 asyncio.run(serve(service))
             except (asyncio.CancelledError, KeyboardInterrupt):
@@ -219,6 +371,22 @@ def run_ven(args: argparse.Namespace) -> int:
     finally:
         store.close()
     return EXIT_OK
+
+
+def make_service(args: argparse.Namespace, config: CampusConfig, store: VenStore, link: Any,
+                 policy: Any, secret: str) -> Any:
+    rules = None if policy is None else policy.policy
+    signals = SignalConfig() if policy is None else policy.signals
+    if args.openadr == "3":
+        # measured lazy import: aiohttp's client and server, paid only by the VEN
+        from leader_console.openadr.v3.service import V3VenService
+        context = ssl.create_default_context(cafile=args.vtn_ca) if args.vtn_ca else None
+        return V3VenService(args, decision_settings(args, config), config, store, link,
+                            rules, signals, secret, context)
+    # measured lazy import: openleadr costs ~0.9 s, paid only by the VEN
+    from leader_console.openadr.service import VenService
+    return VenService(args, decision_settings(args, config), config, store, link, rules,
+                      signals)
 
 
 async def serve(service: Any) -> None:

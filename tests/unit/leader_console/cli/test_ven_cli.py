@@ -48,6 +48,7 @@ def test_respond_checks_the_event_and_the_commit(tmp_path: Path,
         start_s=start, duration_s=3600.0, response_required=True))
     store.record_event("M", 0, request_id=None, status="refused", event=None,
                        refused_reason="SIMPLE level must be 0, 1, 2 or 3")
+    store.set_preview("E1", 0, {"pieces": [], "peak_kw": 300.0, "ceiling_kw": 500.0}, "text")
     store.close()
     assert main(["respond", "E9", "--opt-in", "--store", str(store_path)]) == 2
     assert "no event 'E9' to answer (events: E1, M)" in capsys.readouterr().err
@@ -60,3 +61,30 @@ def test_respond_checks_the_event_and_the_commit(tmp_path: Path,
                  str(store_path)]) == 2
     with pytest.raises(SystemExit):  # argparse: one of --opt-in/--opt-out is required
         main(["respond", "E1", "--store", str(store_path)])
+
+
+def test_respond_waits_for_the_preview_then_answers_or_says_why_not(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A new event is `previewing`: respond waits (bounded) instead of failing at once."""
+    import threading
+
+    store_path = tmp_path / "ven.sqlite"
+    start = datetime(2099, 7, 1, 23, 0, tzinfo=UTC).timestamp()
+    store = VenStore(store_path)
+    store.record_event("E1", 0, request_id=None, status="pending", event=OadrEvent(
+        event_id="E1", modification_number=0, status="far", signal_name="SIMPLE",
+        signal_type="level", intervals=(RequestInterval(start_s=start, duration_s=3600.0,
+                                                        payload=1.0, reduce_kw=100.0),),
+        start_s=start, duration_s=3600.0, response_required=True))
+    assert main(["respond", "E1", "--opt-in", "--wait-preview", "0.6s", "--store",
+                 str(store_path)]) == 4  # never previewed: refused, saying why
+    err = capsys.readouterr().err
+    assert "being previewed" in err and "no preview yet" in err
+    later = threading.Timer(0.5, lambda: store.set_preview(
+        "E1", 0, {"pieces": [], "peak_kw": 100.0, "ceiling_kw": 50.0}, "text"))
+    later.start()  # the VEN's preview arrives while respond waits: it goes on to check it
+    assert main(["respond", "E1", "--opt-in", "--commit", "150kW", "--wait-preview", "20s",
+                 "--store", str(store_path)]) == 2
+    later.join()
+    assert "at most the request (100 kW)" in capsys.readouterr().err
+    store.close()
