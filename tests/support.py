@@ -268,3 +268,23 @@ def hot_evening(tmp_path: Path) -> Path:
     path.write_text(head + 'profile = [{ time = "00:00", temperature = "30.0 degC" }]'
                     + tail.split("]", 1)[1])
     return path
+
+
+def start_evening_campus(procs: Processes, record_dir: Path, campus_file: Path, ids: list[str],
+                         zenoh: list[str], start_s: float, end_s: float, time_scale: float,
+                         warmup_s: float = 8.0) -> Any:
+    """The campus meter and one agent per building on an accelerated clock starting in
+    ``warmup_s`` (the OpenADR tests: a VEN runs beside them); returns the campus clock."""
+    from edge_agent.clock.campus_clock import CampusClock
+    from edge_agent.core.modes import DEFAULT_MODE
+
+    clock = CampusClock(epoch=time.time() + warmup_s, start_s=start_s, time_scale=time_scale)
+    common = ["--time-scale", repr(time_scale), "--epoch", repr(clock.epoch),
+              "--start", format_clock(start_s), "--duration", repr(end_s - start_s),
+              "--campus", str(campus_file)]
+    procs.start("meter", [PY, "-m", "edge_agent.cli.meter", *common, *zenoh])
+    for building in ids:
+        procs.start(building, [PY, "-m", "edge_agent.cli.agent", *common, "--building", building,
+                               "--mode", DEFAULT_MODE, *zenoh,
+                               "--record", str(record_dir / f"{building}.jsonl")])
+    return clock

@@ -30,12 +30,11 @@ import numpy as np
 import pytest
 from oadr_vtn import TestVtn
 from rerun.chunk import RrdReader
-from support import PY, hot_evening, processes, start_router
+from support import PY, hot_evening, processes, start_evening_campus, start_router
 
 from edge_agent.clock.campus_clock import CampusClock
 from edge_agent.config.campus import load_campus
-from edge_agent.config.units import format_clock, parse_clock
-from edge_agent.core.modes import DEFAULT_MODE
+from edge_agent.config.units import parse_clock
 from edge_agent.dashboard import schema as d
 from edge_agent.net.session import free_port
 from leader_console.decisions.log import DecisionLog
@@ -125,7 +124,8 @@ def test_vtn_events_answered_by_manager_and_policy(tmp_path: Path) -> None:
                                 str(campus_file), "--max-backoff", "2s", "--rrd",
                                 str(tmp_path / "ven.rrd"), *zenoh], prefix=["env", "-u", "RERUN"])
             wait_for(lambda: "registered with" in procs.log("ven"), 60.0, "the VEN registered")
-            utility = Utility(vtn, start_campus(procs, tmp_path, campus_file, config.ids, zenoh))
+            utility = Utility(vtn, start_evening_campus(procs, tmp_path, campus_file,
+                                                        config.ids, zenoh, START, END, SCALE))
             utility.until("15:16")
             try:
                 checks = run_events(utility, vtn, console, respond, pending)
@@ -142,21 +142,6 @@ def test_vtn_events_answered_by_manager_and_policy(tmp_path: Path) -> None:
     texts = [c for c in RrdReader(tmp_path / "ven.rrd").stream()
              if c.entity_path == "/" + d.CAMPUS_EVENTS]  # the dashboard's text events
     assert sum(c.num_rows for c in texts) >= 20
-
-
-def start_campus(procs: Any, tmp_path: Path, campus_file: Path, ids: list[str],
-                 zenoh: list[str]) -> CampusClock:
-    """The campus meter and the six agents on an accelerated clock starting in 8 s."""
-    clock = CampusClock(epoch=time.time() + 8.0, start_s=START, time_scale=SCALE)
-    common = ["--time-scale", repr(SCALE), "--epoch", repr(clock.epoch),
-              "--start", format_clock(START), "--duration", repr(END - START),
-              "--campus", str(campus_file)]
-    procs.start("meter", [PY, "-m", "edge_agent.cli.meter", *common, *zenoh])
-    for building in ids:
-        procs.start(building, [PY, "-m", "edge_agent.cli.agent", *common, "--building", building,
-                               "--mode", DEFAULT_MODE, *zenoh,
-                               "--record", str(tmp_path / f"{building}.jsonl")])
-    return clock
 
 
 def run_events(utility: Utility, vtn: TestVtn, console: Any, respond: Any, pending: Any
