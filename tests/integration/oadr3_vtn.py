@@ -128,8 +128,11 @@ def subscription_errors(body: Any) -> list[str]:
 class TestVtn3:
     __test__ = False  # a helper, not a test class
 
-    def __init__(self, port: int, token_s: int = 3) -> None:
+    def __init__(self, port: int, token_s: int = 3, announced_s: int | None = None) -> None:
+        """Tokens die after ``token_s``; the VEN is told ``announced_s`` (default the same):
+        a longer announcement makes the VEN learn of the expiry from a 401."""
         self.port, self.token_s = port, token_s
+        self.announced_s = token_s if announced_s is None else announced_s
         self.url = f"http://127.0.0.1:{port}/openadr3/3.1.1"
         self.programs: dict[str, dict[str, Any]] = {}
         self.events: dict[str, dict[str, Any]] = {}
@@ -173,7 +176,7 @@ class TestVtn3:
         self.tokens[token] = time.monotonic() + self.token_s
         self.grants += 1
         return web.json_response({"access_token": token, "token_type": "Bearer",
-                                  "expires_in": self.token_s})
+                                  "expires_in": self.announced_s})
 
     def _authorized(self, request: web.Request) -> web.Response | None:
         given = request.headers.get("Authorization", "")

@@ -1,6 +1,7 @@
 """The campus answers a utility over OpenADR 3: the 3.x test VTN on loopback (real HTTP, OAuth2
-tokens that expire every 3 s) in this process, the VEN (`leader-console ven --openadr 3`) and
-the campus (router, meter, six agents) as processes, the manager's `respond` as a process.
+tokens that expire every 3 s unannounced) in this process, the VEN (`leader-console ven
+--openadr 3`) and the campus (router, meter, six agents) as processes, the manager's
+`respond` as a process.
 
 One campus run (hot evening, 100× real time, about a minute and a half), in campus time:
 
@@ -14,7 +15,8 @@ One campus run (hot evening, 100× real time, about a minute and a half), in cam
 Checks: the preview resolved the setpoint to 250 kW; the VTN heard the answer (200 kW in every
 interval); the campus delivered 200 kW within 2 % RMS; the VTN received the six USAGE reports,
 each once, each the campus meter's energy over its interval; no report was lost to an expired
-token (dozens were refreshed) or to the outage; the VEN logged the outage once each way.
+token (each expiry met by a 401, a new token and the request repeated) or to the outage; the
+VEN logged the outage once each way.
 """
 
 from __future__ import annotations
@@ -82,7 +84,9 @@ def test_a_dispatch_setpoint_committed_below_the_request(tmp_path: Path) -> None
     secret.write_text(CLIENT_SECRET)
     secret.chmod(0o600)
     zenoh = ["--zenoh-mode", "client", "--connect", endpoint]
-    vtn = TestVtn3(free_port(), token_s=3)
+    # tokens die after 3 s but are announced for an hour: the VEN learns of each expiry from
+    # the VTN's 401 and must fetch a new token and repeat the request, losing nothing
+    vtn = TestVtn3(free_port(), token_s=3, announced_s=3600)
     vtn.start()
     program = vtn.add_program("DR-CAMPUS")
     try:
@@ -98,8 +102,8 @@ def test_a_dispatch_setpoint_committed_below_the_request(tmp_path: Path) -> None
                                          START, END, SCALE)
             clock.sleep_until(parse_clock("15:27"))
             event = vtn.add_event(program, **dispatch(clock, baseline_kw))
-            wait_for(lambda: "OAuth2 token" in procs.log("ven"), 10.0, "the VEN's token")
             try:
+                wait_for(lambda: "OAuth2 token 1 " in procs.log("ven"), 30.0, "a token")
                 checks = run_event(clock, vtn, event, procs, campus_file, log_path, store_path,
                                    zenoh)
             except AssertionError as exc:
@@ -181,7 +185,7 @@ def check_reports(vtn: TestVtn3, event: str, store_path: Path, tmp_path: Path, i
         assert kwh / (600.0 / SCALE / 3600.0) == pytest.approx(mean_kw, rel=0.02), (kwh,
                                                                                    mean_kw)
     print(f"tokens granted {vtn.grants}, refused as expired {vtn.expired_401}")
-    assert vtn.grants >= 15
+    assert vtn.grants >= 10 and vtn.expired_401 >= 10, (vtn.grants, vtn.expired_401)
     assert ven_log.count("VTN lost") == 1 and ven_log.count("VTN reachable again") == 1, \
         ven_log[-3000:]
 

@@ -59,6 +59,7 @@ LIBRARIES = {
     "bacpypes3": {f"{E}.bms", "deploy"},
     "pymodbus": {f"{E}.bms", "deploy"},
     "openleadr": {f"{L}.openadr"},
+    "aiohttp": {f"{L}.openadr"},  # the OpenADR 3 VEN's HTTP client and webhook (openadr/v3)
     "matplotlib": {f"{L}.simulation"},
 }
 PURE = {f"{E}.config": {"pydantic"}, f"{E}.core": {"numpy", "pydantic"}}

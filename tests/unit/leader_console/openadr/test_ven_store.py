@@ -80,3 +80,46 @@ def test_a_store_of_a_newer_schema_is_refused(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="schema 9"):
         VenStore(path)
     assert timedelta(0) == timedelta(0)
+
+
+SCHEMA_1 = """
+CREATE TABLE events (
+    event_id TEXT NOT NULL, modification_number INTEGER NOT NULL, received_s REAL NOT NULL,
+    request_id TEXT, status TEXT NOT NULL, deadline_s REAL, event_json TEXT,
+    refused_reason TEXT, preview_json TEXT, preview_text TEXT,
+    PRIMARY KEY (event_id, modification_number));
+CREATE TABLE responses (
+    id INTEGER PRIMARY KEY AUTOINCREMENT, event_id TEXT NOT NULL,
+    modification_number INTEGER NOT NULL, opt_type TEXT NOT NULL, commit_kw REAL,
+    who TEXT NOT NULL, automatic INTEGER NOT NULL, reason TEXT NOT NULL, plan_version INTEGER,
+    decided_s REAL NOT NULL, sent_s REAL, error TEXT);
+CREATE TABLE reports (
+    id INTEGER PRIMARY KEY AUTOINCREMENT, report_request_id TEXT NOT NULL,
+    created_s REAL NOT NULL, payload_json TEXT NOT NULL, state TEXT NOT NULL,
+    reason TEXT, attempts INTEGER NOT NULL DEFAULT 0, sent_s REAL);
+PRAGMA user_version=1;
+"""
+
+
+def test_a_schema_1_store_is_migrated_and_keeps_its_events(tmp_path: Path) -> None:
+    path = tmp_path / "old.sqlite"
+    db = sqlite3.connect(path)
+    db.executescript(SCHEMA_1)
+    db.execute("INSERT INTO events (event_id, modification_number, received_s, status, "
+               "event_json) VALUES ('E1', 0, ?, 'pending', ?)", (T0, event(0).model_dump_json()))
+    db.commit()
+    db.close()
+    store = VenStore(path)
+    row = store.event("E1")
+    assert row is not None and row.event == event(0) and row.source is None
+    assert store.record_event("E2", 0, event=event(0), request_id=None, status="pending",
+                              source={"event": {"id": "E2"}})
+    assert store.event("E2").source == {"event": {"id": "E2"}}  # type: ignore[union-attr]
+    store.add_notification("E1", 0, "arrived", "log", "ok")
+    assert store.notified("E1", 0, "arrived") and not store.notified("E1", 0, "reminder")
+    store.close()
+    assert sqlite3.connect(path).execute("PRAGMA user_version").fetchone()[0] == 2
+    newer = tmp_path / "newer.sqlite"
+    sqlite3.connect(newer).execute("PRAGMA user_version=9")
+    with pytest.raises(ValueError, match="schema 9"):
+        VenStore(newer)
