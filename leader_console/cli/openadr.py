@@ -353,13 +353,14 @@ def run_ven(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     logging.basicConfig(stream=sys.stderr, level=logging.INFO,
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    logging.getLogger("openleadr").setLevel(logging.ERROR)
-    logging.getLogger("apscheduler").setLevel(logging.WARNING)
     store = VenStore(store_of(args, config))
     args.store = store.path
     try:
         with console_session(zenoh_options(args), config) as link:
             service = make_service(args, config, store, link, policy, secret)
+            # after openleadr's import, which sets its own logger to INFO
+            logging.getLogger("openleadr").setLevel(logging.ERROR)
+            logging.getLogger("apscheduler").setLevel(logging.WARNING)
             print(f"VEN {args.ven_name or config.name} (OpenADR {args.openadr}) for campus "
                   f"{config.name}: VTN {args.vtn_url}, store {store.path}", flush=True)
             try:

@@ -37,8 +37,9 @@ def status_section(path: Path) -> tuple[list[dict[str, Any]], str]:
     for r in rows:
         a = r["answer"]
         lines.append(f"  {r['event_id']} mod {r['modification_number']}  {r['status']:<10}"
-                     + (f" deadline in {r['deadline_in_s']} s" if r["status"] == "pending"
-                        and r["deadline_in_s"] is not None else "")
+                     + (f" deadline in {r['deadline_in_s']} s" if r["status"] in (
+                         "pending", "previewing") and r["deadline_in_s"] is not None else "")
+                     + (" (answerable once previewed)" if r["status"] == "previewing" else "")
                      + (f" ceiling {r['ceiling_kw']} kW" if r["ceiling_kw"] is not None else "")
                      + (f"  {a['opt_type']} by {a['who']}"
                         + (" (automatic)" if a["automatic"] else "")
