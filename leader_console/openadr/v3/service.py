@@ -154,13 +154,15 @@ class V3VenService(VenWork):
                                        callback_url=self.args.webhook_url,
                                        bearer_token=self.webhook.bearer)]).body()
         made = await self.client.subscribe(body)
-        if made is None:
+        error = self.client.last_error or ""
+        if made is None and error.startswith("refused"):  # not offered: poll, never ask again
             self.once(f"subscription {program.id}", f"no webhook subscription to program "
-                      f"{program.program_name} ({self.client.last_error}): polling only")
+                      f"{program.program_name} ({error}): polling only")
             self.subscriptions[program.id] = ""
-            self.client.last_error = None if self.client.last_error and \
-                self.client.last_error.startswith("refused") else self.client.last_error
+            self.client.last_error = None
             return
+        if made is None:
+            return  # unreachable: the poll fails too, and the next one asks again
         self.subscriptions[program.id] = made
         log.info("subscribed to the events of program %s (subscription %s)",
                  program.program_name, made)
