@@ -1,7 +1,7 @@
 """The OpenADR 3 VEN against the 3.x test VTN, without a campus: what reaches the manager and
 the VTN when nobody answers.  Real HTTP on loopback both ways (the VEN's requests, the VTN's
 webhook notifications), a real SMTP server (aiosmtpd) on loopback, the notify command as a
-process, tokens that expire every 2 s (and all revoked once), the VEN as a process.
+process, tokens that expire every 8 s (and all revoked once), the VEN as a process.
 
   t=0   the utility publishes E (a dispatch setpoint, 3 intervals of 2 s from t+10 s,
         USAGE reported after each) and a PRICE event P
@@ -78,7 +78,7 @@ def setpoint_event(start: float) -> dict[str, Any]:
 
 
 def test_notices_mail_webhook_and_tokens_without_a_campus(tmp_path: Path) -> None:
-    vtn = TestVtn3(free_port(), token_s=2)
+    vtn = TestVtn3(free_port(), token_s=8)  # refreshed 6 s after each grant
     inbox = Inbox()
     smtp = Controller(inbox, hostname="127.0.0.1", port=free_port())
     secret = tmp_path / "secret"
@@ -136,7 +136,11 @@ def run_utility(vtn: TestVtn3, program: str, out: Path, inbox: Inbox, store_path
         assert refused.status == "refused" and "no load change" in refused.refused_reason
     finally:
         store.close()
-    vtn.revoke_tokens()  # every token issued so far is refused from now on
+    # every token issued so far is refused from now on; a new event (a price again) makes
+    # the VEN poll at once, with the token it holds, younger than its refresh time: a 401
+    vtn.revoke_tokens()
+    vtn.add_event(program, intervalPeriod={"start": stamp(start), "duration": "PT1H"},
+                  intervals=[{"id": 0, "payloads": [{"type": "PRICE", "values": [0.35]}]}])
     reminder = wait_for(lambda: [n for n in notices(out) if n["kind"] == "reminder"], 12.0,
                         "the reminder")[0]
     answered = wait_for(lambda: [n for n in notices(out) if n["kind"] == "answered"], 12.0,
@@ -170,8 +174,9 @@ def check_after(vtn: TestVtn3, checks: dict[str, Any], store_path: Path, ven_log
             "payloads"]}
         assert values == {"USAGE": [0.0], "DATA_QUALITY": ["MISSING"]}  # no meter heard
     assert vtn.rejected_reports == []  # every report valid against the specification
-    assert vtn.grants >= 5 and vtn.expired_401 == 0, (vtn.grants, vtn.expired_401)
-    # the refused price event, in a program that asks for the load shed: told 0 kW, once
+    # the first, one after the revocation, at least one before expiry; none used expired
+    assert vtn.grants >= 3 and vtn.expired_401 == 0, (vtn.grants, vtn.expired_401)
+    # a refused price event, in a program that asks for the load shed: told 0 kW, once
     told = [r for _, r in vtn.reports if r["eventID"] == checks["price"]]
     assert [i["payloads"] for r in told for i in r["resources"][0]["intervals"]] == [
         [{"type": "LOAD_SHED_DELTA_AVAILABLE", "values": [0.0]}]], told
