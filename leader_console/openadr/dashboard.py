@@ -21,7 +21,7 @@ from edge_agent.dashboard.stream import DashboardStream
 class VenEvent:
     """A snapshot with text only (no scalar: the recorder owns the campus series)."""
 
-    campus_time: float  # s after midnight
+    campus_time: float  # campus instant (s of UTC)
     events: tuple[str, ...]
     events_path = CAMPUS_EVENTS
     style_key = "ven"

@@ -9,9 +9,10 @@ modification (Scenario B) or a cancellation changes one term of the sum.
 What already happened is not rewritten: the new plan keeps the running plan's changes before
 "now" and takes the combined requests from now on (:func:`merged`).
 
-Wall-clock event times map to campus time through the leader's published clock:
-``campus = campus_at_sample + (wall − wall_at_sample)·time_scale`` (1 in production, where the
-campus clock is the wall clock's time of day; an accelerated test campus passes its scale).
+Event times are unix seconds; so is campus time at real time (the one time law: campus time
+is UTC), so the map is the identity in production.  An accelerated test campus runs on a
+virtual UTC clock: event times map through the leader's published clock,
+``campus = campus_at_sample + (wall − wall_at_sample)·time_scale``.
 """
 
 from __future__ import annotations
@@ -51,9 +52,12 @@ class Term:
     @classmethod
     def of(cls, event: OadrEvent, clock: CampusTimeMap, commit_kw: float | None = None
            ) -> Term:
+        if not event.resolved:
+            raise ValueError(f"event {event.event_id}: absolute levels not yet resolved "
+                             "against the campus baseline")
         cap = float("inf") if commit_kw is None else commit_kw
         return cls(event.event_id, tuple(
-            (clock.campus(i.start_s), clock.campus(i.end_s), min(i.reduce_kw, cap))
+            (clock.campus(i.start_s), clock.campus(i.end_s), min(i.shed_kw, cap))
             for i in event.intervals))
 
     def level(self, t: float) -> float:

@@ -55,7 +55,7 @@ def ven_event_days(store_path: Path, calendar: CampusCalendar = UTC) -> set[Any]
 def from_ven(event_id: str, row: Any, accepted: Any, calendar: CampusCalendar = UTC
              ) -> tuple[EventWindow, Any, str]:
     """The window and commitment of a VEN store row (``.event`` with ``start_s``,
-    ``duration_s``, ``intervals`` of ``start_s``/``duration_s``/``reduce_kw``; ``.status``)
+    ``duration_s``, ``intervals`` of ``start_s``/``duration_s``/``shed_kw``; ``.status``)
     and its accepted answer (``(row, response)`` with ``response.commit_kw``, ``.who``,
     ``.automatic``), or None."""
     event = row.event if accepted is None else (accepted[0].event or row.event)
@@ -77,7 +77,7 @@ def from_ven(event_id: str, row: Any, accepted: Any, calendar: CampusCalendar = 
         def committed(t: FloatArray) -> FloatArray:
             return np.where((t >= begin) & (t < finish), level, 0.0)
         return window, committed, f"VEN event {event_id}: {level:g} kW committed by {who}"
-    spans = [(float(i.start_s), float(i.start_s) + float(i.duration_s), float(i.reduce_kw))
+    spans = [(float(i.start_s), float(i.start_s) + float(i.duration_s), float(i.shed_kw))
              for i in event.intervals]
 
     def requested(t: FloatArray) -> FloatArray:

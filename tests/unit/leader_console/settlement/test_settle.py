@@ -105,8 +105,8 @@ def test_a_ven_event_without_a_store_is_a_clear_error(tmp_path: Path) -> None:
 
 def _ven_row(status: str) -> SimpleNamespace:
     start = T16
-    intervals = (SimpleNamespace(start_s=start, duration_s=1800.0, reduce_kw=300.0),
-                 SimpleNamespace(start_s=start + 1800.0, duration_s=1800.0, reduce_kw=100.0))
+    intervals = (SimpleNamespace(start_s=start, duration_s=1800.0, shed_kw=300.0),
+                 SimpleNamespace(start_s=start + 1800.0, duration_s=1800.0, shed_kw=100.0))
     event = SimpleNamespace(start_s=start, duration_s=3600.0, intervals=intervals)
     return SimpleNamespace(event=event, status=status)
 
