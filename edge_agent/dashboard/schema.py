@@ -200,11 +200,16 @@ def scalar_columns(snapshots: Sequence[Snapshot]) -> dict[str, tuple[list[float]
 Values = Sequence[float] | NDArray[np.float64]
 
 
+def campus_times(times: Values) -> Any:
+    """The timeline column of campus instants: a timestamp timeline (UTC seconds), so the
+    viewer shows each point's date and time, across midnight and for months."""
+    return rr.TimeColumn(TIMELINE, timestamp=np.asarray(times, np.float64))
+
+
 def send_scalar_columns(rec: Any, series: Mapping[str, tuple[Values, Values]]) -> None:
     """One ``send_columns`` per entity path: (campus times, values)."""
     for path, (times, values) in series.items():
-        rec.send_columns(path,
-                         indexes=[rr.TimeColumn(TIMELINE, duration=np.asarray(times, np.float64))],
+        rec.send_columns(path, indexes=[campus_times(times)],
                          columns=rr.Scalars.columns(scalars=np.asarray(values, np.float64)))
 
 
@@ -212,6 +217,5 @@ def send_text_events(rec: Any, path: str, times: Sequence[float], texts: Sequenc
                      level: str = "INFO") -> None:
     if not texts:
         return
-    rec.send_columns(path,
-                     indexes=[rr.TimeColumn(TIMELINE, duration=np.asarray(times, np.float64))],
+    rec.send_columns(path, indexes=[campus_times(times)],
                      columns=rr.TextLog.columns(text=list(texts), level=[level] * len(texts)))
