@@ -19,12 +19,10 @@ tick; ``link``: its Zenoh side; ``leader``: B0's reference; ``reading_guard``, `
 """
 
 import os as _os
-from importlib.metadata import PackageNotFoundError, version
 
-try:
-    __version__ = version("campus-dr")
-except PackageNotFoundError:  # a source tree that is not installed
-    __version__ = "0+unknown"
+# the package's version, read by setuptools from here (pyproject.toml: dynamic); a literal, as
+# importlib.metadata costs every process ~0.1 s at start
+__version__ = "0.2.0"
 
 # Agents write footer-less .rrd files on purpose (a footer's manifest would grow for the whole
 # life of the agent; `leader-console merge` writes one).  Rerun's file sink warns about that at

@@ -29,6 +29,7 @@ from pydantic import (
 
 from edge_agent.config.toml_file import read_toml
 from edge_agent.config.units import Duration
+from edge_agent.plant.base import PlantConfigError
 
 BTU_PER_HOUR_KW = 0.29307107e-3  # 1 BTU/h in kW
 TON_KW = 3.5168525  # 1 ton of refrigeration (12 000 BTU/h) in kW
@@ -257,7 +258,7 @@ class PointList(_Strict):
         return [p.weight / total for p in self.zone_temperatures]
 
 
-class PointsError(Exception):
+class PointsError(PlantConfigError):
     """A point list that cannot be used; the message names the file and the field's path."""
 
 

@@ -30,7 +30,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from edge_agent.agent import AgentSettings, EdgeAgent
-from edge_agent.bms.points import PointsError
 from edge_agent.cli.args import (
     add_clock_arguments,
     add_log_level_argument,
@@ -58,7 +57,7 @@ from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule
 from edge_agent.core.thermal import AmbientProfile, BuildingParameters, TemperatureSensor
 from edge_agent.core.weather import WeatherSource
 from edge_agent.net.session import close_session, open_session
-from edge_agent.plant.base import Plant, PlantStateError
+from edge_agent.plant.base import Plant, PlantConfigError, PlantStateError
 from edge_agent.plant.replay import ReplayAdapter
 from edge_agent.plant.simulated import SimulatedPlant
 from edge_agent.reading_guard import GuardSettings
@@ -147,9 +146,9 @@ def make_plant(args: argparse.Namespace, campus: CampusConfig, clock: CampusCloc
     ``--plant-state`` if there is one; PlantStateError if it cannot be used)."""
     if args.replay:
         return ReplayAdapter(args.replay, campus.calendar)
-    if args.plant == "bms":  # PointsError (exit 2) or RuntimeError (the BMS does not answer)
+    if args.plant == "bms":  # PlantConfigError (exit 2) or RuntimeError (no answer)
         if args.points is None:
-            raise PointsError("--plant bms needs --points FILE (the point list)")
+            raise PlantConfigError("--plant bms needs --points FILE (the point list)")
         # measured lazy import: bacpypes3 and pymodbus cost a simulated agent ~0.5 s and ~20 MB
         from edge_agent.bms.open_plant import open_bms_plant
         return open_bms_plant(args.points, campus, args.building, log)
@@ -262,7 +261,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     stop = install_stop_handlers(threading.Event())
     try:
         plant = make_plant(args, campus, clock, log)
-    except (PlantStateError, PointsError, RuntimeError) as exc:
+    except (PlantStateError, PlantConfigError, RuntimeError) as exc:
         log.error("%s", exc)
         return EXIT_RUNTIME if isinstance(exc, RuntimeError) else EXIT_USAGE
     return run_agent(args, campus, plant, agent_settings(args, clock, schedule, weather), stop,

@@ -55,5 +55,11 @@ class Plant(Protocol):
         ...
 
 
+class PlantConfigError(ValueError):
+    """A plant's configuration that cannot be used (a point list, its units): exit 2, one
+    line that names the file and the field.  Declared here so that a program can catch it
+    without importing the BMS clients."""
+
+
 class PlantStateError(ValueError):
     """A ``--plant-state`` checkpoint that cannot be used; the message names the field."""

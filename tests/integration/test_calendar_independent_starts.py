@@ -16,6 +16,7 @@ import json
 import random
 import signal
 import socket
+import subprocess
 import time
 import urllib.request
 from pathlib import Path
@@ -74,10 +75,11 @@ def test_agents_started_one_by_one_agree_on_ticks(tmp_path: Path,
         meter_a = meter_counts(meter_port)
         time.sleep(2 * STEP_S)
         meter_b = meter_counts(meter_port)
+        healthy = check_status(common)
         procs.children[RESTARTED].send_signal(signal.SIGTERM)
         assert procs.children[RESTARTED].wait(10) == 0
         stopped_at = time.time()
-        time.sleep(2.0)
+        one_down = check_status(common)
         procs.start(f"{RESTARTED}-again", [
             PY, "-m", "edge_agent.cli.agent", "--building", RESTARTED, *common, "--duration",
             "25", "--record", str(tmp_path / f"{RESTARTED}-again.jsonl")])
@@ -91,6 +93,13 @@ def test_agents_started_one_by_one_agree_on_ticks(tmp_path: Path,
         procs.children["meter"].send_signal(signal.SIGTERM)  # as systemctl stop does
         procs.wait_ok(["meter"], 10)
 
+    # status --check: all well while all are up (exit 0); B3 stopped: one line, exit 7
+    assert healthy.returncode == 0, healthy.stdout + healthy.stderr
+    assert healthy.stdout.startswith(f"{campus_config.name}: ok, 6 buildings alive")
+    assert one_down.returncode == 7, one_down.stdout + one_down.stderr
+    assert f"{campus_config.name}: {RESTARTED}: dead" in one_down.stdout
+    assert "no liveliness" in one_down.stdout
+
     runs = {b: records(tmp_path / f"{b}.jsonl") for b in campus_config.ids}
     again = records(tmp_path / f"{RESTARTED}-again.jsonl")
     every = [r for rows in runs.values() for r in rows] + again
@@ -102,7 +111,8 @@ def test_agents_started_one_by_one_agree_on_ticks(tmp_path: Path,
     starts: dict[int, list[float]] = {}
     for r in every:
         starts.setdefault(r["tick"], []).append(r["time_s"] + r["lag_s"])
-    spreads = [max(v) - min(v) for v in starts.values() if len(v) == len(campus_config.ids)]
+    # every tick that five or six of them ran (B3 is away for some)
+    spreads = [max(v) - min(v) for v in starts.values() if len(v) >= len(campus_config.ids) - 1]
     assert len(spreads) >= 8
     assert max(spreads) < 0.050, f"tick starts {max(spreads) * 1000:.1f} ms apart"
 
@@ -130,6 +140,13 @@ def test_agents_started_one_by_one_agree_on_ticks(tmp_path: Path,
     assert followers, "no neighbour of B3 ticked after it was back"
     assert all(r["neighbour_lag"][RESTARTED] == 0 and r["alive"][RESTARTED] for r in followers)
     assert all(lag == 0 for r in again[1:] for lag in r["neighbour_lag"].values())
+
+
+def check_status(zenoh: list[str]) -> subprocess.CompletedProcess[str]:
+    """``leader-console status --check`` as a monitoring system calls it."""
+    return subprocess.run([PY, "-m", "leader_console.cli", "status", "--check", "--wait", "8",
+                           *zenoh], capture_output=True, text=True, timeout=60,
+                          stdin=subprocess.DEVNULL)
 
 
 def meter_counts(port: int) -> dict[str, float]:
