@@ -69,15 +69,30 @@ class RejectedMessages:
                 self._seen[reason] = count
 
 
+class TickMetrics:
+    """What every ticking process reports: each tick's lag, the ticks, rejected messages."""
+
+    def __init__(self, server: MetricsServer, ticks: str) -> None:
+        labels = server.labels
+        self.lag = server.histogram("campus_dr_tick_lag_seconds", "wall seconds between a "
+                                    "tick's instant and its start", LAG_BUCKETS_S
+                                    ).labels(**labels)
+        self.ticks = server.counter("campus_dr_ticks", ticks).labels(**labels)
+        self.rejected = RejectedMessages(server)
+
+    def tick(self, lag_s: float, rejected: Mapping[str, int]) -> None:
+        self.lag.observe(max(lag_s, 0.0))
+        self.ticks.inc()
+        self.rejected.update(rejected)
+
+
 class AgentMetrics:
     """An edge agent's tick: its lag, stale inputs, following, faults, the plant's round
     trips (a BMS's reads and writes) and, on the leader, the plan version."""
 
     def __init__(self, server: MetricsServer) -> None:
         s, labels = server, server.labels
-        self.lag = s.histogram("campus_dr_tick_lag_seconds", "wall seconds between a tick's "
-                               "instant and its start", LAG_BUCKETS_S).labels(**labels)
-        self.ticks = s.counter("campus_dr_ticks", "control ticks done").labels(**labels)
+        self.every_tick = TickMetrics(server, "control ticks done")
         self.stale = s.counter("campus_dr_stale_inputs", "neighbour (and meter) inputs not "
                                "of the previous tick").labels(**labels)
         self.following = s.gauge("campus_dr_following", "1 while the building follows the "
@@ -100,14 +115,12 @@ class AgentMetrics:
                                     "follows (-1: none)").labels(**labels)
         self.commitment = s.gauge("campus_dr_commitment_kw", "R*(t), the leader's commitment"
                                   ).labels(**labels)
-        self.rejected = RejectedMessages(server)
 
     def observe(self, lag_s: float, stale: int, following: float, isolated: bool, guard: int,
                 fault: str | None, power_kw: float, temperature_c: float,
                 round_trips_s: Mapping[str, float], plan: tuple[int, float] | None,
                 rejected: Mapping[str, int]) -> None:
-        self.lag.observe(max(lag_s, 0.0))
-        self.ticks.inc()
+        self.every_tick.tick(lag_s, rejected)
         if stale:
             self.stale.inc(stale)
         self.following.set(following)
@@ -124,7 +137,6 @@ class AgentMetrics:
         if plan is not None:
             self.plan_version.set(plan[0])
             self.commitment.set(plan[1])
-        self.rejected.update(rejected)
 
 
 class MeterMetrics:
@@ -133,9 +145,7 @@ class MeterMetrics:
 
     def __init__(self, server: MetricsServer) -> None:
         s, labels = server, server.labels
-        self.lag = s.histogram("campus_dr_tick_lag_seconds", "wall seconds between a tick's "
-                               "instant and its start", LAG_BUCKETS_S).labels(**labels)
-        self.ticks = s.counter("campus_dr_ticks", "meter ticks published").labels(**labels)
+        self.every_tick = TickMetrics(server, "meter ticks published")
         self.incomplete = s.counter("campus_dr_meter_incomplete_ticks", "ticks without every "
                                     "building's reading of the tick").labels(**labels)
         self.power = s.gauge("campus_dr_campus_power_kw", "the campus meter").labels(**labels)
@@ -144,13 +154,11 @@ class MeterMetrics:
         self._labels = labels
         self.plan_version = s.gauge("campus_dr_plan_version", "the plan version the leader "
                                     "follows, as its readings say (-1: none)").labels(**labels)
-        self.rejected = RejectedMessages(server)
 
     def observe(self, lag_s: float, complete: bool, power_kw: float,
                 qualities: Mapping[str, int], plan_version: int | None,
                 rejected: Mapping[str, int]) -> None:
-        self.lag.observe(max(lag_s, 0.0))
-        self.ticks.inc()
+        self.every_tick.tick(lag_s, rejected)
         if not complete:
             self.incomplete.inc()
         self.power.set(power_kw)
@@ -158,7 +166,6 @@ class MeterMetrics:
             self._quality.labels(**self._labels, quality=quality).set(qualities.get(quality, 0))
         if plan_version is not None:
             self.plan_version.set(plan_version)
-        self.rejected.update(rejected)
 
 
 class VenMetrics:
