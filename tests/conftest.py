@@ -44,6 +44,7 @@ LONG_FILES_S = {
     "test_hosts_router_failover.py": 80, "test_hosts_try_multihost.py": 80,
     "test_dashboard_campus.py": 79, "test_hosts_campus_and_clock.py": 56,
     "test_fault_fuzz.py": 40, "test_wheel_install.py": 30, "test_openadr3.py": 75,
+    "test_openadr_2b.py": 130,
 }
 
 

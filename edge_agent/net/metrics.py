@@ -169,7 +169,8 @@ class MeterMetrics:
 
 
 class VenMetrics:
-    """The VEN: whether the utility's VTN answers, when it last did, and the events."""
+    """The VEN: whether the utility's VTN answers, when it last did, the events by status,
+    the plan version it committed, and what it owes the VTN (answers and reports waiting)."""
 
     def __init__(self, server: MetricsServer) -> None:
         s, labels = server, server.labels
@@ -177,17 +178,34 @@ class VenMetrics:
                                  "VTN was answered").labels(**labels)
         self.last_contact = s.gauge("campus_dr_vtn_last_contact_timestamp_seconds", "UNIX "
                                     "time of the VTN's last answer").labels(**labels)
+        self.failures = s.counter("campus_dr_vtn_failed_requests", "requests to the VTN "
+                                  "that were not answered").labels(**labels)
         self._events = s.gauge("campus_dr_openadr_events", "the VEN's events by status",
                                "status")
         self._labels = labels
+        self._statuses: set[str] = set()
         self.plan_version = s.gauge("campus_dr_plan_version", "the newest plan version the "
                                     "VEN committed (-1: none)").labels(**labels)
+        self.plan_version.set(-1)
+        self.answers_waiting = s.gauge("campus_dr_openadr_answers_waiting", "answers decided "
+                                       "but not yet sent to the VTN").labels(**labels)
+        self.reports_waiting = s.gauge("campus_dr_openadr_reports_waiting", "reports made "
+                                       "but not yet sent to the VTN").labels(**labels)
 
     def contact(self, answered: bool, wall_time_s: float) -> None:
         self.reachable.set(1.0 if answered else 0.0)
         if answered:
             self.last_contact.set(wall_time_s)
+        else:
+            self.failures.inc()
 
     def events(self, by_status: Mapping[str, int]) -> None:
-        for status, count in by_status.items():
-            self._events.labels(**self._labels, status=status).set(count)
+        """The count of each status (a status seen before and absent now reads 0)."""
+        self._statuses |= set(by_status)
+        for status in self._statuses:
+            self._events.labels(**self._labels, status=status).set(by_status.get(status, 0))
+
+    def owed(self, plan_version: int | None, answers: int, reports: int) -> None:
+        self.plan_version.set(-1 if plan_version is None else plan_version)
+        self.answers_waiting.set(answers)
+        self.reports_waiting.set(reports)

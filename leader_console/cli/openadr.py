@@ -19,12 +19,20 @@ import signal
 import ssl
 import sys
 import time
+from contextlib import ExitStack
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 from urllib.parse import urlparse
 
-from edge_agent.cli.args import add_campus_argument, add_json_argument, typed, zenoh_options
-from edge_agent.cli.exit_codes import EXIT_OK, EXIT_REFUSED, EXIT_USAGE
+from edge_agent.cli.args import (
+    add_campus_argument,
+    add_json_argument,
+    add_metrics_argument,
+    typed,
+    zenoh_options,
+)
+from edge_agent.cli.exit_codes import EXIT_OK, EXIT_REFUSED, EXIT_RUNTIME, EXIT_USAGE
+from edge_agent.cli.lifecycle import serve_metrics
 from edge_agent.config.campus import CampusConfig, load_campus
 from edge_agent.core.schedule import parse_duration, parse_power
 from leader_console.campus.link import console_session
@@ -40,6 +48,8 @@ from leader_console.openadr.store import EventRow, VenStore, default_store_path
 
 if TYPE_CHECKING:
     Commands = argparse._SubParsersAction[argparse.ArgumentParser]
+
+VEN_LOG = logging.getLogger("leader_console.openadr.service")
 
 
 def register(commands: Commands) -> None:
@@ -104,6 +114,7 @@ def add_ven(commands: Commands) -> None:
                       help="stream them to a viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
     dash.add_argument("--recording-id", default="campus", metavar="ID",
                       help="the campus run's recording id (default: campus)")
+    add_metrics_argument(ven)  # docs/deploy.md, "Metrics": the VTN link, events, backlog
     add_decision_arguments(ven)
     ven.set_defaults(run=run_ven, command_parser=ven)
 
@@ -205,6 +216,9 @@ def wait_for_preview(store: VenStore, row: EventRow, timeout_s: float) -> EventR
 
 def check_answerable(row: EventRow, args: argparse.Namespace) -> str | None:
     """Why ``row`` cannot be answered as asked (None if it can)."""
+    if row.event is not None and row.event.test_event:
+        return (f"event {row.event_id} is a test event: the VEN acknowledges it itself; "
+                "nothing is committed")
     if row.event is None or row.status not in ("pending", "opted-in", "opted-out"):
         return f"event {row.event_id} is {row.status}" + (
             f" ({row.refused_reason})" if row.refused_reason else "")
@@ -356,8 +370,10 @@ def run_ven(args: argparse.Namespace) -> int:
     store = VenStore(store_of(args, config))
     args.store = store.path
     try:
-        with console_session(zenoh_options(args), config) as link:
+        with ExitStack() as resources, console_session(zenoh_options(args), config) as link:
+            metrics = serve_metrics(args.metrics, config.name, "ven", resources, VEN_LOG)
             service = make_service(args, config, store, link, policy, secret)
+            service.metrics = None if metrics is None else metrics.for_ven()
             # after openleadr's import, which sets its own logger to INFO
             logging.getLogger("openleadr").setLevel(logging.ERROR)
             logging.getLogger("apscheduler").setLevel(logging.WARNING)
@@ -369,6 +385,9 @@ def run_ven(args: argparse.Namespace) -> int:
                 pass
             finally:
                 service.dashboard.close()
+    except RuntimeError as exc:  # --metrics: the port is in use
+        print(f"leader-console: {exc}", file=sys.stderr)
+        return EXIT_RUNTIME
     finally:
         store.close()
     return EXIT_OK

@@ -10,13 +10,20 @@ sent by the VEN whenever it has decided (before the event's response deadline). 
 * hands every received event to the service (``on_events``) and sends nothing itself;
 * sends ``oadrCreatedEvent`` later, when an answer is stored (:meth:`send_created_event`);
 * keeps every queued report in the durable store instead of sending it once and forgetting
-  it when the VTN is down (:meth:`_report_queue_worker`), sent by :meth:`send_report`;
+  it when the VTN is down (:meth:`_report_queue_worker`), sent by :meth:`send_report`
+  (``TELEMETRY_STATUS`` in its own payload: :mod:`leader_console.openadr.telemetry_status`);
+* sends the availability opts of excluded buildings (:meth:`send_create_opt`,
+  :meth:`send_cancel_opt`: :mod:`leader_console.openadr.availability`);
 * tells an unreachable VTN (``unreachable: …``) from one that refused a message
   (``refused: …``) in :attr:`last_error`, and logs neither per try (the service logs state
   changes).
 
 It overrides openleadr 0.5's private ``_on_event``, ``_report_queue_worker`` and
-``_perform_request``; the dependency is pinned below 0.6 for that reason.
+``_perform_request``; the dependency is pinned below 0.6 for that reason. It also corrects
+openleadr 0.5.36's ``create_report``, which gives every report request of one
+``oadrCreateReport`` one shared list of r_ids: with two reports offered (usage and status)
+each request would name the other's data points too, and log an error for each, every sample
+(:meth:`update_report` keeps a request's own).
 """
 
 from __future__ import annotations
@@ -25,7 +32,8 @@ import asyncio
 import logging
 import warnings
 from collections.abc import Awaitable, Callable
-from datetime import datetime, timedelta
+from dataclasses import asdict
+from datetime import UTC, datetime, timedelta
 from http import HTTPStatus
 from typing import Any
 
@@ -42,6 +50,13 @@ from openleadr.messaging import (  # noqa: E402
 )
 
 from leader_console.openadr.store import EventRow, Response  # noqa: E402
+from leader_console.openadr.telemetry_status import (  # noqa: E402
+    STATUS_TEMPLATE_NAME,
+    BuildingStatus,
+    is_status,
+    register_template,
+    status_r_id,
+)
 
 log = logging.getLogger("leader_console.openadr.service")
 
@@ -67,7 +82,34 @@ class CampusVenClient(OpenADRClient):  # type: ignore[misc]
             sampling_rate=objects.SamplingRate(min_period=timedelta(seconds=1),
                                                max_period=timedelta(hours=1), on_change=False))
 
+    def offer_status_report(self, campus: str, buildings: list[str],
+                            status_of: Callable[[str], BuildingStatus]) -> None:
+        """``TELEMETRY_STATUS``: one resource per building (online, manual override)."""
+        register_template()
+        for building in buildings:
+            def reading(building: str = building) -> list[tuple[datetime, dict[str, bool]]]:
+                return [(datetime.now(UTC), status_of(building).as_payload())]
+            self.add_report(
+                callback=reading, resource_id=building,
+                report_name=enums.REPORT_NAME.TELEMETRY_STATUS,
+                report_type=enums.REPORT_TYPE.X_RESOURCE_STATUS,
+                report_specifier_id=f"{campus}-status", r_id=status_r_id(campus, building),
+                report_duration=timedelta(hours=1),
+                sampling_rate=objects.SamplingRate(min_period=timedelta(seconds=1),
+                                                   max_period=timedelta(hours=1),
+                                                   on_change=False))
+
     # received -------------------------------------------------------------------------
+    async def update_report(self, report_request_id: str) -> None:
+        """openleadr's, on the r_ids of this request's own report only."""
+        request = utils.find_by(self.report_requests, "report_request_id", report_request_id)
+        if request is not None:
+            report = utils.find_by(self.reports, "report_specifier_id",
+                                   request["report_specifier_id"])
+            own = {d.r_id for d in report.report_descriptions} if report else set()
+            request["r_ids"] = [r_id for r_id in request["r_ids"] if r_id in own]
+        await super().update_report(report_request_id)
+
     async def _on_event(self, message: dict[str, Any]) -> None:
         await self.on_events(list(message.get("events") or []), message.get("request_id"))
 
@@ -112,6 +154,10 @@ class CampusVenClient(OpenADRClient):  # type: ignore[misc]
 
     async def send_report(self, stored: dict[str, Any]) -> bool:
         """``oadrUpdateReport`` of a stored report; True if the VTN answered OK."""
+        if stored["intervals"] and all(is_status(value) for _, _, value in stored["intervals"]):
+            message = self._status_message(stored)
+            kind, payload = await self._perform_request("EiReport", message)
+            return kind is not None and self.last_error is None
         intervals = [objects.ReportInterval(
             dtstart=datetime.fromisoformat(when),
             report_payload=objects.ReportPayload(r_id=r_id, value=value))
@@ -125,6 +171,40 @@ class CampusVenClient(OpenADRClient):  # type: ignore[misc]
         kind, payload = await self._perform_request("EiReport", message)
         if kind is not None and "cancel_report" in payload:
             await self.cancel_report(payload["cancel_report"])
+        return kind is not None and self.last_error is None
+
+    def _status_message(self, stored: dict[str, Any]) -> Any:
+        """The ``TELEMETRY_STATUS`` report as ``oadrPayloadResourceStatus`` payloads."""
+        intervals = [{"dtstart": datetime.fromisoformat(when), "r_id": r_id, **value}
+                     for when, r_id, value in stored["intervals"]]
+        return self._create_message(
+            STATUS_TEMPLATE_NAME.removesuffix(".xml"), ven_id=self.ven_id,
+            request_id=utils.generate_id(), report_id=utils.generate_id(),
+            report_request_id=stored["report_request_id"],
+            report_specifier_id=stored["report_specifier_id"], intervals=intervals,
+            dtstart=min(i["dtstart"] for i in intervals), created=datetime.now(UTC))
+
+    async def send_create_opt(self, opt_id: str, resource_id: str, start_s: float,
+                              duration_s: float) -> bool:
+        """``oadrCreateOpt``: ``resource_id`` is not available over the interval (optOut,
+        notParticipating); True if the VTN answered OK."""
+        opt = objects.Opt(
+            opt_type=enums.OPT.OPT_OUT, opt_reason=enums.OPT_REASON.NOT_PARTICIPATING,
+            opt_id=opt_id, created_date_time=datetime.now(UTC),
+            targets=[objects.Target(resource_id=resource_id)],
+            vavailability=objects.Vavailability(components=[objects.VavailabilityComponent(
+                dtstart=datetime.fromtimestamp(start_s, UTC),
+                duration=timedelta(seconds=round(duration_s)))]))
+        message = self._create_message("oadrCreateOpt", ven_id=self.ven_id,
+                                       request_id=utils.generate_id(), **asdict(opt))
+        kind, _ = await self._perform_request("EiOpt", message)
+        return kind is not None and self.last_error is None
+
+    async def send_cancel_opt(self, opt_id: str) -> bool:
+        """``oadrCancelOpt`` of an opt sent before; True if the VTN answered OK."""
+        message = self._create_message("oadrCancelOpt", ven_id=self.ven_id, opt_id=opt_id,
+                                       request_id=utils.generate_id())
+        kind, _ = await self._perform_request("EiOpt", message)
         return kind is not None and self.last_error is None
 
     async def _perform_request(self, service: str, message: Any

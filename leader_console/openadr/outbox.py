@@ -1,7 +1,9 @@
 """What the VEN owes the VTN, sent when it is reachable: answers first, then reports.
 
 Answers (2.0b: ``oadrCreatedEvent``; 3: the answer report) go in the order they were
-decided; one the VTN refuses keeps the VTN's reason and is not resent. Reports go oldest
+decided; one the VTN refuses keeps the VTN's reason and is not resent. An answer to an event
+whose ``responseRequired`` is ``never`` is never sent: it stays in the store (what the
+campus does) marked :data:`NOT_ASKED`. Reports go oldest
 first; one older than the maximum age by the time it could be sent, or refused by the VTN, is
 marked ``unsent`` with the reason. An unreachable VTN stops the round (the rest waits in the
 store for the next).
@@ -17,6 +19,7 @@ from typing import Any, Protocol
 from leader_console.openadr.store import EventRow, Response, VenStore
 
 log = logging.getLogger("leader_console.openadr.service")
+NOT_ASKED = "not sent: the VTN asks no response (responseRequired never)"
 
 
 class VtnClient(Protocol):
@@ -42,6 +45,11 @@ class Outbox:
             if response.error is not None and not response.error.startswith("unreachable"):
                 continue  # refused by the VTN: kept with its reason, not retried
             row = self.store.event(response.event_id, response.modification_number)
+            if row is not None and row.event is not None and not row.event.response_required:
+                self.store.mark_response(response.id, None, NOT_ASKED)
+                log.info("event %s mod %d: %s, nothing sent (%s)", response.event_id,
+                         response.modification_number, response.opt_type, NOT_ASKED)
+                continue
             sent = await self.client.send_answer(row, response)
             error = self.client.last_error
             self.store.mark_response(response.id, time.time() if sent else None, error)

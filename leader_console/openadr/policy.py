@@ -12,6 +12,8 @@ A TOML file, validated strictly (unknown keys and wrong types are errors, with t
 
     [signals]
     simple_levels_kw = [0.0, 100.0, 300.0, 500.0]   # SIMPLE levels 0-3 in kW
+    [signals.load_control_level_offsets_kw]          # LOAD_CONTROL x-loadControlLevelOffset:
+    "-1" = 120.0                                     # the program's levels in kW shed
 
 Without a policy file the VEN never opts in on its own: an event still pending at its
 response deadline is opted out (logged as automatic, who = ``ven``).

@@ -2,7 +2,10 @@
 
 It registers with the utility's VTN (retrying with backoff until it can), offers a
 ``TELEMETRY_USAGE`` report of the campus main meter (read from the campus's Zenoh key
-``dr/<campus>/meter/campus`` like ``status``), polls, and for every event:
+``dr/<campus>/meter/campus`` like ``status``) and a ``TELEMETRY_STATUS`` report of every
+building (online, manual override: :mod:`leader_console.openadr.telemetry_status`), tells the
+VTN which buildings are excluded (EiOpt: :mod:`leader_console.openadr.availability`), polls,
+and for every event:
 
 1. logs it durably in the VEN store (:mod:`leader_console.openadr.store`), or refuses it with the
    reason (a malformed or unsupported signal: answered ``optOut``, nothing started);
@@ -27,6 +30,7 @@ from typing import Any
 from edge_agent.config.campus import CampusConfig
 from leader_console.campus.link import CampusLink, CampusView
 from leader_console.decisions.decide import DecisionSettings
+from leader_console.openadr.availability import send_availability
 from leader_console.openadr.client import CampusVenClient
 from leader_console.openadr.outbox import Outbox
 from leader_console.openadr.policy import PolicyRules
@@ -34,9 +38,15 @@ from leader_console.openadr.signals import (
     EventRefusedError,
     SignalConfig,
     parse_event,
+    response_asked,
     response_deadline,
 )
 from leader_console.openadr.store import VenStore
+from leader_console.openadr.telemetry_status import (
+    BuildingStatus,
+    building_status,
+    stale_after_s,
+)
 from leader_console.openadr.work import Connection, VenWork, meter_is_current
 
 __all__ = ["Connection", "VenService", "meter_reading"]
@@ -62,6 +72,12 @@ class VenService(VenWork):
             on_events=self.on_events, on_report=self.on_report)
         self.outbox = Outbox(store, self.client, self.note, args.report_max_age)
         self.client.offer_meter_report(config.name, lambda: meter_reading(self.link.view))
+        self.status_stale_s = stale_after_s(config.control.step, args.time_scale)
+        self.client.offer_status_report(config.name, config.ids, self.building_status)
+
+    def building_status(self, building: str) -> BuildingStatus:
+        """``TELEMETRY_STATUS`` of one building, from its newest published state."""
+        return building_status(self.link.view, building, self.status_stale_s)
 
     # received --------------------------------------------------------------------------
     async def on_events(self, events: list[dict[str, Any]], request_id: str | None) -> None:
@@ -70,15 +86,21 @@ class VenService(VenWork):
             event_id = str(descriptor.get("event_id", "?"))
             modification = int(descriptor.get("modification_number", 0) or 0)
             try:
-                event = parse_event(raw, self.signals)
+                event = parse_event(raw, self.signals, self.capacity_kw)
             except EventRefusedError as exc:
-                self.refused(event_id, modification, str(exc), request_id)
+                self.refused(event_id, modification, str(exc), request_id,
+                             answer=response_asked(raw))
                 continue
             deadline = response_deadline(event, time.time(), self.args.respond_before)
             self.received(event, deadline, request_id)
 
     def on_report(self, report: dict[str, Any]) -> None:
         self.store.add_report(str(report["report_request_id"]), report)
+
+    async def send_owed(self, outbox: Any) -> None:
+        """Answers, reports, then the availability of excluded buildings (EiOpt)."""
+        await super().send_owed(outbox)
+        await send_availability(self.store, self.client, self.wall_of(), self.note)
 
     # the loop --------------------------------------------------------------------------
     async def run(self) -> None:

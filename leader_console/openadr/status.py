@@ -1,5 +1,6 @@
 """The OpenADR part of ``leader-console status``: each event of the VEN store, its deadline,
-its ceiling and who answered what."""
+its ceiling and who answered what; a test event shown as one (status ``test``: acknowledged,
+nothing committed), and an event whose VTN asks no response said so."""
 
 from __future__ import annotations
 
@@ -29,20 +30,36 @@ def status_section(path: Path) -> tuple[list[dict[str, Any]], str]:
                 "feasible": (row.preview or {}).get("feasible"),
                 "answer": None if said is None else {
                     "opt_type": said.opt_type, "commit_kw": said.commit_kw, "who": said.who,
-                    "automatic": said.automatic, "sent": said.sent_s is not None},
-                "refused_reason": row.refused_reason})
+                    "automatic": said.automatic, "sent": said.sent_s is not None,
+                    "error": said.error},
+                "refused_reason": row.refused_reason,
+                "test_event": row.event is not None and row.event.test_event,
+                "response_asked": row.event is None or row.event.response_required})
     finally:
         store.close()
     lines = ["", "OpenADR events"] if rows else []
-    for r in rows:
-        a = r["answer"]
-        lines.append(f"  {r['event_id']} mod {r['modification_number']}  {r['status']:<10}"
-                     + (f" deadline in {r['deadline_in_s']} s" if r["status"] in (
-                         "pending", "previewing") and r["deadline_in_s"] is not None else "")
-                     + (" (answerable once previewed)" if r["status"] == "previewing" else "")
-                     + (f" ceiling {r['ceiling_kw']} kW" if r["ceiling_kw"] is not None else "")
-                     + (f"  {a['opt_type']} by {a['who']}"
-                        + (" (automatic)" if a["automatic"] else "")
-                        + ("" if a["sent"] else " — not yet sent to the VTN") if a else "")
-                     + (f"  refused: {r['refused_reason']}" if r["refused_reason"] else ""))
+    lines += [_line(r) for r in rows]
     return rows, "\n".join(lines)
+
+
+def _line(r: dict[str, Any]) -> str:
+    a = r["answer"]
+    text = f"  {r['event_id']} mod {r['modification_number']}  {r['status']:<10}"
+    if r["status"] in ("pending", "previewing") and r["deadline_in_s"] is not None:
+        text += f" deadline in {r['deadline_in_s']} s"
+    if r["status"] == "previewing":
+        text += " (answerable once previewed)"
+    if r["ceiling_kw"] is not None:
+        text += f" ceiling {r['ceiling_kw']} kW"
+    if r["test_event"]:
+        text += "  TEST event: acknowledged, nothing committed"
+    if not r["response_asked"]:
+        text += "  (the VTN asks no response: none sent)"
+    if a:
+        text += f"  {a['opt_type']} by {a['who']}" + (" (automatic)" if a["automatic"] else "")
+        if not a["sent"] and r["response_asked"]:
+            text += f" — not sent: {a['error']}" if a["error"] and not a["error"].startswith(
+                "unreachable") else " — not yet sent to the VTN"
+    if r["refused_reason"]:
+        text += f"  refused: {r['refused_reason']}"
+    return text

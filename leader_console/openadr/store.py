@@ -16,9 +16,16 @@ crash loses nothing already acknowledged.
   ``unsent`` with the reason.
 * ``notifications``: every notice given to the manager (an event arrived, its deadline is
   near, the policy answered), by which channel, and what came of it.
+* ``availability``: every building excluded from DR for an interval (campus instants), as the
+  VTN is told it (2.0b: one ``oadrCreateOpt`` each, ``oadrCancelOpt`` once it is withdrawn):
+  wanted or withdrawn, and when the VTN acknowledged each, or why it could not be told.
+
+Statuses of an event: ``pending``, ``opted-in``, ``opted-out``, ``refused``, ``cancelled``,
+``cancelled-pending``, ``superseded``, ``test`` (a test event: acknowledged, never committed).
 
 Schema 2 (OpenADR 3) adds the event as the VTN sent it (``source_json``: its interval ids and
-report descriptors) and the notifications; a schema 1 file is migrated when opened.
+report descriptors) and the notifications; schema 3 the availability; an older file is
+migrated when opened.
 """
 
 from __future__ import annotations
@@ -26,6 +33,7 @@ from __future__ import annotations
 import json
 import sqlite3
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -33,8 +41,13 @@ from typing import Any
 from edge_agent.config.state import state_file
 from leader_console.openadr.signals import OadrEvent
 
-SCHEMA_VERSION = 2
-_SCHEMA = """
+SCHEMA_VERSION = 3
+_AVAILABILITY = """
+CREATE TABLE IF NOT EXISTS availability (
+    opt_id TEXT PRIMARY KEY, building TEXT NOT NULL, start_s REAL NOT NULL,
+    end_s REAL NOT NULL, reason TEXT NOT NULL, wanted INTEGER NOT NULL, set_s REAL NOT NULL,
+    created_s REAL, cancelled_s REAL, error TEXT)"""
+_SCHEMA = _AVAILABILITY + """;
 CREATE TABLE IF NOT EXISTS events (
     event_id TEXT NOT NULL, modification_number INTEGER NOT NULL, received_s REAL NOT NULL,
     request_id TEXT, status TEXT NOT NULL, deadline_s REAL, event_json TEXT,
@@ -54,7 +67,8 @@ CREATE TABLE IF NOT EXISTS notifications (
     modification_number INTEGER NOT NULL, kind TEXT NOT NULL, channel TEXT NOT NULL,
     created_s REAL NOT NULL, outcome TEXT NOT NULL, detail TEXT);
 """
-_MIGRATIONS = {1: "ALTER TABLE events ADD COLUMN source_json TEXT"}  # from version k to k+1
+_MIGRATIONS = {1: "ALTER TABLE events ADD COLUMN source_json TEXT",  # from version k to k+1
+               2: _AVAILABILITY}
 
 
 @dataclass(frozen=True)
@@ -101,6 +115,32 @@ class EventRow:
 
 
 @dataclass(frozen=True)
+class Availability:
+    """One building excluded from DR for [start_s, end_s) (campus instants), and what the VTN
+    was told of it."""
+
+    opt_id: str
+    building: str
+    start_s: float
+    end_s: float
+    reason: str
+    wanted: bool  # False: withdrawn (the VTN is to be told to cancel the opt)
+    set_s: float
+    created_s: float | None  # the VTN acknowledged the opt
+    cancelled_s: float | None  # the VTN acknowledged its cancellation
+    error: str | None  # why the VTN could not be told (not retried), None if it can
+
+    @property
+    def to_create(self) -> bool:
+        return self.wanted and self.created_s is None and self.error is None
+
+    @property
+    def to_cancel(self) -> bool:
+        return (not self.wanted and self.created_s is not None and self.cancelled_s is None
+                and self.error is None)
+
+
+@dataclass(frozen=True)
 class Report:
     id: int
     report_request_id: str
@@ -123,7 +163,50 @@ class Notification:
     detail: str | None
 
 
-class VenStore:
+class AvailabilityRows:
+    """The ``availability`` table of the store (a part of :class:`VenStore`)."""
+
+    _db: sqlite3.Connection
+
+    def set_exclusions(self, wanted: list[tuple[str, float, float, str]],
+                       new_id: Callable[[], str]) -> tuple[int, int]:
+        """Make ``wanted`` (building, start, end, reason) the exclusions, in one transaction:
+        each one not yet stored is added (``new_id()`` its opt id), each stored one no longer
+        wanted is withdrawn; (added, withdrawn)."""
+        added = withdrawn = 0
+        with self._db:
+            self._db.execute("BEGIN IMMEDIATE")
+            rows = self._db.execute("SELECT opt_id, building, start_s, end_s FROM availability"
+                                    " WHERE wanted=1").fetchall()
+            current = {(r["building"], r["start_s"], r["end_s"]): r["opt_id"] for r in rows}
+            keys = {(b, a, e) for b, a, e, _ in wanted}
+            for building, start, end, reason in wanted:
+                if (building, start, end) not in current:
+                    self._db.execute(
+                        "INSERT INTO availability (opt_id, building, start_s, end_s, reason, "
+                        "wanted, set_s) VALUES (?,?,?,?,?,1,?)",
+                        (new_id(), building, start, end, reason, time.time()))
+                    current[(building, start, end)] = ""
+                    added += 1
+            for key, opt_id in current.items():
+                if key not in keys and opt_id:
+                    self._db.execute("UPDATE availability SET wanted=0, set_s=? WHERE opt_id=?",
+                                     (time.time(), opt_id))
+                    withdrawn += 1
+        return added, withdrawn
+
+    def availability(self) -> list[Availability]:
+        return [Availability(**{**dict(r), "wanted": bool(r["wanted"])}) for r in
+                self._db.execute("SELECT * FROM availability ORDER BY set_s, opt_id")]
+
+    def mark_availability(self, opt_id: str, *, created_s: float | None = None,
+                          cancelled_s: float | None = None, error: str | None = None) -> None:
+        self._db.execute("UPDATE availability SET created_s=COALESCE(?, created_s), "
+                         "cancelled_s=COALESCE(?, cancelled_s), error=? WHERE opt_id=?",
+                         (created_s, cancelled_s, error, opt_id))
+
+
+class VenStore(AvailabilityRows):
     def __init__(self, path: Path) -> None:
         self.path = path
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -268,6 +351,17 @@ class VenStore:
     def mark_response(self, response_id: int, sent_s: float | None, error: str | None) -> None:
         self._db.execute("UPDATE responses SET sent_s=?, error=? WHERE id=?",
                          (sent_s, error, response_id))
+
+    def owed(self) -> tuple[int | None, int, int]:
+        """(the newest plan version an answer committed, answers still to send, reports
+        still to send): the VEN's metrics."""
+        version = self._db.execute("SELECT MAX(plan_version) FROM responses").fetchone()[0]
+        answers = self._db.execute(
+            "SELECT COUNT(*) FROM responses WHERE sent_s IS NULL AND (error IS NULL OR "
+            "error LIKE 'unreachable%')").fetchone()[0]
+        reports = self._db.execute("SELECT COUNT(*) FROM reports WHERE state='pending'"
+                                   ).fetchone()[0]
+        return (None if version is None else int(version)), int(answers), int(reports)
 
     # reports ----------------------------------------------------------------------------
     def add_report(self, report_request_id: str, payload: dict[str, Any]) -> int:

@@ -21,8 +21,9 @@ import asyncio
 import dataclasses
 import logging
 import time
+from collections import Counter
 from collections.abc import Callable
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 from edge_agent.config.campus import CampusConfig
 from leader_console.campus.link import CampusLink, CampusView
@@ -38,9 +39,13 @@ from leader_console.openadr.signals import OadrEvent, SignalConfig
 from leader_console.openadr.store import EventRow, Response, VenStore
 from leader_console.simulation.simulate import Campus
 
+if TYPE_CHECKING:
+    from edge_agent.net.metrics import VenMetrics
+
 log = logging.getLogger("leader_console.openadr.service")
 METER_STALE_S = 10.0  # wall s: an older meter reading is not reported as the current load
 WORK_PERIOD_S = 0.25
+METRICS_PERIOD_S = 1.0  # wall s between two updates of the events' and the backlog's metrics
 
 
 def meter_is_current(view: CampusView) -> float | None:
@@ -53,9 +58,12 @@ def meter_is_current(view: CampusView) -> float | None:
 
 
 class Connection:
-    """Up/down state of the VTN link with exponential backoff; logs changes, not tries."""
+    """Up/down state of the VTN link with exponential backoff; logs changes, not tries;
+    ``on_contact(answered)`` hears every try (the metrics)."""
 
-    def __init__(self, max_backoff_s: float) -> None:
+    def __init__(self, max_backoff_s: float,
+                 on_contact: Callable[[bool], None] = lambda answered: None) -> None:
+        self.on_contact = on_contact
         self.up: bool | None = None
         self.backoff_s = 1.0
         self.max_backoff_s = max_backoff_s
@@ -64,6 +72,7 @@ class Connection:
         self.refusal: str | None = None
 
     def ok(self) -> None:
+        self.on_contact(True)
         if self.up is False:
             log.warning("VTN reachable again after %.0f s (%d failed tries)",
                         time.time() - self.down_since, self.failures)
@@ -82,6 +91,7 @@ class Connection:
 
     def failed(self, error: str | None) -> float:
         """Seconds to wait before the next try."""
+        self.on_contact(False)
         if self.up is not False:
             self.down_since = time.time()
             log.warning("VTN %s (%s); retrying with backoff up to %g s",
@@ -110,8 +120,12 @@ class VenWork:
         self.decisions = dataclasses.replace(decisions, yes=True, override_ceiling=False)
         self.rules, self.signals = rules, signals
         self.campus = Campus.from_config(config)
+        # x-loadControlCapacity's capacity: every building's rated power, n·P_rated
+        self.capacity_kw = sum(b.max_power_kw for b in config.buildings)
         self.link = link  # the console's one subscription to the campus (states, meter)
-        self.connection = Connection(args.max_backoff)
+        self.metrics: VenMetrics | None = None  # --metrics: set by the ven command
+        self._metrics_at = 0.0
+        self.connection = Connection(args.max_backoff, self._contact)
         self.deciding = asyncio.Lock()
         self.dashboard = VenDashboard(args.recording_id, args.rrd, args.viewer)
         settings: NotifySettings = getattr(args, "notify_settings", None) or NotifySettings()
@@ -135,6 +149,14 @@ class VenWork:
             return CampusTimeMap(0.0, 0.0)
         return CampusTimeMap(leader.campus_time_s, leader.wall_time_s, self.args.time_scale)
 
+    def wall_of(self) -> Callable[[float], float] | None:
+        """Campus instant → unix time: the identity at real time; through the leader's
+        clock on an accelerated campus (None until it is heard)."""
+        if self.args.time_scale == 1.0:
+            return float
+        clock = self.clock()
+        return None if clock is None else clock.wall
+
     # received --------------------------------------------------------------------------
     def received(self, event: OadrEvent, deadline_s: float, request_id: str | None = None,
                  source: dict[str, Any] | None = None) -> bool:
@@ -152,16 +174,19 @@ class VenWork:
         return True
 
     def refused(self, event_id: str, modification: int, reason: str,
-                request_id: str | None = None, source: dict[str, Any] | None = None) -> None:
-        """An event the VEN cannot honour: stored with the reason, answered optOut, told."""
+                request_id: str | None = None, source: dict[str, Any] | None = None,
+                answer: bool = True) -> None:
+        """An event the VEN cannot honour: stored with the reason, answered optOut (unless
+        the VTN asks no answer: ``answer`` False), told."""
         if not self.store.record_event(event_id, modification, event=None,
                                        request_id=request_id, status="refused",
                                        refused_reason=reason, source=source):
             return
         log.warning("event %s mod %d refused: %s", event_id, modification, reason)
         self.note(f"event {event_id} mod {modification} refused: {reason}")
-        self.store.add_response(event_id, modification, "optOut", who="ven", automatic=True,
-                                reason=f"refused: {reason}")
+        if answer:
+            self.store.add_response(event_id, modification, "optOut", who="ven",
+                                    automatic=True, reason=f"refused: {reason}")
         self._notify_stored("arrived", event_id, modification)
 
     def _notify_stored(self, kind: Any, event_id: str, modification: int,
@@ -180,15 +205,34 @@ class VenWork:
             await asyncio.sleep(WORK_PERIOD_S)
 
     async def work_once(self) -> None:
-        for row in self.store.events():
+        rows = self.store.events()
+        self.observe(rows)
+        for row in rows:
             if row.status == "cancelled-pending":
                 await self.decide(cancel, row)
             elif row.status == "pending" and self.store.response(
                     row.event_id, row.modification_number) is None:
                 await self.attend(row)
         if self.connection.up and self.outbox is not None:
-            await self.outbox.send_answers()
-            await self.outbox.send_reports()
+            await self.send_owed(self.outbox)
+
+    def _contact(self, answered: bool) -> None:
+        if self.metrics is not None:
+            self.metrics.contact(answered, time.time())
+
+    def observe(self, rows: list[EventRow]) -> None:
+        """The events by status and what the VTN is owed, at most once a second."""
+        now = time.time()
+        if self.metrics is None or now - self._metrics_at < METRICS_PERIOD_S:
+            return
+        self._metrics_at = now
+        self.metrics.events(Counter(row.display_status(now) for row in rows))
+        self.metrics.owed(*self.store.owed())
+
+    async def send_owed(self, outbox: Owed) -> None:
+        """What the VTN is owed, while it is reachable: answers, then reports."""
+        await outbox.send_answers()
+        await outbox.send_reports()
 
     async def attend(self, row: EventRow) -> None:
         """A pending, unanswered event: preview it, remind the manager, answer at the
@@ -198,16 +242,36 @@ class VenWork:
             row = self.store.event(row.event_id, row.modification_number) or row
         now = time.time()
         due = row.deadline_s is not None and now >= row.deadline_s
+        test = row.event is not None and row.event.test_event
+        if test and row.preview is not None:
+            self.acknowledge_test(row)
+            return
         self.remind(row, now)
         if row.preview is None and due:  # the campus was never heard: cannot commit
             self.store.add_response(row.event_id, row.modification_number, "optOut",
-                                    who="ven", automatic=True, status="opted-out",
+                                    who="ven", automatic=True,
+                                    status="test" if test else "opted-out",
                                     reason="no preview by the deadline (no campus "
                                            "clock heard): opted out")
             self._notify_answered(row)
         elif row.preview is not None and (due or (
                 self.rules is not None and self.rules.answer == "on-arrival")):
             await self.automatic(row, at_deadline=due)
+
+    def acknowledge_test(self, row: EventRow) -> None:
+        """A test event (the utility's communications test): previewed, then answered at once
+        by the VEN as the campus could answer it (optIn if the preview is feasible, else
+        optOut), and never committed: no decision, no plan; status ``test``."""
+        assert row.preview is not None
+        feasible = bool(row.preview.get("feasible", False))
+        opt = "optIn" if feasible else "optOut"
+        reason = (f"test event: acknowledged {opt} (the preview is "
+                  f"{'feasible' if feasible else 'NOT feasible'}); nothing committed")
+        self.store.add_response(row.event_id, row.modification_number, opt, who="ven",
+                                automatic=True, status="test", reason=reason)
+        log.info("event %s mod %d: %s", row.event_id, row.modification_number, reason)
+        self.note(f"TEST event {row.event_id} mod {row.modification_number}: {reason}")
+        self._notify_answered(row)
 
     def remind(self, row: EventRow, now: float) -> None:
         """Once, ``remind_before`` ahead of the deadline, unless it arrived already that close

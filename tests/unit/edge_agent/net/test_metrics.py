@@ -61,15 +61,25 @@ def test_meter_and_ven(server: MetricsServer) -> None:
     ven_server = MetricsServer(("127.0.0.1", 0), "ucr", "ven")
     try:
         ven = ven_server.for_ven()
+        assert scrape(ven_server)[("campus_dr_plan_version", ())] == -1  # none yet
         ven.contact(True, 1.78e9)
         ven.contact(False, 1.78e9 + 60)
         ven.events({"active": 1, "pending": 2})
+        ven.owed(7, 2, 30)
         got = scrape(ven_server)
+        ven.events({"active": 1, "test": 1})  # the pending ones were answered
+        later = scrape(ven_server)
     finally:
         ven_server.close()
     assert got[("campus_dr_vtn_reachable", ())] == 0.0
     assert got[("campus_dr_vtn_last_contact_timestamp_seconds", ())] == 1.78e9
+    assert got[("campus_dr_vtn_failed_requests_total", ())] == 1
     assert got[("campus_dr_openadr_events", (("status", "pending"),))] == 2
+    assert got[("campus_dr_plan_version", ())] == 7
+    assert got[("campus_dr_openadr_answers_waiting", ())] == 2
+    assert got[("campus_dr_openadr_reports_waiting", ())] == 30
+    assert later[("campus_dr_openadr_events", (("status", "pending"),))] == 0
+    assert later[("campus_dr_openadr_events", (("status", "test"),))] == 1
 
 
 def test_endpoint_argument() -> None:

@@ -85,3 +85,82 @@ def test_response_deadline_is_the_start_or_the_next_change() -> None:
     assert response_deadline(event, start - 3600, before_s=600) == start - 600
     assert response_deadline(event, start + 60) == start + 1800  # a running event's next edge
     assert response_deadline(event, start + 7200) == start + 7200  # nothing left: now
+
+
+CAMPUS_CAPACITY_KW = 2650.0  # the embedded campus: the sum of n·P_rated
+
+
+def test_load_control_capacity_is_an_import_limit_of_the_campus_capacity() -> None:
+    event = parse_event(raw_event("LOAD_CONTROL", "x-loadControlCapacity", (0.3, 1.0)),
+                        SignalConfig(), CAMPUS_CAPACITY_KW)
+    first, second = event.intervals
+    assert first.level_kind == "limit" and first.level_kw == pytest.approx(795.0)
+    assert second.level_kw == pytest.approx(2650.0) and not event.resolved
+    resolved = event.against_baseline(lambda start, end, kind: 1036.5)
+    assert [i.reduce_kw for i in resolved.intervals] == [pytest.approx(241.5), 0.0]
+    assert "limit 795 kW (shed 241.5 kW of 1036.5 kW)" in resolved.describe()
+
+
+def test_load_control_level_offsets_map_by_the_programs_table() -> None:
+    config = SignalConfig(load_control_level_offsets_kw={"0": 0.0, "-1": 120.0, "-2": 250.0})
+    event = parse_event(raw_event("LOAD_CONTROL", "x-loadControlLevelOffset", (-1, -2, 0)),
+                        config)
+    assert [i.reduce_kw for i in event.intervals] == [120.0, 250.0, 0.0]
+    with pytest.raises(EventRefusedError, match="-3 is not in"):
+        parse_event(raw_event("LOAD_CONTROL", "x-loadControlLevelOffset", (-3,)), config)
+    with pytest.raises(EventRefusedError, match="only by the program's table"):
+        parse_event(raw_event("LOAD_CONTROL", "x-loadControlLevelOffset", (-1,)),
+                    SignalConfig())
+    with pytest.raises(ValueError, match="an integer expected"):
+        SignalConfig(load_control_level_offsets_kw={"one": 10.0})
+    with pytest.raises(ValueError, match="level 0 is normal"):
+        SignalConfig(load_control_level_offsets_kw={"0": 10.0})
+
+
+def test_load_control_percent_offset_is_a_share_of_the_baseline() -> None:
+    event = parse_event(raw_event("LOAD_CONTROL", "x-loadControlPercentOffset", (-20.0, 0.0)),
+                        SignalConfig())
+    assert event.intervals[0].share == pytest.approx(0.2)
+    assert event.intervals[1].reduce_kw == 0.0
+    resolved = event.against_baseline(lambda start, end, kind: 1000.0 if kind == "share"
+                                      else float("nan"))
+    assert [i.reduce_kw for i in resolved.intervals] == [200.0, 0.0]
+
+
+@pytest.mark.parametrize(("kind", "payload", "reason"), [
+    ("x-loadControlCapacity", 1.5, "must be 0.0 to 1.0"),
+    ("x-loadControlLevelOffset", 0.5, "an integer level"),
+    ("x-loadControlPercentOffset", 10.0, "more load"),
+    ("x-loadControlPercentOffset", -150.0, "below -100"),
+    ("x-loadControlSetpoint", 22.0, "device setpoint"),
+    ("delta", -100.0, "LOAD_CONTROL/delta not supported"),
+])
+def test_load_control_that_is_no_campus_power_is_refused(kind: str, payload: float,
+                                                         reason: str) -> None:
+    with pytest.raises(EventRefusedError, match=reason):
+        parse_event(raw_event("LOAD_CONTROL", kind, (payload,)), SignalConfig(),
+                    CAMPUS_CAPACITY_KW)
+
+
+def test_capacity_without_the_campus_capacity_is_refused() -> None:
+    with pytest.raises(EventRefusedError, match="capacity is unknown"):
+        parse_event(raw_event("LOAD_CONTROL", "x-loadControlCapacity", (0.5,)), SignalConfig())
+
+
+@pytest.mark.parametrize(("flag", "test"), [(True, True), (False, False), ("false", False),
+                                            ("comms check", True), (None, False)])
+def test_the_test_event_flag_is_kept(flag: Any, test: bool) -> None:
+    raw = raw_event()
+    if flag is not None:
+        raw["event_descriptor"]["test_event"] = flag
+    event = parse_event(raw, SignalConfig())
+    assert event.test_event is test
+    assert event.describe().startswith("test event" if test else "event")
+
+
+def test_response_required_never_is_kept() -> None:
+    raw = raw_event()
+    raw["response_required"] = "never"
+    event = parse_event(raw, SignalConfig())
+    assert not event.response_required and "no response asked" in event.describe()
+    assert parse_event(raw_event(), SignalConfig()).response_required

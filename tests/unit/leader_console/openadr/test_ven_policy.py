@@ -44,3 +44,14 @@ def test_without_a_policy_or_when_told_the_deadline_opts_out() -> None:
     assert not answer(None, 100.0, 550.0, at_deadline=True).opt_in
     assert not answer(PolicyRules(at_deadline="opt-out"), 100.0, 550.0, at_deadline=True).opt_in
     assert answer(PolicyRules(at_deadline="opt-out"), 100.0, 550.0, at_deadline=False).opt_in
+
+
+def test_load_control_level_offsets_are_read_from_the_policy(tmp_path: Path) -> None:
+    path = tmp_path / "policy.toml"
+    path.write_text('[signals.load_control_level_offsets_kw]\n"0" = 0\n"-1" = 120\n'
+                    '"-2" = 250.5\n')
+    table = load_policy(path).signals.load_control_level_offsets_kw
+    assert table == {"0": 0.0, "-1": 120.0, "-2": 250.5}
+    path.write_text('[signals.load_control_level_offsets_kw]\n"x" = 1\n')
+    with pytest.raises(PolicyError, match="load_control_level_offsets_kw"):
+        load_policy(path)

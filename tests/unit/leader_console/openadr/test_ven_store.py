@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from leader_console.openadr.signals import OadrEvent, RequestInterval
-from leader_console.openadr.store import VenStore
+from leader_console.openadr.store import SCHEMA_VERSION, VenStore
 
 T0 = datetime(2026, 7, 1, 23, 0, tzinfo=UTC).timestamp()
 
@@ -60,7 +60,7 @@ def test_events_answers_and_reports_survive_reopening(tmp_path: Path) -> None:
     again.close()
     db = sqlite3.connect(path)
     assert db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
-    assert db.execute("PRAGMA user_version").fetchone()[0] == 2
+    assert db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 3
 
 
 def test_a_newer_modification_supersedes_a_pending_one(tmp_path: Path) -> None:
@@ -117,9 +117,52 @@ def test_a_schema_1_store_is_migrated_and_keeps_its_events(tmp_path: Path) -> No
     assert store.event("E2").source == {"event": {"id": "E2"}}  # type: ignore[union-attr]
     store.add_notification("E1", 0, "arrived", "log", "ok")
     assert store.notified("E1", 0, "arrived") and not store.notified("E1", 0, "reminder")
+    assert store.set_exclusions([("B3", T0, T0 + 3600, "exams")], lambda: "opt-1") == (1, 0)
     store.close()
-    assert sqlite3.connect(path).execute("PRAGMA user_version").fetchone()[0] == 2
+    assert sqlite3.connect(path).execute("PRAGMA user_version").fetchone()[0] == 3
     newer = tmp_path / "newer.sqlite"
     sqlite3.connect(newer).execute("PRAGMA user_version=9")
     with pytest.raises(ValueError, match="schema 9"):
         VenStore(newer)
+
+
+def test_exclusions_are_added_once_and_withdrawn(tmp_path: Path) -> None:
+    store = VenStore(tmp_path / "ven.sqlite")
+    ids = iter(f"opt-{k}" for k in range(10))
+    day = (T0, T0 + 86400.0)
+    assert store.set_exclusions([("B3", *day, "exams"), ("B5", *day, "surgery")],
+                                lambda: next(ids)) == (2, 0)
+    assert store.set_exclusions([("B3", *day, "exams"), ("B5", *day, "surgery")],
+                                lambda: next(ids)) == (0, 0)  # the same list: nothing new
+    rows = {r.building: r for r in store.availability()}
+    assert rows["B3"].opt_id == "opt-0" and rows["B3"].to_create and not rows["B3"].to_cancel
+    store.mark_availability("opt-0", created_s=T0 + 5)
+    assert store.set_exclusions([("B5", *day, "surgery")], lambda: next(ids)) == (0, 1)
+    rows = {r.building: r for r in store.availability()}
+    assert not rows["B3"].wanted and rows["B3"].to_cancel and rows["B3"].created_s == T0 + 5
+    store.mark_availability("opt-0", cancelled_s=T0 + 9)
+    rows = {r.building: r for r in store.availability()}
+    assert not rows["B3"].to_cancel and rows["B3"].created_s == T0 + 5  # kept, not overwritten
+    store.mark_availability("opt-1", error="refused: OpenADR 452 invalid")
+    assert not next(r for r in store.availability() if r.opt_id == "opt-1").to_create
+    # excluded again after a withdrawal: a new opt
+    assert store.set_exclusions([("B3", *day, "exams")], lambda: next(ids)) == (1, 1)
+    assert sorted(r.opt_id for r in store.availability() if r.wanted) == ["opt-2"]
+    store.close()
+
+
+def test_owed_counts_what_the_vtn_has_not_been_told(tmp_path: Path) -> None:
+    store = VenStore(tmp_path / "ven.sqlite")
+    assert store.owed() == (None, 0, 0)
+    store.record_event("E1", 0, event=event(0), request_id=None, status="pending")
+    first = store.add_response("E1", 0, "optIn", who="m", automatic=False, reason="r",
+                               plan_version=4)
+    second = store.add_response("E1", 0, "optIn", who="m", automatic=False, reason="r",
+                                plan_version=5)
+    refused = store.add_response("E1", 0, "optOut", who="ven", automatic=True, reason="r")
+    store.mark_response(first, T0, None)
+    store.mark_response(second, None, "unreachable: ClientConnectorError")
+    store.mark_response(refused, None, "refused: OpenADR 452")
+    store.add_report("R1", {"intervals": []})
+    assert store.owed() == (5, 1, 1)
+    store.close()
