@@ -42,9 +42,10 @@ LONG_FILES_S = {
     "test_bms_campus.py": 270, "test_openadr.py": 190, "test_hosts_leader_restart.py": 105,
     "test_console_campus.py": 88, "test_fault_campus.py": 190, "test_agent_campus.py": 81,
     "test_hosts_router_failover.py": 80, "test_hosts_try_multihost.py": 80,
-    "test_dashboard_campus.py": 79, "test_hosts_campus_and_clock.py": 56,
-    "test_fault_fuzz.py": 40, "test_wheel_install.py": 30, "test_openadr3.py": 75,
-    "test_openadr_2b.py": 130,
+    "test_dashboard_campus.py": 90, "test_hosts_campus_and_clock.py": 56,
+    "test_fault_fuzz.py": 40, "test_wheel_install.py": 57, "test_openadr3.py": 70,
+    "test_openadr_2b.py": 81, "test_calendar_midnight.py": 57, "test_calendar_weather.py": 50,
+    "test_calendar_week.py": 15,
 }
 
 

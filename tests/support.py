@@ -70,6 +70,17 @@ class Processes:
         stop_by_pid(list(self.children.items()), grace_s)
 
 
+def wait_for(predicate: Callable[[], Any], timeout_s: float, what: str) -> Any:
+    """``predicate()``'s first true value within ``timeout_s`` wall seconds; else fail."""
+    deadline = time.time() + timeout_s
+    while time.time() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
 @contextmanager
 def processes(log_dir: Path) -> Iterator[Processes]:
     procs = Processes(log_dir)

@@ -306,8 +306,11 @@ def _check_span(history: MeterHistory, window: EventWindow) -> None:
     if span is None:
         raise BaselineError(f"the meter history {history.path} is empty")
     first, last = span
-    if not (first <= window.instant(window.start_s - ADJUST_START_S)
-            and window.instant(window.end_s - INTERVAL_S) <= last):
-        day_of = window.calendar.day_of
+    needed = (window.instant(window.start_s - ADJUST_START_S),
+              window.instant(window.end_s - INTERVAL_S))
+    if not (first <= needed[0] and needed[1] <= last):
+        day_of, at = window.calendar.day_of, window.calendar.format
         raise BaselineError(f"the event {window.label()} is outside the history "
-                            f"({day_of(first).isoformat()} to {day_of(last).isoformat()})")
+                            f"({day_of(first).isoformat()} to {day_of(last).isoformat()}; "
+                            f"{history.path} holds {at(first)} to {at(last)}, the event needs "
+                            f"{at(needed[0])} to {at(needed[1])})")

@@ -57,7 +57,7 @@ def campus_power_at(result: SimulationResult, clock_h: float) -> float:
 def reduction_at(result: SimulationResult, clock_h: float) -> float:
     baseline = day_of_baseline(result.time, result.power, result.counterfactual,
                                result.schedule.start_s)
-    k = int(np.searchsorted(result.time, clock_h * 3600))
+    k = int(np.searchsorted(result.time, result.campus.calendar.midnight(DAY) + clock_h * 3600))
     return float((baseline[k] - result.power[k]).sum())
 
 

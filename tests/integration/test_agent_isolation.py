@@ -57,21 +57,23 @@ def test_agent_uses_only_valid_in_neighbour_messages(tmp_path: Path,
         try:
             put = session.put
             b1_key = keys.building_state(campus, "B1")
-            for k in range(-1, TICKS):
+            first = CampusClock.tick_at(start, h)  # B3's first tick
+            for j in range(-1, TICKS):  # B1's tick first + j, published after B3's tick
+                k = first + j
                 t = clock.tick_time(k, h)
                 clock.sleep_until(t + 0.3 * h)  # after B3's tick k, well before its tick k + 1
-                valid = state("B1", k + 1, k, t, 0.5 + 1e-4 * k)
+                valid = state("B1", j + 1, k, t, 0.5 + 1e-4 * j)
                 put(b1_key, valid.encode())
                 for other in ("B0", "B2", "B4", "B9"):  # not B3's in-neighbours
                     put(keys.building_state(campus, other),
-                        state(other, k + 1, k, t, 99.0).encode())
+                        state(other, j + 1, k, t, 99.0).encode())
                 put(b1_key, b"{not json")
                 put(b1_key, json.dumps({**json.loads(valid.encode()), "comfort_index": "NaN",
-                                        "seq": k + 10_000}).encode())
-                put(b1_key, json.dumps({**json.loads(valid.encode()), "schema_version": 2,
-                                        "seq": k + 20_000}).encode())
-                put(b1_key, state("B0", k + 30_000, k, t, 99.0).encode())  # wrong sender
-                put(b1_key, state("B1", k + 1, k, t, 99.0).encode())  # replayed seq
+                                        "seq": j + 10_000}).encode())
+                put(b1_key, json.dumps({**json.loads(valid.encode()), "schema_version": 99,
+                                        "seq": j + 20_000}).encode())
+                put(b1_key, state("B0", j + 30_000, k, t, 99.0).encode())  # wrong sender
+                put(b1_key, state("B1", j + 1, k, t, 99.0).encode())  # replayed seq
             procs.children["B3"].wait(20)
         finally:
             close_session(session)
@@ -80,7 +82,7 @@ def test_agent_uses_only_valid_in_neighbour_messages(tmp_path: Path,
     assert "subscribed to dr/ucr-campus/building/B1/state" in log
     assert f"{campus}/building/B0" not in log.split("subscribed to", 1)[1].splitlines()[0]
     rows = [json.loads(line) for line in record.read_text().splitlines()]
-    assert [r["tick"] for r in rows] == list(range(TICKS))
+    assert [r["tick"] for r in rows] == list(range(first, first + TICKS))
     fresh = 0
     for r in rows:
         assert set(r["neighbour_rows"]) == {"B1"}
@@ -89,7 +91,7 @@ def test_agent_uses_only_valid_in_neighbour_messages(tmp_path: Path,
         lag = r["neighbour_lag"]["B1"]
         if lag == 0:
             fresh += 1
-            assert used == [0.5 + 1e-4 * (r["tick"] - 1), 0.0, 0.0, 1.0]
+            assert used == [0.5 + 1e-4 * (r["tick"] - 1 - first), 0.0, 0.0, 1.0]
     assert fresh >= TICKS - 3, rows
     rejected = summary["rejected"]
     # every kind of bad message on the neighbour's key was seen and counted, none accepted

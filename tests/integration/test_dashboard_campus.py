@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from campus_time import scenario_schedule
+from campus_time import CALENDAR, scenario_schedule
 from numpy.testing import assert_allclose
 from rerun.chunk import RrdReader
 from support import ROOT, processes, run_campus, start_router
@@ -196,7 +196,9 @@ def test_launcher_serves_the_web_viewer_and_leaves_the_campus_recording(
     index = np.rint((t - first) / step).astype(int)
     assert_allclose(t, grid[index], rtol=0, atol=TIMES_ATOL)
     assert np.all(np.diff(index) == 1), "ticks skipped or repeated"
-    assert t[0] <= scenario_schedule("A").start_s and index[-1] == len(grid) - 1, (t[0], index[-1])
+    # the launcher runs the scenario on the campus's date of today
+    launched = scenario_schedule("A", CALENDAR.day_of(first))
+    assert t[0] <= launched.start_s and index[-1] == len(grid) - 1, (t[0], index[-1])
     total = np.sum([on_grid(b, "power_kw") for b in ids], axis=0)[index]
     known = ~np.isnan(campus_power) & ~np.isnan(total)  # NaN total: an agent joined late
     assert known.mean() > 0.9, known.mean()
@@ -213,7 +215,7 @@ def test_launcher_serves_the_web_viewer_and_leaves_the_campus_recording(
     print(f"launcher dashboard: {known.mean():.1%} of the campus points known, "
           f"{len(t)} of {len(grid)} ticks shown")
     events = _campus_events(merged)
-    assert any("16:00:00: 0 → 300 kW" in e for e in events), events
+    assert any(f"at {CALENDAR.format(launched.start_s)}: 0 → 300 kW" in e for e in events), events
     assert any("end of event" in e for e in events), events
 
 

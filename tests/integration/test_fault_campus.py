@@ -146,10 +146,10 @@ from edge_agent.net import keys
 from edge_agent.net.session import ZenohOptions
 from edge_agent.net.wire import LeaderPlan
 from edge_agent.core.recovery import RecoveryChoice
-from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule
+from edge_agent.core.schedule import CommitmentSchedule
 endpoint, campus, t0 = sys.argv[1], sys.argv[2], float(sys.argv[3])
 # recovery off: this test is about losing the console or the router (recovery: test_recovery_cli)
-schedule = CommitmentSchedule(changes=scenario_schedule("A").changes,
+schedule = CommitmentSchedule(changes=CommitmentSchedule.model_validate_json(sys.argv[4]).changes,
                               recovery=RecoveryChoice(enabled=False))
 session = zenoh.open(ZenohOptions(mode="client", connect=[endpoint]).build())
 seq = 0
@@ -176,7 +176,7 @@ def test_event_runs_to_its_end_without_console_or_router(tmp_path: Path,
         start_router(procs, [endpoint])
         # the console first: on a loaded 2-core host a process takes seconds to start
         procs.start("console", [PY, "-c", CONSOLE, endpoint, campus_config.name,
-                                repr(start_s)])
+                                repr(start_s), SCENARIO_A.model_dump_json()])
         # 120x: at 250x (a tick of 20 ms) a busy second worker left B1 9 kW off its baseline
         campus = Campus(procs, campus_config, tmp_path, 120.0, start_s, end_s - start_s,
                         connect_for=lambda _: endpoint, leader_plan=[])

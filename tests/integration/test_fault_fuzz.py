@@ -84,7 +84,7 @@ def hostile_state(honest: dict[str, Any] | None, rng: random.Random, kind: int) 
         return json.dumps({**fresh, "tick": base["tick"] + 10**4,
                            "campus_time_s": base["campus_time_s"] + 5e4}).encode()
     if kind == 9:
-        return json.dumps({**fresh, "schema_version": rng.choice([0, 2, 99])}).encode()
+        return json.dumps({**fresh, "schema_version": rng.choice([0, 3, 99])}).encode()
     if kind == 10:
         return json.dumps({**fresh, "extra_field": 1}).encode()
     return b'{"pad": "' + b"x" * (MAX_PAYLOAD_BYTES + rng.randrange(1, 1000)) + b'"}'

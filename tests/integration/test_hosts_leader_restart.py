@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from campus_time import at, hhmm, iso, scenario_schedule
+from campus_time import CALENDAR, at, hhmm, iso, scenario_schedule
 from support import PY, ROOT, RunningCampus, processes, start_router
 
 from edge_agent.config.campus import CampusConfig
@@ -100,9 +100,9 @@ def check_late_console(late: dict[str, Any], l1: Path, l2: Path, after: list[dic
     committed = DecisionLog(l1).read()[0][-1]  # v1 as the first console committed it
     active = late["status"]["active_plan"]
     assert active is not None and active["plan_version"] == 1, late["status"]
-    assert active["schedule"] == committed.schedule.describe(), active
+    assert active["schedule"] == committed.schedule.describe(CALENDAR), active
     assert late["status"]["plan_version"] == 1  # the leader's state: it follows v1
-    assert f"adopted plan v1 from the leader B0: {committed.schedule.describe()}" \
+    assert f"adopted plan v1 from the leader B0: {committed.schedule.describe(CALENDAR)}" \
         in late["status_note"], late["status_note"]
     assert "adopted" not in late["revise"]  # L2 has v1 now: nothing more to adopt
     assert "plan v2 accepted by B0" in late["revise"], late["revise"]
@@ -170,16 +170,18 @@ CONSOLE = """
 import sys, time
 from edge_agent.config.campus import load_campus
 from edge_agent.net.session import ZenohOptions, open_session, close_session
-from edge_agent.core.schedule import SCENARIOS
+from edge_agent.core.schedule import CommitmentSchedule
 from leader_console.campus.link import CampusLink
 from leader_console.campus.publisher import PlanPublisher
 import logging
 session = open_session(ZenohOptions(connect=[sys.argv[1]]), logging.getLogger("console"))
 publisher = PlanPublisher(session, CampusLink(session, load_campus()))
-publisher.publish(1, scenario_schedule("A"), float(sys.argv[2]))
-print("PUBLISHED", flush=True)
-time.sleep(float(sys.argv[3]))
-close_session(session)
+try:
+    publisher.publish(1, CommitmentSchedule.model_validate_json(sys.argv[4]), float(sys.argv[2]))
+    print("PUBLISHED", flush=True)
+    time.sleep(float(sys.argv[3]))
+finally:  # an open session keeps the interpreter from exiting
+    close_session(session)
 """
 
 
@@ -187,7 +189,8 @@ def test_late_leader_gets_the_plan_from_the_console_cache(tmp_path: Path) -> Non
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     with processes(tmp_path) as procs:
         start_router(procs, [endpoint])
-        console = procs.start("console", [PY, "-c", CONSOLE, endpoint, repr(T16 - 60.0), "40"],
+        console = procs.start("console", [PY, "-c", CONSOLE, endpoint, repr(T16 - 60.0), "40",
+                                         SCENARIO_A.model_dump_json()],
                               stdout_pipe=True)
         assert console.stdout is not None and console.stdout.readline() == b"PUBLISHED\n", \
             procs.log("console")

@@ -73,5 +73,8 @@ def test_the_meter_units_history_is_where_settle_looks(tmp_path: Path) -> None:
                             cwd=ROOT)
     history = state / "ucr-campus-meter.sqlite"
     assert history.exists()
-    # settle opened that file (no building ran, so it holds no interval yet)
-    assert f"the meter history {history} is empty" in settle.stderr, settle.stderr
+    # settle opened that file: it holds the two minutes the meter ran (no building, so no
+    # power yet), not the hours before 16:00 that the baseline's adjustment needs
+    assert f"{history} holds 2026-07-15 16:00 PDT to 2026-07-15 16:0" in settle.stderr, \
+        settle.stderr
+    assert "the event needs 2026-07-15 1" in settle.stderr, settle.stderr

@@ -31,7 +31,7 @@ import pytest
 from campus_time import at
 from oadr_vtn import TestVtn
 from rerun.chunk import RrdReader
-from support import PY, hot_evening, processes, start_evening_campus, start_router
+from support import PY, hot_evening, processes, start_evening_campus, start_router, wait_for
 
 from edge_agent.clock.campus_clock import CampusClock
 from edge_agent.config.campus import load_campus
@@ -70,16 +70,6 @@ class Utility:
 
     def until(self, text: str) -> None:
         self.clock.sleep_until(at(text))
-
-
-def wait_for(predicate: Any, timeout_s: float, what: str) -> Any:
-    deadline = time.time() + timeout_s
-    while time.time() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 @pytest.mark.filterwarnings("ignore:.*no footer")  # the VEN's live .rrd has no footer

@@ -30,7 +30,7 @@ import numpy as np
 import pytest
 from campus_time import at
 from oadr3_vtn import CLIENT_ID, CLIENT_SECRET, TestVtn3, stamp
-from support import PY, hot_evening, processes, start_evening_campus, start_router
+from support import PY, hot_evening, processes, start_evening_campus, start_router, wait_for
 
 from edge_agent.config.campus import load_campus
 from edge_agent.net.session import free_port
@@ -45,16 +45,6 @@ pytestmark = pytest.mark.integration
 SCALE = 100.0
 START, END = at("15:25"), at("17:05")
 SHED_KW, COMMIT_KW = 250.0, 200.0
-
-
-def wait_for(predicate: Any, timeout_s: float, what: str) -> Any:
-    deadline = time.time() + timeout_s
-    while time.time() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 def dispatch(clock: Any, baseline_kw: float) -> dict[str, Any]:

@@ -25,7 +25,7 @@ from typing import Any
 import pytest
 from aiosmtpd.controller import Controller
 from oadr3_vtn import CLIENT_ID, CLIENT_SECRET, TestVtn3, stamp
-from support import PY, processes
+from support import PY, processes, wait_for
 
 from edge_agent.net.session import free_port
 from leader_console.openadr.store import VenStore
@@ -48,16 +48,6 @@ class Inbox:
     async def handle_DATA(self, server: Any, session: Any, envelope: Any) -> str:  # noqa: N802
         self.messages.append((time.time(), message_from_bytes(envelope.content)))
         return "250 OK"
-
-
-def wait_for(predicate: Any, timeout_s: float, what: str) -> Any:
-    deadline = time.time() + timeout_s
-    while time.time() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 def notices(path: Path) -> list[dict[str, Any]]:

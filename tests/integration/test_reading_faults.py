@@ -39,6 +39,7 @@ pytestmark = pytest.mark.integration
 
 H, START, SCALE = 5.0, at("16:00"), 100.0
 HOLD, REJOIN, STUCK = 3, 3, 4
+FIRST = CampusClock.tick_at(START, H)  # the run's first tick; the ticks below count from it
 
 
 class FaultyPlant:
@@ -137,7 +138,7 @@ def test_bad_readings_never_reach_the_observer(campus_config: CampusConfig,
             message = decoder.decode(sample.payload.to_bytes(), BuildingState,
                                      str(sample.key_expr), expected_sender="B0")
             if message is not None:
-                states[message.tick] = message
+                states[message.tick - FIRST] = message
 
         subscriber = session.declare_subscriber(keys.building_state(campus_config.name, "B0"),
                                                 on_state)
@@ -161,7 +162,7 @@ def test_bad_readings_never_reach_the_observer(campus_config: CampusConfig,
         close_session(session)
     assert plant.closed  # EdgeAgent.close closes the plant
 
-    rows = {r["tick"]: r for r in map(json.loads, record.read_text().splitlines())}
+    rows = {r["tick"] - FIRST: r for r in map(json.loads, record.read_text().splitlines())}
     assert sorted(rows) == list(range(61))
     # the observer (core.step) never saw a bad value: every input finite, in range, and
     # never one of the injected readings

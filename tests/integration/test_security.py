@@ -112,7 +112,8 @@ def test_rogue_identity_publishes_nothing_that_takes_effect(
                               wall_time_s=time.time(), plan_version=1,
                               schedule=scenario_schedule("A"))
             console.put(keys.leader_plan(campus), plan.encode())
-            for k in range(12, 55):  # the rogue, every tick from 16:00 on
+            first = CampusClock.tick_at(START, 5.0)
+            for k in range(first + 12, first + 55):  # the rogue, every tick from 16:00 on
                 t = clock.tick_time(k, 5.0)
                 clock.sleep_until(t + 1.0)
                 forged_plan = LeaderPlan(sender="console", seq=1000 + k, tick=-1,
@@ -126,7 +127,7 @@ def test_rogue_identity_publishes_nothing_that_takes_effect(
                     measured_comfort_index=3.0)
                 rogue.put(keys.building_state(campus, "B0"), forged_state.encode())
                 rogue.put(keys.building_state(campus, "B3"), b"rogue's own key")
-                if k == 20:  # the leader follows v1 by now
+                if k == first + 20:  # the leader follows v1 by now
                     accepted["console"] = accepted_replies(console, accepted_key, 2.0)
                     accepted["rogue"] = accepted_replies(rogue, accepted_key, 1.0)
             for b in ("B0", "B1"):

@@ -57,7 +57,7 @@ def test_baseline_and_settle_commands(history: Path, tmp_path: Path,
 
 
 @pytest.mark.parametrize(("args", "message"), [
-    (["settle", "2026-08-03", "16:00-17:00"], "outside the history (2026-06-30 to 2026-07-15)"),
+    (["settle", "2026-08-03", "16:00-17:00"], "outside the history (2026-06-30 to 2026-07-15; "),
     (["settle", "2026-07-02", "16:00-17:00"], "caiso-10in10 needs 10 similar days before "
                                               "2026-07-02 within 45 days; the history has 2"),
     (["settle", "2026-07-15"], "EVENT is an OpenADR event id or DATE HH:MM-HH:MM"),
