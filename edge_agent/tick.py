@@ -135,7 +135,9 @@ class ControlTick:
         ramp = float(result.ramp[0])
         began = time.perf_counter()
         if verdict.following:
-            self.plant.command_ramp(ramp, t, self.core.step_s)
+            # the plant's local loop (a BMS's) sees only what the guard accepted
+            self.plant.command_ramp(ramp, t, self.core.step_s, accepted_kw=reading.power_kw,
+                                    held=verdict.fault is not None)
         else:  # the BMS has the actuator: following = 0, the neighbours drop this building
             ramp = release_ramp(self.model, result, reading, self.core.step_s)
             self.plant.release(ramp, t, self.core.step_s)

@@ -23,6 +23,13 @@ from edge_agent.bms.connection import BmsConnection
 from edge_agent.bms.device_io import DeviceError
 from edge_agent.bms.points import BACNET_UNITS, Point, PointList, PointsError, from_si, to_si
 from edge_agent.bms.reads import TickReads, point_value
+from edge_agent.bms.setpoint_base import (
+    BASE_REREAD_S,
+    SetpointBase,
+    base_without,
+    implausible_setpoint,
+    slew,
+)
 from edge_agent.config.campus import BuildingConfig
 from edge_agent.core.thermal import AmbientProfile
 from edge_agent.plant.base import Measurement
@@ -119,7 +126,11 @@ class BmsPlant:
         self.flagged: list[str] = []  # BACnet inputs whose status flags are read every tick
         self.reads: TickReads | None = None  # a tick's BACnet reads (bms_reads.py)
         self.written: float | None = None  # our value in the actuator's slot, as written
+        self.written_c: float | None = None  # the same in °C: the slew starts from it
+        self.base: SetpointBase | None = None  # what the BMS runs without our slot
         self.base_setpoint_c: float | None = None
+        self.base_read_at: float | None = None  # campus time of the last read of the base
+        self.refused: str | None = None  # why the last value was not written (logged once)
         self.last_power_kw: float | None = None
         self.write_fault: str | None = None
         self.released_pending = False  # a relinquish that failed, retried on the next release
@@ -233,17 +244,29 @@ class BmsPlant:
         """A non-null slot at a higher priority (a lower number) than ours."""
         return any(v is not None for v in slots[:self.actuator.priority - 1])
 
-    def command_ramp(self, ramp_kw_per_s: float, campus_time_s: float, step_s: float) -> None:
-        """The local loop's value for ``ramp_kw_per_s``, written at our priority only."""
-        if self.last_power_kw is None:
+    def command_ramp(self, ramp_kw_per_s: float, campus_time_s: float, step_s: float,
+                     accepted_kw: float | None = None, held: bool = False) -> None:
+        """The local loop's value for ``ramp_kw_per_s``, written at our priority only.
+
+        ``accepted_kw``: the meter as the agent's reading guard accepted it (else this
+        plant's own last reading); ``held``: the guard holds an older reading, so the loop
+        holds its output (the reference still follows the ramp)."""
+        power_kw = accepted_kw if accepted_kw is not None else self.last_power_kw
+        if power_kw is None:
             return  # no meter reading yet: nothing to follow from
         try:
             if not self.local.engaged:
-                self._engage()
-            value = self.local.update(self.last_power_kw, ramp_kw_per_s, step_s)
-            if self.actuator.kind == "setpoint-offset":
-                assert self.base_setpoint_c is not None
-                value = from_si(self.base_setpoint_c + value, self.actuator.units)
+                if held or not self._engage(power_kw, campus_time_s):
+                    return
+            elif held:
+                self.local.reference.advance(ramp_kw_per_s, step_s)
+                return
+            self._follow_base(campus_time_s)
+            output = self.local.update(power_kw, ramp_kw_per_s, step_s)
+            value = self._setpoint(output, step_s) if self.actuator.kind == "setpoint-offset" \
+                else output
+            if value is None:
+                return
             self._call(self._bac().write(self.actuator.object, value, self.actuator.priority))
             self.written = value
             self.write_fault = None
@@ -251,24 +274,74 @@ class BmsPlant:
             self.write_fault = exc.reason
             self.log.warning("%s: write failed (%s)", self.actuator.name, exc)
 
-    def _engage(self) -> None:
-        """Take the actuator: P_ref := meter; the BMS's own setpoint (the relinquish default)
-        is the base of offsets."""
-        assert self.last_power_kw is not None
+    def _setpoint(self, offset_c: float, step_s: float) -> float | None:
+        """Base + offset, slewed at ``max_rate`` from the last write, in the point's units;
+        None (and a ``bad-value`` fault) if it is no setpoint to write."""
+        assert self.base_setpoint_c is not None and self.written_c is not None
+        assert self.actuator.max_rate is not None
+        value_c = slew(self.base_setpoint_c + offset_c, self.written_c,
+                       self.actuator.max_rate * step_s)
+        problem = implausible_setpoint(value_c)
+        if problem is not None:
+            self._refuse(f"the setpoint {problem}: not written")
+            return None
+        self.written_c = value_c
+        return from_si(value_c, self.actuator.units)
+
+    def _refuse(self, why: str) -> None:
+        if why != self.refused:
+            self.log.error("%s (%s): %s", self.actuator.name, self.actuator.object, why)
+        self.refused = why
+        self.write_fault = "bad-value"
+
+    def _read_base(self, campus_time_s: float) -> SetpointBase:
+        obj, bac = self.actuator.object, self._bac()
+        slots = self._call(bac.read_priority_array(obj))
+        default = self._call(bac.read_float(obj, "relinquish-default"))
+        self.base_read_at = campus_time_s
+        return base_without(slots, self.actuator.priority, default)
+
+    def _follow_base(self, campus_time_s: float) -> None:
+        """Re-read the base on a schedule: a schedule that changes under our slot moves it."""
+        if self.actuator.kind != "setpoint-offset" or self.base_read_at is None or \
+                campus_time_s - self.base_read_at < BASE_REREAD_S:
+            return
+        base = self._read_base(campus_time_s)
+        base_c = to_si(base.value, self.actuator.units)
+        if base != self.base and implausible_setpoint(base_c) is None:
+            self.log.warning("%s: the setpoint under our priority is now %g (%s), was %s: "
+                             "offsets from it", self.actuator.name, base.value, base.source,
+                             "?" if self.base is None else f"{self.base.value:g} "
+                             f"({self.base.source})")
+            self.base, self.base_setpoint_c = base, base_c
+
+    def _engage(self, power_kw: float, campus_time_s: float) -> bool:
+        """Take the actuator: P_ref := meter; offsets are from what the BMS runs without our
+        slot, and the first write is that value (slewed from there).  False, with a
+        ``bad-value`` fault, if that base is no setpoint (a relinquish default of 0 °C)."""
         if self.actuator.kind == "setpoint-offset":
-            self.base_setpoint_c = to_si(self._call(self._bac().read_float(
-                self.actuator.object, "relinquish-default")), self.actuator.units)
+            base = self._read_base(campus_time_s)
+            base_c = to_si(base.value, self.actuator.units)
+            problem = implausible_setpoint(base_c)
+            if problem is not None:
+                self._refuse(f"the setpoint in effect without our priority ({base.source}) is "
+                             f"{base.value:g} {self.actuator.units}: {problem}; nothing written")
+                return False
+            self.base, self.base_setpoint_c, self.written_c = base, base_c, base_c
         # a demand limit starts at the fleet's present draw (100·P/rated): binding from the
         # first write without moving the power; the BMS's own limit is usually 100 % (idle)
-        self.local.engage(self.last_power_kw)
-        self.log.info("%s: following, P_ref seeded at %.1f kW", self.actuator.name,
-                      self.last_power_kw)
+        self.local.engage(power_kw)
+        self.refused = None
+        self.log.info("%s: following, P_ref seeded at %.1f kW%s", self.actuator.name, power_kw,
+                      "" if self.base is None else
+                      f", setpoint base {self.base.value:g} ({self.base.source})")
+        return True
 
     def release(self, ramp_kw_per_s: float, campus_time_s: float, step_s: float) -> None:
         if not (self.local.engaged or self.released_pending or self.write_fault):
             return
         self.local.release()
-        self.written = None
+        self.written = self.written_c = None
         try:
             self._call(self._bac().relinquish(self.actuator.object, self.actuator.priority))
             self.released_pending = False

@@ -163,10 +163,10 @@ class PowerMeter(Point):
 class Actuator(_Strict):
     """A commandable BACnet object the agent writes at ``priority`` (and only there).
 
-    ``setpoint-offset``: the zone setpoint; the agent writes the BMS's own setpoint (the
-    object's relinquish default) plus an offset within ±``max_offset``, moving at most
-    ``max_rate``.  ``demand-limit``: a chiller/RTU limit in percent within
-    [``min_limit``, ``max_limit``], moving at most ``max_rate``.
+    ``setpoint-offset``: the zone setpoint; the agent writes the BMS's own setpoint (what it
+    would run without our priority: :mod:`edge_agent.bms.setpoint_base`) plus an offset within
+    ±``max_offset``, moving at most ``max_rate``.  ``demand-limit``: a chiller/RTU limit in
+    percent within [``min_limit``, ``max_limit``], moving at most ``max_rate``.
     """
 
     name: Name
@@ -183,18 +183,30 @@ class Actuator(_Strict):
     gain: float | None = Field(default=None, gt=0, allow_inf_nan=False,
                                description="°C per kW (setpoint-offset) or % per kW")
     integral_time: Annotated[Duration, Field(gt=0)] = 10.0
+    # the steps the BMS stores a written value in (e.g. "0.5 degF", "1 %"): a present value
+    # within it of our write is our write, not an override; None: exactly our write
+    resolution: float | None = Field(default=None, gt=0)  # °C or %, parsed below
 
     @model_validator(mode="before")
     @classmethod
     def _rate_units(cls, data: Any) -> Any:
-        if isinstance(data, dict) and "max_rate" in data:
-            table = (_PERCENT_RATE, "percentage rate") if data.get("kind") == "demand-limit" \
-                else (_TEMPERATURE_RATE, "temperature rate")
-            try:
-                data = {**data, "max_rate": _parser(*table)(data["max_rate"])}
-            except ValueError as exc:
-                raise ValueError(f"max_rate: {exc}") from None
+        percent = isinstance(data, dict) and data.get("kind") == "demand-limit"
+        for name, table in (("max_rate", (_PERCENT_RATE, "percentage rate") if percent
+                             else (_TEMPERATURE_RATE, "temperature rate")),
+                            ("resolution", ({"%": 1.0}, "percentage") if percent
+                             else (_DELTA, "temperature difference"))):
+            if isinstance(data, dict) and data.get(name) is not None:
+                try:
+                    data = {**data, name: _parser(*table)(data[name])}
+                except ValueError as exc:
+                    raise ValueError(f"{name}: {exc}") from None
         return data
+
+    def resolution_in_units(self) -> float | None:
+        """``resolution`` in the point's own units (°F steps for a degF setpoint)."""
+        if self.resolution is None:
+            return None
+        return self.resolution * 9.0 / 5.0 if self.units == "degF" else self.resolution
 
     @model_validator(mode="after")
     def _kind(self) -> Actuator:

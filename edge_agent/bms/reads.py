@@ -93,11 +93,15 @@ class TickReads:
             return exc
 
     def masked(self, values: dict[Pair, Any], written: float | None) -> bool:
-        """Our last write is not what the actuator does: a higher priority holds it."""
+        """Our last write is not what the actuator does: a higher priority holds it.  A BMS
+        that stores values in steps (the actuator's ``resolution``) rounds our write: within
+        the resolution it is still ours."""
         present = values.get((self.actuator.object, "present-value"))
         if written is None or present is None or isinstance(present, BaseException):
             return False
         try:
-            return float(present) != float32(written)
+            difference = abs(float(present) - float32(written))
         except (TypeError, ValueError):
             return False
+        resolution = self.actuator.resolution_in_units()
+        return difference > (0.0 if resolution is None else resolution + 1e-6)

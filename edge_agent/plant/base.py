@@ -34,8 +34,14 @@ class Plant(Protocol):
         """Measurements at the start of the period beginning at ``campus_time_s``."""
         ...
 
-    def command_ramp(self, ramp_kw_per_s: float, campus_time_s: float, step_s: float) -> None:
-        """Hold u = dP/dt for the period [campus_time_s, campus_time_s + step_s)."""
+    def command_ramp(self, ramp_kw_per_s: float, campus_time_s: float, step_s: float,
+                     accepted_kw: float | None = None, held: bool = False) -> None:
+        """Hold u = dP/dt for the period [campus_time_s, campus_time_s + step_s).
+
+        ``accepted_kw``: the building's power as the agent's reading guard accepted it (the
+        last good one while readings are held); ``held``: the guard holds an older reading.
+        A plant with a local loop of its own (a BMS) follows only accepted readings and holds
+        its output while they are held; a simulated plant ignores both."""
         ...
 
     def true_temperature(self) -> float | None:

@@ -79,7 +79,8 @@ class ReplayAdapter:
                            power_kw=self._at(2, campus_time_s),
                            ambient_c=self._at(3, campus_time_s), ambient_measured=True)
 
-    def command_ramp(self, ramp_kw_per_s: float, campus_time_s: float, step_s: float) -> None:
+    def command_ramp(self, ramp_kw_per_s: float, campus_time_s: float, step_s: float,
+                     accepted_kw: float | None = None, held: bool = False) -> None:
         self.commands.append((campus_time_s, ramp_kw_per_s))
 
     def true_temperature(self) -> float | None:

@@ -97,7 +97,8 @@ class SimulatedPlant:
         return Measurement(temperature_c=float(measured[0]), power_kw=float(self.plant.power[0]),
                            ambient_c=float(self.ambient(campus_time_s)))
 
-    def command_ramp(self, ramp_kw_per_s: float, campus_time_s: float, step_s: float) -> None:
+    def command_ramp(self, ramp_kw_per_s: float, campus_time_s: float, step_s: float,
+                     accepted_kw: float | None = None, held: bool = False) -> None:
         self._advance_to(campus_time_s)
         self.plant.step(np.array([ramp_kw_per_s]), self.ambient(campus_time_s + 0.5 * step_s),
                         step_s)

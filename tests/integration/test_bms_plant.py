@@ -353,3 +353,132 @@ def test_status_flags_out_of_service_and_fault_are_reported(
         assert plant.read(T0 + 15.0).fault == "sensor-fault"
     finally:
         plant.close()
+
+
+def written_setpoints(plant: BmsPlant, devices: Devices, ticks: range, t0: float,
+                      ramp: float = -0.2) -> list[float]:
+    """Our slot after each tick of ``ticks`` (read, then the controller's ramp)."""
+    values: list[float] = []
+    for k in ticks:
+        plant.read(t0 + 5.0 * k)
+        plant.command_ramp(ramp, t0 + 5.0 * k, 5.0)
+        slot = devices.bacnet.priority_array(SETPOINT)[9]
+        assert slot is not None, k
+        values.append(slot)
+    return values
+
+
+def test_offsets_are_from_the_schedule_under_our_slot_and_follow_it(
+        tmp_path: Path, campus_config: CampusConfig, caplog: pytest.LogCaptureFixture) -> None:
+    """A schedule writes 23.0 °C at priority 14 over a 26.0 °C relinquish default: the first
+    write is 23.0 °C (slewed from it), no write moves faster than max_rate, and a schedule
+    change to 24.0 °C mid-event moves the base within two re-reads."""
+    max_step = 0.5 / 60.0 * 5.0 + 1e-5  # 0.5 °C/min over a 5 s period, float32 included
+    with bms_devices(tmp_path, BacnetObjects(setpoint_default=26.0)) as devices:
+        devices.bacnet.command(SETPOINT, 23.0, 14)
+        plant = make_plant(devices, campus_config)
+        try:
+            with caplog.at_level(logging.INFO):
+                before = written_setpoints(plant, devices, range(0, 24), T0)
+                devices.bacnet.command(SETPOINT, 24.0, 14)  # the schedule's next step
+                after = written_setpoints(plant, devices, range(24, 120), T0)
+        finally:
+            plant.close()
+        values = before + after
+        assert abs(values[0] - 23.0) <= max_step, values[0]  # not 26.0, not a step
+        steps = [abs(b - a) for a, b in zip([23.0, *values], values, strict=False)]
+        assert max(steps) <= max_step, max(steps)
+        assert plant.base is not None and plant.base.value == 24.0
+        assert plant.base.source == "priority 14"
+        # re-read every 60 s (12 ticks): the change is seen within two re-reads
+        noticed = [r for r in caplog.records if "setpoint under our priority is now 24" in
+                   r.message]
+        assert noticed, caplog.text
+        # the loop's offset (warmer: a shed, saturated at max_offset) is from 24 °C by the end
+        assert values[-1] == pytest.approx(26.0, abs=1e-3)
+        # on close our slot is empty again and the schedule's value is in effect
+        assert devices.bacnet.priority_array(SETPOINT)[9] is None
+        assert devices.bacnet.present_value(SETPOINT) == 24.0
+
+
+def test_a_relinquish_default_of_zero_is_never_written(
+        tmp_path: Path, campus_config: CampusConfig, caplog: pytest.LogCaptureFixture) -> None:
+    with bms_devices(tmp_path, BacnetObjects(setpoint_default=0.0)) as devices:
+        plant = make_plant(devices, campus_config)
+        try:
+            with caplog.at_level(logging.ERROR):
+                for k in range(6):
+                    plant.read(T0 + 5.0 * k)
+                    plant.command_ramp(-0.2, T0 + 5.0 * k, 5.0)
+                    assert devices.bacnet.priority_array(SETPOINT) == [None] * 16, k
+            assert plant.read(T0 + 30.0).fault == "bad-value"
+            refusals = [r.message for r in caplog.records if "nothing written" in r.message]
+            assert len(refusals) == 1, refusals  # said once, not every tick
+            assert "zone-setpoint (analog-value,1)" in refusals[0]
+            assert "relinquish default" in refusals[0] and "outside 10–35 °C" in refusals[0]
+        finally:
+            plant.close()
+
+
+def test_a_bms_that_rounds_our_write_is_not_an_override(
+        devices: Devices, campus_config: CampusConfig) -> None:
+    """The BMS stores what we write in 0.5 °F steps (the test plays it: it rounds our slot
+    after each write).  Without a resolution that is an override at the first tick that reads
+    the present value; with "0.5 degF" none over 30 minutes of following, and an operator's
+    write at priority 8 is still seen at the next tick."""
+    def rounded_by_the_bms() -> None:
+        ours = devices.bacnet.priority_array(SETPOINT)[9]
+        assert ours is not None
+        fahrenheit = round((ours * 9.0 / 5.0 + 32.0) * 2.0) / 2.0
+        devices.bacnet.command(SETPOINT, (fahrenheit - 32.0) * 5.0 / 9.0, 10)
+
+    def follow(plant: BmsPlant, ticks: range) -> list[str | None]:
+        faults = []
+        for k in ticks:
+            t = T0 + 5.0 * k
+            faults.append(plant.read(t).fault)
+            plant.command_ramp(-0.05, t, 5.0)
+            rounded_by_the_bms()
+        return faults
+
+    actuator = {"name": "zone-setpoint", "kind": "setpoint-offset", "object": SETPOINT,
+                "priority": 10, "units": "degC", "max_offset": "2 degC",
+                "max_rate": "0.5 degC/min"}
+    plant = make_plant(devices, campus_config, actuator=actuator)
+    try:
+        assert "override" in follow(plant, range(0, 12))
+    finally:
+        plant.close()
+    plant = make_plant(devices, campus_config, actuator={**actuator, "resolution": "0.5 degF"})
+    try:
+        faults = follow(plant, range(0, 360))  # 30 minutes of 5 s ticks
+        assert faults == [None] * 360, [f for f in faults if f]
+        devices.bacnet.command(SETPOINT, 21.0, 8)  # the operator
+        assert plant.read(T0 + 1800.0).fault == "override"
+    finally:
+        plant.close()
+
+
+def test_the_local_loop_holds_while_the_guard_holds_a_reading(
+        devices: Devices, campus_config: CampusConfig) -> None:
+    """A power reading of 10× the truth for two ticks: the guard holds the last good one, and
+    the PI's output (our setpoint) does not move on it."""
+    plant = make_plant(devices, campus_config)
+    guard = ReadingGuard(campus_config.building("B3").max_power_kw)
+    slots: list[float | None] = []
+    try:
+        for k in range(12):
+            t = T0 + 5.0 * k
+            devices.meter.set_value(0, 2000.0 if k in (6, 7) else 200.0)
+            verdict = guard.check(plant.read(t))
+            assert verdict.following, k
+            # what the agent's tick does (edge_agent/tick.py)
+            plant.command_ramp(-0.2, t, 5.0, accepted_kw=verdict.measurement.power_kw,
+                               held=verdict.fault is not None)
+            slots.append(devices.bacnet.priority_array(SETPOINT)[9])
+            if k in (6, 7):
+                assert verdict.fault == "range" and verdict.measurement.power_kw == 200.0
+    finally:
+        plant.close()
+    assert slots[6] == slots[7] == slots[5], slots  # held: the output did not move
+    assert slots[8] != slots[7]  # and follows again

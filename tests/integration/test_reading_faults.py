@@ -68,9 +68,10 @@ class FaultyPlant:
         self.served[k] = reading
         return reading
 
-    def command_ramp(self, ramp_kw_per_s: float, campus_time_s: float, step_s: float) -> None:
+    def command_ramp(self, ramp_kw_per_s: float, campus_time_s: float, step_s: float,
+                     accepted_kw: float | None = None, held: bool = False) -> None:
         self.calls[self.tick(campus_time_s)] = "command"
-        self.inner.command_ramp(ramp_kw_per_s, campus_time_s, step_s)
+        self.inner.command_ramp(ramp_kw_per_s, campus_time_s, step_s, accepted_kw, held)
 
     def release(self, ramp_kw_per_s: float, campus_time_s: float, step_s: float) -> None:
         self.calls[self.tick(campus_time_s)] = "release"

@@ -27,8 +27,9 @@ class Recorder:
         return [25.0] * len(pairs)
 
 
-def reads() -> TickReads:
-    return TickReads(parse_points(VALID), ["analog-input,1"], ["analog-input,1"])
+def reads(**actuator: Any) -> TickReads:
+    points = parse_points({**VALID, "actuator": {**VALID["actuator"], **actuator}})
+    return TickReads(points, ["analog-input,1"], ["analog-input,1"])
 
 
 def test_priority_array_every_fourth_tick_while_following_every_tick_while_not() -> None:
@@ -59,3 +60,17 @@ def test_priority_array_slots_or_its_error() -> None:
     assert tick.slots({}) is None  # not read this tick
     error = tick.slots({(SETPOINT, "priority-array"): [object()] * 3})
     assert isinstance(error, DeviceError) and error.reason == "bad-value"  # 3 slots, not 16
+
+
+def test_a_write_rounded_within_the_resolution_is_ours() -> None:
+    ours = 24.3  # °C; the BMS stores 0.5 °F steps: 75.74 °F → 75.5 °F = 24.1667 °C
+    stored = (round((ours * 9 / 5 + 32) * 2) / 2 - 32) * 5 / 9
+    assert reads().masked({(SETPOINT, "present-value"): stored}, ours)  # exact: "override"
+    tick = reads(resolution="0.5 degF")
+    assert not tick.masked({(SETPOINT, "present-value"): stored}, ours)
+    assert tick.masked({(SETPOINT, "present-value"): ours + 0.3}, ours)  # more than 0.28 °C
+    in_fahrenheit = reads(units="degF", resolution="0.5 degF", max_offset="3 degF",
+                          max_rate="1 degF/min")
+    assert in_fahrenheit.actuator.resolution_in_units() == 0.5
+    assert not in_fahrenheit.masked({(SETPOINT, "present-value"): 75.5}, 75.74)
+    assert in_fahrenheit.masked({(SETPOINT, "present-value"): 75.0}, 75.74)

@@ -82,6 +82,9 @@ def test_valid_point_list_in_internal_units(tmp_path: Path) -> None:
     ("heartbeat.colour", "red", r"heartbeat\.colour: Extra inputs are not permitted"),
     ("modbus", None, r"zone_temperatures\[1\]: protocol 'modbus' but no \[modbus\] device section"),
     ("heartbeat.object", "analog-value,1", r"heartbeat\.object: must not be the actuator"),
+    ("actuator.resolution", "1 %", r"actuator: resolution: unit '%' is not a unit of "
+                                   r"temperature difference"),
+    ("actuator.resolution", "-0.5 degF", r"actuator\.resolution"),
 ])
 def test_errors_name_the_field(path: str, value: Any, message: str) -> None:
     with pytest.raises(PointsError, match=message) as raised:
@@ -99,6 +102,8 @@ def test_demand_limit_actuator() -> None:
         parse_points({**VALID, "actuator": {**actuator, "units": "degC"}})
     with pytest.raises(PointsError, match="min_limit must be below max_limit"):
         parse_points({**VALID, "actuator": {**actuator, "min_limit": 100.0}})
+    stepped = parse_points({**VALID, "actuator": {**actuator, "resolution": "1 %"}})
+    assert stepped.actuator.resolution_in_units() == 1.0
 
 
 def test_units_at_the_boundary() -> None:
