@@ -9,6 +9,7 @@ from pathlib import Path
 from edge_agent.bms.plant import BmsPlant
 from edge_agent.bms.points import PointList, PointsError, load_points
 from edge_agent.config.campus import CampusConfig
+from edge_agent.config.state import state_file
 from edge_agent.core.thermal import AmbientProfile
 
 
@@ -26,10 +27,14 @@ def check_against_campus(points: PointList, campus: CampusConfig, building: str,
 
 
 def open_bms_plant(points_file: Path, campus: CampusConfig, building: str,
-                   logger: logging.Logger | None = None) -> BmsPlant:
-    """Raises :class:`PointsError` (bad point list, unit mismatch: exit 2) or RuntimeError
-    (the BMS does not answer)."""
+                   logger: logging.Logger | None = None, writes_file: Path | None = None
+                   ) -> BmsPlant:
+    """Raises :class:`PointsError` (bad point list, unit mismatch, another writer at our
+    priority: exit 2) or RuntimeError (the BMS does not answer).  ``writes_file``: the record
+    of our own writes (default ``<state dir>/<campus>-<building>-bms-writes.json``)."""
     points = load_points(points_file)
     check_against_campus(points, campus, building, str(points_file))
+    if writes_file is None:
+        writes_file = state_file(campus.name, f"{building}-bms-writes.json")
     return BmsPlant(points, campus.building(building), AmbientProfile.of_campus(campus),
-                    logger)
+                    logger, writes_file=writes_file)

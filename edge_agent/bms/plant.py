@@ -15,21 +15,17 @@ import math
 import time
 from collections.abc import Callable, Coroutine
 from functools import partial
+from pathlib import Path
 from typing import Any, TypeVar
 
 from edge_agent.bms.actuation import LocalLoop, proportional_band_sensitivity
 from edge_agent.bms.bacnet_client import BacnetClient
 from edge_agent.bms.connection import BmsConnection
 from edge_agent.bms.device_io import DeviceError
-from edge_agent.bms.points import BACNET_UNITS, Point, PointList, PointsError, from_si, to_si
+from edge_agent.bms.own_writes import OwnWrites
+from edge_agent.bms.points import BACNET_UNITS, Point, PointList, PointsError, to_si
 from edge_agent.bms.reads import TickReads, point_value
-from edge_agent.bms.setpoint_base import (
-    BASE_REREAD_S,
-    SetpointBase,
-    base_without,
-    implausible_setpoint,
-    slew,
-)
+from edge_agent.bms.setpoint_base import OffsetSetpoint, SetpointBase, base_without
 from edge_agent.config.campus import BuildingConfig
 from edge_agent.core.thermal import AmbientProfile
 from edge_agent.plant.base import Measurement
@@ -56,9 +52,7 @@ def check_units(points: PointList, read_units: Callable[[str], str]) -> None:
     """Each BACnet point's declared units against the object's own ``units`` property."""
     declared: list[tuple[str, str | None, str]] = [
         (p.name, p.object, p.units) for p in points.zone_temperatures if p.protocol == "bacnet"]
-    meter = points.power_meter
-    if meter.protocol == "bacnet":
-        declared.append((meter.name, meter.object, meter.units))
+    declared += [(m.name, m.object, m.units) for m in points.meters if m.protocol == "bacnet"]
     declared.append((points.actuator.name, points.actuator.object, points.actuator.units))
     for name, obj, units in declared:
         assert obj is not None
@@ -68,13 +62,27 @@ def check_units(points: PointList, read_units: Callable[[str], str]) -> None:
                               f"({BACNET_UNITS[units]}) but the device reports {actual}")
 
 
+def has_flags(read_flags: Callable[[], Any]) -> bool:
+    """The object answers a read of its status flags."""
+    try:
+        read_flags()
+        return True
+    except DeviceError:
+        return False
+
+
+def overridden(slots: list[float | None], priority: int) -> bool:
+    """A non-null slot at a higher priority (a lower number) than ``priority``."""
+    return any(v is not None for v in slots[:priority - 1])
+
+
 def where(point: Point) -> str:
     return point.object or f"{point.register_kind} register {point.first_register}"
 
 
 def bacnet_inputs(points: PointList) -> list[str]:
-    """The BACnet objects of the zone temperatures and the meter."""
-    inputs = [*points.zone_temperatures, points.power_meter]
+    """The BACnet objects of the zone temperatures and the meters."""
+    inputs = [*points.zone_temperatures, *points.meters]
     return [p.object for p in inputs if p.protocol == "bacnet" and p.object is not None]
 
 
@@ -111,13 +119,20 @@ class BmsPlant:
     """The building of ``points`` through its BACnet/IP device and Modbus TCP meter."""
 
     def __init__(self, points: PointList, building: BuildingConfig, ambient: AmbientProfile,
-                 logger: logging.Logger | None = None, start_wait_s: float = 10.0) -> None:
+                 logger: logging.Logger | None = None, start_wait_s: float = 10.0,
+                 writes_file: Path | None = None) -> None:
+        """``writes_file``: where the agent records what it writes at its priority (an
+        exclusive slot: :mod:`edge_agent.bms.own_writes`); None: no record, so any value at
+        our priority at start is another writer's."""
         self.points = points
         self.ambient = ambient
         self.log = logger or logging.getLogger(f"edge_agent.bms.{points.building}")
         self.actuator = points.actuator
         self.weights = points.weights()
         self.io = BmsConnection(points)
+        device = "none" if points.bacnet is None else \
+            f"{points.bacnet.address}#{points.bacnet.device_instance}"
+        self.own = OwnWrites(writes_file, device)
         self.timeout_s = self.io.timeout_s
         self.local = LocalLoop(points.actuator, building.max_power_kw,
                                proportional_band_sensitivity(building.max_power_kw,
@@ -126,14 +141,12 @@ class BmsPlant:
         self.flagged: list[str] = []  # BACnet inputs whose status flags are read every tick
         self.reads: TickReads | None = None  # a tick's BACnet reads (bms_reads.py)
         self.written: float | None = None  # our value in the actuator's slot, as written
-        self.written_c: float | None = None  # the same in °C: the slew starts from it
-        self.base: SetpointBase | None = None  # what the BMS runs without our slot
-        self.base_setpoint_c: float | None = None
-        self.base_read_at: float | None = None  # campus time of the last read of the base
-        self.refused: str | None = None  # why the last value was not written (logged once)
+        self.setpoint = OffsetSetpoint(points.actuator, self.log) \
+            if points.actuator.kind == "setpoint-offset" else None
         self.last_power_kw: float | None = None
         self.write_fault: str | None = None
         self.released_pending = False  # a relinquish that failed, retried on the next release
+        self.claimed = False  # our priority is ours on both objects (checked at start)
         self.closed = False
         try:
             self._start(start_wait_s)
@@ -154,7 +167,7 @@ class BmsPlant:
             try:
                 self._call(self.io.open())
                 check_units(self.points, lambda obj: self._call(self._bac().read_units(obj)))
-                for p in [*self.points.zone_temperatures, self.points.power_meter]:
+                for p in [*self.points.zone_temperatures, *self.points.meters]:
                     named(p.name, where(p), partial(self._call, self.io.read_point(p)))
                 break
             except DeviceError as exc:
@@ -162,46 +175,67 @@ class BmsPlant:
                     raise RuntimeError(f"{self.points.building}: the BMS does not answer "
                                        f"({exc})") from None
                 time.sleep(0.2)
-        self.flagged = [o for o in bacnet_inputs(self.points) if self._has_flags(o)]
+        self.flagged = [o for o in bacnet_inputs(self.points)
+                        if has_flags(partial(self._call, self._bac().read(o, "status-flags")))]
         self.reads = TickReads(self.points, bacnet_inputs(self.points), self.flagged)
         refused = self.reads.probe(self._bac(), self._call)
         if refused is not None:
             self.log.info("no ReadPropertyMultiple (%s): one request per property", refused)
-        obj, priority = self.actuator.object, self.actuator.priority
-        for name, o in ((self.points.heartbeat.name, self.points.heartbeat.object),
-                        (self.actuator.name, obj)):
-            slots = named(name, o, partial(self._call, self._bac().read_priority_array(o)))
+        for name, obj in ((self.points.heartbeat.name, self.points.heartbeat.object),
+                          (self.actuator.name, self.actuator.object)):
+            self._claim(name, obj)
+        self.claimed = True
+
+    def _claim(self, name: str, obj: str) -> None:
+        """Our priority on ``obj`` is ours alone: a write of our own earlier run is
+        relinquished; another writer's refuses the start (PointsError: exit 2), naming it."""
+        priority = self.actuator.priority
+        slots = named(name, obj, partial(self._call, self._bac().read_priority_array(obj)))
         stale = slots[priority - 1]
-        if stale is not None:
-            self.log.warning("%s (%s): a write of %g at our priority %d is left from a "
-                             "previous run: relinquished", self.actuator.name, obj, stale,
-                             priority)
-            self._call(self._bac().relinquish(obj, priority))
+        if stale is None:
+            return
+        resolution = self.actuator.resolution_in_units()
+        tolerance = resolution if obj == self.actuator.object and resolution else 0.0
+        if not self.own.is_ours(obj, stale, tolerance):
+            recorded = self.own.values.get(obj)
+            raise PointsError(
+                f"point {name!r} ({obj}): priority {priority} holds {stale:g}, which this agent "
+                f"did not write (its last write there: "
+                f"{'none' if recorded is None else f'{recorded:g}'}); another writer uses our "
+                f"priority: give the agent a priority of its own, or clear it at the BMS")
+        self.log.warning("%s (%s): our write of %g at priority %d is left from a previous "
+                         "run: relinquished", name, obj, stale, priority)
+        self._call(self._bac().relinquish(obj, priority))
+        self.own.forget(obj)
 
     # --- Plant ---------------------------------------------------------------------------
-    async def _read_all(self) -> tuple[list[Any], Any, bool | BaseException, list[Any]]:
-        """Zones, meter, whether an operator overrides us (from the priority array, or from
+    async def _read_all(self) -> tuple[list[Any], list[Any], bool | BaseException, list[Any]]:
+        """Zones, meters, whether an operator overrides us (from the priority array, or from
         our write masked when it was not read); the heartbeat and status flags."""
         bac, reads = self._bac(), self.reads
         assert reads is not None
         self.heartbeat = (self.heartbeat + 1) % HEARTBEAT_WRAP
         beat = bac.write(self.points.heartbeat.object, float(self.heartbeat),
                          self.actuator.priority)
-        inputs = [*self.points.zone_temperatures, self.points.power_meter]
+        zones = len(self.points.zone_temperatures)
+        inputs = [*self.points.zone_temperatures, *self.points.meters]
         modbus = [self.io.read_point(p) for p in inputs if p.protocol == "modbus"]
         gathered: list[Any] = list(await asyncio.gather(
             reads.run(bac, self.local.engaged), *modbus, beat, return_exceptions=True))
         bacnet, answers = gathered[0], gathered[1:]
         if isinstance(bacnet, BaseException):  # not expected: each read carries its own
             raise bacnet
+        if not isinstance(answers[-1], BaseException):
+            self.own.record(self.points.heartbeat.object, float(self.heartbeat))
         values = iter(answers[:len(modbus)])
         read = [next(values) if p.protocol == "modbus" else
                 point_value(bacnet[(p.object or "", "present-value")], p) for p in inputs]
         slots = reads.slots(bacnet)
         override: bool | BaseException = slots if isinstance(slots, BaseException) else \
-            reads.masked(bacnet, self.written) if slots is None else self._overridden(slots)
+            reads.masked(bacnet, self.written) if slots is None else \
+            overridden(slots, self.actuator.priority)
         flags = [bacnet[(o, "status-flags")] for o in self.flagged]
-        return read[:-1], read[-1], override, [answers[-1], *flags]
+        return read[:zones], read[zones:], override, [answers[-1], *flags]
 
     def read(self, campus_time_s: float) -> Measurement:
         """One bounded round, all requests at once: the heartbeat write, the zones (weighted
@@ -210,10 +244,10 @@ class BmsPlant:
         ``stale``); any failure, non-finite value or override is ``Measurement.fault``."""
         ambient = float(self.ambient(campus_time_s))
         try:
-            zones, power, override, others = self._call(self._read_all())
+            zones, meters, override, others = self._call(self._read_all())
         except DeviceError as exc:
             return Measurement(math.nan, math.nan, ambient, fault=exc.reason)
-        faults = [failure_reason(r, self.log) for r in (*zones, power, override, *others)
+        faults = [failure_reason(r, self.log) for r in (*zones, *meters, override, *others)
                   if isinstance(r, BaseException)]
         faults += [f for f in map(flag_fault, others[1:]) if f is not None]
         temperature = math.nan
@@ -221,8 +255,9 @@ class BmsPlant:
             temperature = sum(w * to_si(z, p.units) for w, z, p in
                               zip(self.weights, zones, self.points.zone_temperatures,
                                   strict=True))
-        power_kw = math.nan if isinstance(power, BaseException) else \
-            to_si(power, self.points.power_meter.units)
+        power_kw = math.nan if any(isinstance(m, BaseException) for m in meters) else \
+            sum(p.sign * to_si(m, p.units) for m, p in zip(meters, self.points.meters,
+                                                           strict=True))
         if not (math.isfinite(temperature) and math.isfinite(power_kw)) and not faults:
             faults.append("bad-value")
         if math.isfinite(power_kw):
@@ -232,17 +267,6 @@ class BmsPlant:
         if self.write_fault is not None:
             faults.append(self.write_fault)
         return Measurement(temperature, power_kw, ambient, fault=first_fault(faults))
-
-    def _has_flags(self, obj: str) -> bool:
-        try:
-            self._call(self._bac().read(obj, "status-flags"))
-            return True
-        except DeviceError:
-            return False
-
-    def _overridden(self, slots: list[float | None]) -> bool:
-        """A non-null slot at a higher priority (a lower number) than ours."""
-        return any(v is not None for v in slots[:self.actuator.priority - 1])
 
     def command_ramp(self, ramp_kw_per_s: float, campus_time_s: float, step_s: float,
                      accepted_kw: float | None = None, held: bool = False) -> None:
@@ -261,89 +285,53 @@ class BmsPlant:
             elif held:
                 self.local.reference.advance(ramp_kw_per_s, step_s)
                 return
-            self._follow_base(campus_time_s)
+            if self.setpoint is not None and self.setpoint.due(campus_time_s):
+                self.setpoint.rebase(self._read_base(), campus_time_s)
             output = self.local.update(power_kw, ramp_kw_per_s, step_s)
-            value = self._setpoint(output, step_s) if self.actuator.kind == "setpoint-offset" \
-                else output
+            value = output if self.setpoint is None else self.setpoint.value(output, step_s)
             if value is None:
+                self.write_fault = "bad-value"
                 return
             self._call(self._bac().write(self.actuator.object, value, self.actuator.priority))
+            self.own.record(self.actuator.object, value)
             self.written = value
             self.write_fault = None
         except DeviceError as exc:
             self.write_fault = exc.reason
             self.log.warning("%s: write failed (%s)", self.actuator.name, exc)
 
-    def _setpoint(self, offset_c: float, step_s: float) -> float | None:
-        """Base + offset, slewed at ``max_rate`` from the last write, in the point's units;
-        None (and a ``bad-value`` fault) if it is no setpoint to write."""
-        assert self.base_setpoint_c is not None and self.written_c is not None
-        assert self.actuator.max_rate is not None
-        value_c = slew(self.base_setpoint_c + offset_c, self.written_c,
-                       self.actuator.max_rate * step_s)
-        problem = implausible_setpoint(value_c)
-        if problem is not None:
-            self._refuse(f"the setpoint {problem}: not written")
-            return None
-        self.written_c = value_c
-        return from_si(value_c, self.actuator.units)
-
-    def _refuse(self, why: str) -> None:
-        if why != self.refused:
-            self.log.error("%s (%s): %s", self.actuator.name, self.actuator.object, why)
-        self.refused = why
-        self.write_fault = "bad-value"
-
-    def _read_base(self, campus_time_s: float) -> SetpointBase:
+    def _read_base(self) -> SetpointBase:
         obj, bac = self.actuator.object, self._bac()
         slots = self._call(bac.read_priority_array(obj))
         default = self._call(bac.read_float(obj, "relinquish-default"))
-        self.base_read_at = campus_time_s
         return base_without(slots, self.actuator.priority, default)
-
-    def _follow_base(self, campus_time_s: float) -> None:
-        """Re-read the base on a schedule: a schedule that changes under our slot moves it."""
-        if self.actuator.kind != "setpoint-offset" or self.base_read_at is None or \
-                campus_time_s - self.base_read_at < BASE_REREAD_S:
-            return
-        base = self._read_base(campus_time_s)
-        base_c = to_si(base.value, self.actuator.units)
-        if base != self.base and implausible_setpoint(base_c) is None:
-            self.log.warning("%s: the setpoint under our priority is now %g (%s), was %s: "
-                             "offsets from it", self.actuator.name, base.value, base.source,
-                             "?" if self.base is None else f"{self.base.value:g} "
-                             f"({self.base.source})")
-            self.base, self.base_setpoint_c = base, base_c
 
     def _engage(self, power_kw: float, campus_time_s: float) -> bool:
         """Take the actuator: P_ref := meter; offsets are from what the BMS runs without our
-        slot, and the first write is that value (slewed from there).  False, with a
-        ``bad-value`` fault, if that base is no setpoint (a relinquish default of 0 °C)."""
-        if self.actuator.kind == "setpoint-offset":
-            base = self._read_base(campus_time_s)
-            base_c = to_si(base.value, self.actuator.units)
-            problem = implausible_setpoint(base_c)
-            if problem is not None:
-                self._refuse(f"the setpoint in effect without our priority ({base.source}) is "
-                             f"{base.value:g} {self.actuator.units}: {problem}; nothing written")
-                return False
-            self.base, self.base_setpoint_c, self.written_c = base, base_c, base_c
+        slot (:mod:`edge_agent.bms.setpoint_base`).  False, with a ``bad-value`` fault, if
+        that is no setpoint."""
+        if self.setpoint is not None and not self.setpoint.engage(self._read_base(),
+                                                                  campus_time_s):
+            self.write_fault = "bad-value"
+            return False
         # a demand limit starts at the fleet's present draw (100·P/rated): binding from the
         # first write without moving the power; the BMS's own limit is usually 100 % (idle)
         self.local.engage(power_kw)
-        self.refused = None
+        base = None if self.setpoint is None else self.setpoint.base
         self.log.info("%s: following, P_ref seeded at %.1f kW%s", self.actuator.name, power_kw,
-                      "" if self.base is None else
-                      f", setpoint base {self.base.value:g} ({self.base.source})")
+                      "" if base is None else f", setpoint base {base.value:g} ({base.source})")
         return True
 
     def release(self, ramp_kw_per_s: float, campus_time_s: float, step_s: float) -> None:
         if not (self.local.engaged or self.released_pending or self.write_fault):
             return
         self.local.release()
-        self.written = self.written_c = None
+        self.written = None
+        if self.setpoint is not None:
+            self.setpoint.release()
         try:
             self._call(self._bac().relinquish(self.actuator.object, self.actuator.priority))
+            self.own.forget(self.actuator.object)
             self.released_pending = False
             self.write_fault = None
             self.log.warning("%s: relinquished priority %d, the BMS has it back",
@@ -359,7 +347,7 @@ class BmsPlant:
         if self.closed:
             return
         self.closed = True
-        if self.io.bacnet is not None:
+        if self.io.bacnet is not None and self.claimed:  # else another writer's: left alone
             objects = (self.actuator.object, self.points.heartbeat.object)
             try:
                 results = self._call(self.io.relinquish_all(objects, self.actuator.priority))
@@ -369,6 +357,7 @@ class BmsPlant:
                 if isinstance(result, BaseException):
                     self.log.warning("close: relinquish %s failed (%s)", obj, result)
                 else:
+                    self.own.forget(obj)
                     self.log.info("closed: relinquished priority %d of %s",
                                   self.actuator.priority, obj)
         try:

@@ -129,18 +129,23 @@ class Point(_Strict):
     # ``register`` belongs to pydantic's ABC base)
     first_register: int | None = Field(default=None, ge=0, le=65535, alias="register")
     register_kind: Literal["input", "holding"] = "input"
-    data_type: Literal["int16", "uint16", "int32", "uint32", "float32"] = "float32"
+    data_type: Literal["int16", "uint16", "int32", "uint32", "float32", "int64", "uint64",
+                       "float64"] = "float32"
     word_order: Literal["big", "little"] = "big"  # which 16-bit word comes first
     byte_order: Literal["big", "little"] = "big"  # within each word
     scale: float = Field(default=1.0, allow_inf_nan=False)
+    # modbus: a register holding a power-of-ten exponent (int16, SunSpec's "_SF"):
+    # value = raw · scale · 10^sf, read with the value
+    scale_factor_register: int | None = Field(default=None, ge=0, le=65535)
 
     @model_validator(mode="after")
     def _addressed(self) -> Point:
         if self.protocol == "bacnet":
             if self.object is None:
                 raise ValueError("a bacnet point needs `object` (e.g. 'analog-input,1')")
-            if self.first_register is not None:
-                raise ValueError("`register` is for modbus points; this one is bacnet")
+            if self.first_register is not None or self.scale_factor_register is not None:
+                raise ValueError("`register` and `scale_factor_register` are for modbus "
+                                 "points; this one is bacnet")
         else:
             if self.first_register is None:
                 raise ValueError("a modbus point needs `register`")
@@ -158,6 +163,9 @@ class ZoneTemperature(Point):
 
 class PowerMeter(Point):
     units: PowerUnits
+    # the building's power is the sum of its meters, each with its sign: -1 for a meter of
+    # what the building exports (PV) or of a load that is not the building's
+    sign: Literal[1, -1] = 1
 
 
 class Actuator(_Strict):
@@ -234,29 +242,41 @@ class Heartbeat(_Strict):
     timeout: Annotated[Duration, Field(gt=0)] = 30.0  # the BMS's watchdog (documentation)
 
 
+def _listed(value: Any) -> Any:
+    return [value] if isinstance(value, dict) else value
+
+
 class PointList(_Strict):
     schema_version: Literal[1]
     building: Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,64}$")]
     bacnet: BacnetDevice | None = None
     modbus: ModbusDevice | None = None
     zone_temperatures: list[ZoneTemperature] = Field(min_length=1, max_length=64)
-    power_meter: PowerMeter
+    # one meter (a ``[power_meter]`` table), or several (``[[power_meter]]``) summed with
+    # their signs; a single table is read as a list of one
+    power_meter: Annotated[list[PowerMeter], BeforeValidator(_listed),
+                           Field(min_length=1, max_length=16)]
     actuator: Actuator
     heartbeat: Heartbeat
+
+    @property
+    def meters(self) -> list[PowerMeter]:
+        return self.power_meter
 
     @model_validator(mode="after")
     def _devices(self) -> PointList:
         points: list[tuple[str, str]] = [
             *((f"zone_temperatures[{k}]", p.protocol)
               for k, p in enumerate(self.zone_temperatures)),
-            ("power_meter", self.power_meter.protocol), ("actuator", self.actuator.protocol),
-            ("heartbeat", self.heartbeat.protocol)]
+            *((f"power_meter[{k}]" if len(self.meters) > 1 else "power_meter", m.protocol)
+              for k, m in enumerate(self.meters)),
+            ("actuator", self.actuator.protocol), ("heartbeat", self.heartbeat.protocol)]
         for where, protocol in points:
             if getattr(self, protocol) is None:
                 raise ValueError(f"{where}: protocol {protocol!r} but no [{protocol}] device "
                                  "section")
-        names = [p.name for p in self.zone_temperatures] + [
-            self.power_meter.name, self.actuator.name, self.heartbeat.name]
+        names = [p.name for p in [*self.zone_temperatures, *self.meters]] + [
+            self.actuator.name, self.heartbeat.name]
         duplicates = sorted({n for n in names if names.count(n) > 1})
         if duplicates:
             raise ValueError(f"duplicate point name {', '.join(duplicates)}")
@@ -287,10 +307,16 @@ def _message(error: dict[str, object]) -> str:
 
 
 def parse_points(data: dict[str, object], source: str = "points") -> PointList:
+    single = isinstance(data.get("power_meter"), dict)  # its errors: power_meter.<field>
+
+    def location(loc: tuple[Any, ...]) -> str:
+        if single and loc[:2] == ("power_meter", 0):
+            loc = ("power_meter", *loc[2:])
+        return _location(loc)
     try:
         return PointList.model_validate(data)
     except ValidationError as exc:
-        lines = [": ".join(part for part in (source, _location(tuple(e["loc"])),
+        lines = [": ".join(part for part in (source, location(tuple(e["loc"])),
                                              _message(dict(e))) if part)
                  for e in exc.errors(include_url=False)]
         raise PointsError("\n".join(lines)) from None

@@ -102,7 +102,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="checkpoint the simulated plant's physical state (temperature, "
                              "power) here every tick, the meter observer's bias in "
                              "FILE.observer, and restore both on start: a restarted agent "
-                             "finds its building as it left it")
+                             "finds its building as it left it; --plant bms: its own writes "
+                             "in FILE.bms-writes (default: in the state directory)")
     parser.add_argument("--duration", type=float, metavar="S",
                         help="campus seconds to run from --start (default: until stopped)")
     parser.add_argument("--record", type=Path, metavar="FILE.jsonl",
@@ -151,7 +152,10 @@ def make_plant(args: argparse.Namespace, campus: CampusConfig, clock: CampusCloc
             raise PlantConfigError("--plant bms needs --points FILE (the point list)")
         # measured lazy import: bacpypes3 and pymodbus cost a simulated agent ~0.5 s and ~20 MB
         from edge_agent.bms.open_plant import open_bms_plant
-        return open_bms_plant(args.points, campus, args.building, log)
+        # the record of its own writes (an exclusive priority) lives beside its plant state
+        writes = None if args.plant_state is None else \
+            args.plant_state.with_name(args.plant_state.name + ".bms-writes")
+        return open_bms_plant(args.points, campus, args.building, log, writes)
     index = campus.ids.index(args.building)
     params = BuildingParameters.from_config(campus.buildings).subset([index])
     sensor = TemperatureSensor(campus.sensors.temperature_noise,

@@ -15,8 +15,10 @@ from bms_devices import BacnetObjects, Devices, ModbusMeter, bms_devices
 from campus_time import at
 from numpy.testing import assert_allclose
 
+from edge_agent.bms.own_writes import OwnWrites
 from edge_agent.bms.plant import BmsPlant
 from edge_agent.bms.points import PointsError, load_points
+from edge_agent.bms.setpoint_base import SetpointBase
 from edge_agent.config.campus import CampusConfig
 from edge_agent.core.thermal import AmbientProfile
 from edge_agent.reading_guard import ReadingGuard
@@ -33,11 +35,13 @@ def devices(tmp_path: Path) -> Iterator[Devices]:
         yield found
 
 
-def make_plant(devices: Devices, campus: CampusConfig, **sections: Any) -> BmsPlant:
+def make_plant(devices: Devices, campus: CampusConfig, writes_file: Path | None = None,
+               **sections: Any) -> BmsPlant:
     if sections:
         devices.write_points(**sections)
     return BmsPlant(load_points(devices.points_file), campus.building("B3"),
-                    AmbientProfile.of_campus(campus), start_wait_s=2.0)
+                    AmbientProfile.of_campus(campus), start_wait_s=2.0,
+                    writes_file=writes_file)
 
 
 def test_reads_weighted_zones_and_converts_units(tmp_path: Path,
@@ -138,21 +142,49 @@ def test_writes_only_at_its_priority_and_relinquishes_on_close(
     plant.close()  # idempotent
 
 
-def test_relinquishes_a_stale_write_of_its_priority_at_start(
-        devices: Devices, campus_config: CampusConfig, caplog: pytest.LogCaptureFixture
-        ) -> None:
-    devices.bacnet.command(SETPOINT, 21.5, 10)  # a crashed agent's last write
+def test_relinquishes_its_own_stale_writes_at_start_and_records_every_write(
+        tmp_path: Path, devices: Devices, campus_config: CampusConfig,
+        caplog: pytest.LogCaptureFixture) -> None:
+    """A crash left our writes at priority 10 on the setpoint and the heartbeat, and their
+    record: both are relinquished; someone else's lower priority is left alone."""
+    writes = tmp_path / "B3.bms-writes"
+    plant = make_plant(devices, campus_config, writes)
+    plant.read(T0)
+    plant.command_ramp(-0.2, T0, 5.0)
+    ours = devices.bacnet.priority_array(SETPOINT)[9]
+    assert ours is not None
+    recorded = OwnWrites(writes, plant.own.device)
+    assert set(recorded.values) == {SETPOINT, HEARTBEAT} and recorded.values[HEARTBEAT] == 1.0
+    assert recorded.is_ours(SETPOINT, ours)  # what we wrote, as the device's Real holds it
+    plant.io.close()  # the crash: nothing relinquished, the record stays
     devices.bacnet.command(SETPOINT, 27.0, 14)  # someone else's, lower priority: left alone
-    assert devices.bacnet.present_value(SETPOINT) == 21.5
     with caplog.at_level(logging.WARNING):
-        plant = make_plant(devices, campus_config)
+        plant = make_plant(devices, campus_config, writes)
     try:
         slots = devices.bacnet.priority_array(SETPOINT)
         assert slots[9] is None and slots[13] == 27.0
-        assert any("left from a previous run" in r.message and "21.5" in r.message
-                   for r in caplog.records), caplog.text
+        assert devices.bacnet.priority_array(HEARTBEAT)[9] is None
+        left = [r.message for r in caplog.records if "left from a previous run" in r.message]
+        assert len(left) == 2 and f"{ours:g}" in left[1], left
+        assert OwnWrites(writes, plant.own.device).values == {}
     finally:
         plant.close()
+
+
+def test_another_writer_at_our_priority_refuses_the_start(
+        tmp_path: Path, devices: Devices, campus_config: CampusConfig) -> None:
+    """Priority 10 of the setpoint holds 21.5 that this agent never wrote: one line naming
+    the point, the value and the priority, and nothing written anywhere."""
+    devices.bacnet.command(SETPOINT, 21.5, 10)
+    before = {o: devices.bacnet.priority_array(o) for o in (SETPOINT, HEARTBEAT)}
+    with pytest.raises(PointsError) as refused:
+        make_plant(devices, campus_config, tmp_path / "B3.bms-writes")
+    message = str(refused.value)
+    assert "\n" not in message
+    assert message.startswith("point 'zone-setpoint' (analog-value,1): priority 10 holds "
+                              "21.5, which this agent did not write"), message
+    assert {o: devices.bacnet.priority_array(o) for o in (SETPOINT, HEARTBEAT)} == before
+    assert not (tmp_path / "B3.bms-writes").exists()
 
 
 def test_override_at_priority_8_releases_and_rejoins(devices: Devices,
@@ -181,7 +213,8 @@ def test_override_at_priority_8_releases_and_rejoins(devices: Devices,
         plant.read(T0 + 30.0)
         plant.command_ramp(0.0, T0 + 30.0, 5.0)  # rejoin: P_ref re-seeded from the meter
         assert plant.local.reference.value_kw == 180.0
-        assert devices.bacnet.priority_array(SETPOINT)[9] == pytest.approx(25.0)  # bumpless
+        # bumpless: the value in effect without our slot, the 26.0 at priority 12
+        assert devices.bacnet.priority_array(SETPOINT)[9] == pytest.approx(26.0)
     finally:
         plant.close()
 
@@ -388,8 +421,8 @@ def test_offsets_are_from_the_schedule_under_our_slot_and_follow_it(
         assert abs(values[0] - 23.0) <= max_step, values[0]  # not 26.0, not a step
         steps = [abs(b - a) for a, b in zip([23.0, *values], values, strict=False)]
         assert max(steps) <= max_step, max(steps)
-        assert plant.base is not None and plant.base.value == 24.0
-        assert plant.base.source == "priority 14"
+        assert plant.setpoint is not None and plant.setpoint.base is not None
+        assert plant.setpoint.base == SetpointBase(24.0, "priority 14")
         # re-read every 60 s (12 ticks): the change is seen within two re-reads
         noticed = [r for r in caplog.records if "setpoint under our priority is now 24" in
                    r.message]
@@ -482,3 +515,30 @@ def test_the_local_loop_holds_while_the_guard_holds_a_reading(
         plant.close()
     assert slots[6] == slots[7] == slots[5], slots  # held: the output did not move
     assert slots[8] != slots[7]  # and follows again
+
+
+def test_several_meters_with_a_scale_factor_and_int64_sum_to_the_truth(
+        devices: Devices, campus_config: CampusConfig) -> None:
+    """A service meter in int16 with a SunSpec scale-factor register (14 012 × 10⁻² kW), a
+    second one in int64 W (62 388 W) and a PV export subtracted (2.5 kW in float64): the
+    building draws 140.12 + 62.388 − 2.5 = 200.008 kW."""
+    devices.meter.set_value(20, 14_012, "int16")
+    devices.meter.set_value(22, -2, "int16")  # the exponent
+    devices.meter.set_value(30, 62_388, "int64", "little")
+    devices.meter.set_value(40, 2.5, "float64")
+    meters = [
+        {"name": "service-a", "protocol": "modbus", "register": 20, "data_type": "int16",
+         "scale_factor_register": 22, "units": "kW"},
+        {"name": "service-b", "protocol": "modbus", "register": 30, "data_type": "int64",
+         "word_order": "little", "units": "W"},
+        {"name": "pv-export", "protocol": "modbus", "register": 40, "data_type": "float64",
+         "units": "kW", "sign": -1}]
+    plant = make_plant(devices, campus_config, power_meter=meters)
+    try:
+        reading = plant.read(T0)
+        assert reading.fault is None
+        assert_allclose(reading.power_kw, 200.008, atol=0.01)
+        devices.meter.set_value(22, 99, "int16")  # a corrupt exponent is a bad value
+        assert plant.read(T0 + 5.0).fault == "bad-value"
+    finally:
+        plant.close()

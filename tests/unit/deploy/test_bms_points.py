@@ -32,9 +32,9 @@ def test_rendered_lists_are_valid_and_point_at_the_run(campus_config: CampusConf
         assert points.bacnet.device_instance == 3003
         assert points.bacnet.local_address == "127.0.0.1/32:47913"
         assert points.modbus is not None and points.modbus.port == 15023
-        assert points.power_meter.protocol == power_via
+        assert points.meters[0].protocol == power_via
         if power_via == "modbus":
-            assert points.power_meter.word_order == "little"
+            assert points.meters[0].word_order == "little"
         assert points.actuator.priority == 10 and points.actuator.object == "analog-value,1"
         assert_allclose(points.actuator.max_offset, row.comfort_tolerance)  # ±Δθ
         assert points.heartbeat.timeout == 4.0 and points.heartbeat.object == "analog-value,2"

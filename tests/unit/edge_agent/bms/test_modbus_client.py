@@ -21,6 +21,9 @@ def words(data: bytes) -> list[int]:
     ("uint16", 65535, b"\xff\xff"), ("int32", -2, b"\xff\xff\xff\xfe"),
     ("int32", 150_000, struct.pack(">i", 150_000)),
     ("uint32", 4_000_000_000, struct.pack(">I", 4_000_000_000)),
+    ("int64", -140_000_123, struct.pack(">q", -140_000_123)),
+    ("uint64", 2**53 + 2, struct.pack(">Q", 2**53 + 2)),
+    ("float64", 140.123456789, struct.pack(">d", 140.123456789)),
 ])
 def test_known_register_images(data_type: str, value: float, image: bytes) -> None:
     big = words(image)  # Modbus order: high word first, high byte first ("ABCD")
@@ -35,11 +38,12 @@ def test_known_register_images(data_type: str, value: float, image: bytes) -> No
         assert decode_registers(swapped[::-1], data_type, "little", "little") == value
 
 
-@pytest.mark.parametrize("data_type", ["int16", "uint16", "int32", "uint32", "float32"])
+@pytest.mark.parametrize("data_type", ["int16", "uint16", "int32", "uint32", "float32",
+                                       "int64", "uint64", "float64"])
 @pytest.mark.parametrize("word_order", ["big", "little"])
 @pytest.mark.parametrize("byte_order", ["big", "little"])
 def test_encode_decode_round_trip(data_type: str, word_order: str, byte_order: str) -> None:
-    value = 1234.5 if data_type == "float32" else 1234
+    value = 1234.5 if data_type.startswith("float") else 1234
     registers = encode_value(value, data_type, word_order, byte_order)  # type: ignore[arg-type]
     assert decode_registers(registers, data_type, word_order,  # type: ignore[arg-type]
                             byte_order) == value  # type: ignore[arg-type]

@@ -65,7 +65,7 @@ def test_valid_point_list_in_internal_units(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize(("path", "value", "message"), [
     ("power_meter.word_order", "middle", r"power_meter\.word_order: Input should be 'big'"),
-    ("power_meter.data_type", "float64", r"power_meter\.data_type"),
+    ("power_meter.data_type", "float16", r"power_meter\.data_type"),
     ("zone_temperatures.0.units", "K", r"zone_temperatures\[0\]\.units"),
     ("zone_temperatures.0.weight", 0.0, r"zone_temperatures\[0\]\.weight"),
     ("zone_temperatures.1.object", "analog-input,2", r"zone_temperatures\[1\]: `object` is "
@@ -133,3 +133,22 @@ def test_the_integrators_example_is_a_valid_point_list() -> None:
     points = parse_points(tomllib.loads(block), "docs/integrator.md")
     assert points.building == "B3" and len(points.zone_temperatures) == 2
     assert points.actuator.priority == 10 and points.heartbeat.timeout == 30.0
+
+
+def test_several_meters_summed_with_their_signs() -> None:
+    pv = {"name": "pv-export", "protocol": "modbus", "register": 40, "data_type": "int16",
+          "scale_factor_register": 42, "units": "W", "sign": -1}
+    points = parse_points({**VALID, "power_meter": [VALID["power_meter"], pv]})
+    assert [(m.name, m.sign) for m in points.meters] == [("main-meter", 1), ("pv-export", -1)]
+    assert points.meters[1].scale_factor_register == 42
+    assert parse_points(VALID).meters[0].name == "main-meter"  # one table: a list of one
+    with pytest.raises(PointsError, match=r"power_meter\[1\]\.sign"):
+        parse_points({**VALID, "power_meter": [VALID["power_meter"], {**pv, "sign": 2}]})
+    with pytest.raises(PointsError, match="duplicate point name main-meter"):
+        parse_points({**VALID, "power_meter": [VALID["power_meter"]] * 2})
+    with pytest.raises(PointsError, match=r"power_meter: .*at least 1"):
+        parse_points({**VALID, "power_meter": []})
+    bacnet_sf = {**pv, "protocol": "bacnet", "object": "analog-input,9"}
+    del bacnet_sf["register"]
+    with pytest.raises(PointsError, match="are for modbus points"):
+        parse_points({**VALID, "power_meter": bacnet_sf})
