@@ -20,7 +20,8 @@ from typing import Any, Literal
 
 from bacpypes3.app import Application
 from bacpypes3.basetypes import EngineeringUnits
-from bacpypes3.local.analog import AnalogInputObject, AnalogValueObjectCmd
+from bacpypes3.local.analog import AnalogInputObject, AnalogValueObject, AnalogValueObjectCmd
+from bacpypes3.local.binary import BinaryValueObjectCmd
 from bacpypes3.local.device import DeviceObject
 from bacpypes3.local.networkport import NetworkPortObject
 from bacpypes3.primitivedata import Null, Real
@@ -53,6 +54,9 @@ class BacnetObjects:
     meter_units: str = "kW"
     meter_value: float = 200.0
     limit_default: float = 100.0
+    # the DR heartbeat: a commandable analog value, a plain one (no priority array), or a
+    # commandable binary value
+    heartbeat: Literal["commandable", "plain", "binary"] = "commandable"
 
 
 class BacnetDevice:
@@ -79,6 +83,16 @@ class BacnetDevice:
                 (1, "zone-setpoint", spec.setpoint_default, spec.setpoint_units),
                 (2, "dr-heartbeat", 0.0, "none"),
                 (3, "demand-limit", spec.limit_default, "percent")):
+            if k == 2 and spec.heartbeat == "plain":
+                objs.append(AnalogValueObject(objectIdentifier=("analog-value", 2),
+                                              objectName=name, presentValue=0.0,
+                                              units=UNITS[units]))
+                continue
+            if k == 2 and spec.heartbeat == "binary":
+                objs.append(BinaryValueObjectCmd(objectIdentifier=("binary-value", 2),
+                                                 objectName=name, presentValue="inactive",
+                                                 relinquishDefault="inactive"))
+                continue
             objs.append(AnalogValueObjectCmd(objectIdentifier=("analog-value", k),
                                              objectName=name, presentValue=default,
                                              relinquishDefault=default, units=UNITS[units]))
@@ -104,6 +118,7 @@ class BacnetDevice:
         self._on_loop(lambda: setattr(self.objects[obj], name, value))
 
     def present_value(self, obj: str) -> float:
+        """The present value (a binary object's: 1.0 active, 0.0 inactive)."""
         return float(self._on_loop(lambda: self.objects[obj].presentValue))
 
     def priority_array(self, obj: str) -> list[float | None]:

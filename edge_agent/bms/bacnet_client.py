@@ -18,7 +18,7 @@ from typing import Any
 
 from bacpypes3.apdu import ErrorRejectAbortNack
 from bacpypes3.app import Application
-from bacpypes3.basetypes import ErrorType, PropertyIdentifier
+from bacpypes3.basetypes import BinaryPV, ErrorType, PropertyIdentifier
 from bacpypes3.local.device import DeviceObject
 from bacpypes3.local.networkport import NetworkPortObject
 from bacpypes3.pdu import Address
@@ -170,15 +170,20 @@ class BacnetClient:
         """The 16 slots, priority 1 first; None for a Null (relinquished) slot."""
         return priority_slots(obj, await self.read(obj, "priority-array"))
 
-    async def write(self, obj: str, value: float, priority: int) -> None:
+    async def write(self, obj: str, value: float, priority: int | None) -> None:
+        """``value`` as the present value of ``obj`` (a binary object's: active if non-zero),
+        at ``priority``; None: an object without a priority array."""
         if not math.isfinite(value):
             raise DeviceError("bad-value", f"refusing to write {value!r} to {obj}")
         app = self._app
         if app is None:
             raise DeviceError("unreachable", "BACnet client not open")
-        await self._request(f"write {obj} @{priority}", app.write_property(
-            self.peer, self._id(obj), self._prop("present-value"), Real(value),
-            priority=priority))
+        encoded = BinaryPV("active" if value else "inactive") if obj.startswith("binary-") \
+            else Real(value)
+        await self._request(f"write {obj}" + ("" if priority is None else f" @{priority}"),
+                            app.write_property(self.peer, self._id(obj),
+                                               self._prop("present-value"), encoded,
+                                               priority=priority))
 
     async def relinquish(self, obj: str, priority: int) -> None:
         """Write Null at ``priority``: the slot is released, the next one (or the relinquish

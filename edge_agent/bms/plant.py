@@ -22,7 +22,7 @@ from edge_agent.bms.actuation import LocalLoop, proportional_band_sensitivity
 from edge_agent.bms.bacnet_client import BacnetClient
 from edge_agent.bms.connection import BmsConnection
 from edge_agent.bms.device_io import DeviceError
-from edge_agent.bms.own_writes import OwnWrites
+from edge_agent.bms.own_writes import OwnWrites, check_heartbeat, claim, commanded
 from edge_agent.bms.points import BACNET_UNITS, Point, PointList, PointsError, to_si
 from edge_agent.bms.reads import TickReads, point_value
 from edge_agent.bms.setpoint_base import OffsetSetpoint, SetpointBase, base_without
@@ -181,32 +181,25 @@ class BmsPlant:
         refused = self.reads.probe(self._bac(), self._call)
         if refused is not None:
             self.log.info("no ReadPropertyMultiple (%s): one request per property", refused)
-        for name, obj in ((self.points.heartbeat.name, self.points.heartbeat.object),
-                          (self.actuator.name, self.actuator.object)):
-            self._claim(name, obj)
+        beat = self.points.heartbeat  # the device has it, then: has it a priority array?
+        named(beat.name, beat.object, partial(self._call, self._bac().read(beat.object,
+                                                                           "present-value")))
+        check_heartbeat(beat,
+                        lambda obj: self._call(self._bac().read_priority_array(obj)))
+        for name, obj in commanded(self.points):
+            slots = named(name, obj, partial(self._call, self._bac().read_priority_array(obj)))
+            if claim(self.points, name, obj, slots, self.own):
+                self.log.warning("%s (%s): our write of %g at priority %d is left from a "
+                                 "previous run: relinquished", name, obj,
+                                 slots[self.actuator.priority - 1], self.actuator.priority)
+                self._call(self._bac().relinquish(obj, self.actuator.priority))
+                self.own.forget(obj)
         self.claimed = True
 
-    def _claim(self, name: str, obj: str) -> None:
-        """Our priority on ``obj`` is ours alone: a write of our own earlier run is
-        relinquished; another writer's refuses the start (PointsError: exit 2), naming it."""
-        priority = self.actuator.priority
-        slots = named(name, obj, partial(self._call, self._bac().read_priority_array(obj)))
-        stale = slots[priority - 1]
-        if stale is None:
-            return
-        resolution = self.actuator.resolution_in_units()
-        tolerance = resolution if obj == self.actuator.object and resolution else 0.0
-        if not self.own.is_ours(obj, stale, tolerance):
-            recorded = self.own.values.get(obj)
-            raise PointsError(
-                f"point {name!r} ({obj}): priority {priority} holds {stale:g}, which this agent "
-                f"did not write (its last write there: "
-                f"{'none' if recorded is None else f'{recorded:g}'}); another writer uses our "
-                f"priority: give the agent a priority of its own, or clear it at the BMS")
-        self.log.warning("%s (%s): our write of %g at priority %d is left from a previous "
-                         "run: relinquished", name, obj, stale, priority)
-        self._call(self._bac().relinquish(obj, priority))
-        self.own.forget(obj)
+    def _beat_value(self) -> float:
+        """The counter, or (a binary heartbeat) its parity: the value toggles every tick."""
+        return float(self.heartbeat % 2) if self.points.heartbeat.toggles else \
+            float(self.heartbeat)
 
     # --- Plant ---------------------------------------------------------------------------
     async def _read_all(self) -> tuple[list[Any], list[Any], bool | BaseException, list[Any]]:
@@ -215,8 +208,9 @@ class BmsPlant:
         bac, reads = self._bac(), self.reads
         assert reads is not None
         self.heartbeat = (self.heartbeat + 1) % HEARTBEAT_WRAP
-        beat = bac.write(self.points.heartbeat.object, float(self.heartbeat),
-                         self.actuator.priority)
+        heartbeat = self.points.heartbeat
+        beat = bac.write(heartbeat.object, self._beat_value(),
+                         self.actuator.priority if heartbeat.priority_array else None)
         zones = len(self.points.zone_temperatures)
         inputs = [*self.points.zone_temperatures, *self.points.meters]
         modbus = [self.io.read_point(p) for p in inputs if p.protocol == "modbus"]
@@ -226,7 +220,7 @@ class BmsPlant:
         if isinstance(bacnet, BaseException):  # not expected: each read carries its own
             raise bacnet
         if not isinstance(answers[-1], BaseException):
-            self.own.record(self.points.heartbeat.object, float(self.heartbeat))
+            self.own.record(self.points.heartbeat.object, self._beat_value())
         values = iter(answers[:len(modbus)])
         read = [next(values) if p.protocol == "modbus" else
                 point_value(bacnet[(p.object or "", "present-value")], p) for p in inputs]
@@ -348,7 +342,7 @@ class BmsPlant:
             return
         self.closed = True
         if self.io.bacnet is not None and self.claimed:  # else another writer's: left alone
-            objects = (self.actuator.object, self.points.heartbeat.object)
+            objects = tuple(obj for _, obj in commanded(self.points))
             try:
                 results = self._call(self.io.relinquish_all(objects, self.actuator.priority))
             except DeviceError as exc:

@@ -24,6 +24,7 @@ from pydantic import (
     ConfigDict,
     Field,
     ValidationError,
+    field_validator,
     model_validator,
 )
 
@@ -236,10 +237,29 @@ class Actuator(_Strict):
 
 
 class Heartbeat(_Strict):
+    """The point the BMS's watchdog watches: an analog value the agent counts up every tick,
+    or a binary value it toggles.  ``priority_array``: the object is commandable (written at
+    the agent's priority and relinquished on exit); false: a plain writable value, written
+    without a priority, nothing to relinquish.  Checked against the device at start."""
+
     name: Name
     protocol: Literal["bacnet"] = "bacnet"
     object: BacnetObject
+    priority_array: bool = True
     timeout: Annotated[Duration, Field(gt=0)] = 30.0  # the BMS's watchdog (documentation)
+
+    @field_validator("object")
+    @classmethod
+    def _writable(cls, value: str) -> str:
+        if value.split(",")[0] not in ("analog-value", "analog-output", "binary-value",
+                                       "binary-output"):
+            raise ValueError(f"a heartbeat is an analog or binary value or output (e.g. "
+                             f"'analog-value,2'), not {value}")
+        return value
+
+    @property
+    def toggles(self) -> bool:
+        return self.object.startswith("binary-")
 
 
 def _listed(value: Any) -> Any:

@@ -329,8 +329,13 @@ def test_a_point_the_device_does_not_have_is_refused_at_start(
     meter = {"name": "main-meter", "protocol": "modbus", "register": 200, "units": "kW"}
     with pytest.raises(PointsError, match=r"point 'main-meter' \(input register 200\)"):
         make_plant(devices, campus_config, power_meter=meter)
-    beat = {"name": "dr-heartbeat", "object": "analog-input,1"}  # not commandable
-    with pytest.raises(PointsError, match=r"point 'dr-heartbeat' \(analog-input,1\)"):
+    beat = {"name": "dr-heartbeat", "object": "analog-value,9"}  # not on the device
+    with pytest.raises(PointsError, match=r"point 'dr-heartbeat' \(analog-value,9\): the "
+                                          r"device refuses it: .*unknown-object"):
+        make_plant(devices, campus_config, heartbeat=beat)
+    beat = {"name": "dr-heartbeat", "object": "analog-input,1"}  # not writable
+    with pytest.raises(PointsError, match=r"heartbeat\.object: .*a heartbeat is an analog or "
+                                          r"binary value or output"):
         make_plant(devices, campus_config, heartbeat=beat)
 
 
@@ -542,3 +547,43 @@ def test_several_meters_with_a_scale_factor_and_int64_sum_to_the_truth(
         assert plant.read(T0 + 5.0).fault == "bad-value"
     finally:
         plant.close()
+
+
+def test_a_plain_heartbeat_is_written_without_a_priority(
+        tmp_path: Path, campus_config: CampusConfig) -> None:
+    """A plain analog value (no priority array): the point list says so, the counter is
+    written without a priority, and nothing is relinquished there on exit."""
+    beat = {"name": "dr-heartbeat", "object": HEARTBEAT, "priority_array": False}
+    with bms_devices(tmp_path, BacnetObjects(heartbeat="plain")) as devices:
+        with pytest.raises(PointsError, match=r"point 'dr-heartbeat' \(analog-value,2\): the "
+                                              r"device says it has no priority array: set "
+                                              r"priority_array = false in \[heartbeat\]"):
+            make_plant(devices, campus_config)
+        plant = make_plant(devices, campus_config, heartbeat=beat)
+        try:
+            for k in range(3):
+                assert plant.read(T0 + 5.0 * k).fault is None
+                assert devices.bacnet.present_value(HEARTBEAT) == k + 1.0
+            plant.command_ramp(-0.2, T0 + 10.0, 5.0)
+        finally:
+            plant.close()
+        assert devices.bacnet.present_value(HEARTBEAT) == 3.0  # left as it was: a plain value
+        assert devices.bacnet.priority_array(SETPOINT) == [None] * 16
+    with bms_devices(tmp_path) as devices, \
+            pytest.raises(PointsError, match="remove priority_array = false"):
+        make_plant(devices, campus_config, heartbeat=beat)
+
+
+def test_a_binary_heartbeat_toggles(tmp_path: Path, campus_config: CampusConfig) -> None:
+    beat = {"name": "dr-heartbeat", "object": "binary-value,2"}
+    with bms_devices(tmp_path, BacnetObjects(heartbeat="binary")) as devices:
+        plant = make_plant(devices, campus_config, heartbeat=beat)
+        seen = []
+        try:
+            for k in range(4):
+                assert plant.read(T0 + 5.0 * k).fault is None
+                seen.append(devices.bacnet.priority_array("binary-value,2")[9])
+        finally:
+            plant.close()
+        assert seen == [1.0, 0.0, 1.0, 0.0]  # active, inactive, ...: a change every tick
+        assert devices.bacnet.priority_array("binary-value,2") == [None] * 16
