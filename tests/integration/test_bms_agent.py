@@ -13,6 +13,7 @@ from bms_devices import BacnetObjects, bms_devices
 from campus_time import at, iso
 from support import PY, processes
 
+from edge_agent.bms.own_writes import OwnWrites
 from edge_agent.net.session import free_port
 
 pytestmark = pytest.mark.integration
@@ -39,8 +40,12 @@ def wait_for(condition: object, timeout_s: float) -> bool:
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
 def test_agent_writes_beats_and_relinquishes_on_stop(tmp_path: Path, signum: int) -> None:
     with bms_devices(tmp_path) as devices, processes(tmp_path) as procs:
-        devices.bacnet.command(SETPOINT, 22.0, 10)  # left by a crashed predecessor
-        agent = procs.start("B3", agent_command(devices.points_file))
+        devices.bacnet.command(SETPOINT, 22.0, 10)  # left by a crashed predecessor...
+        state = tmp_path / "B3-plant.json"  # ... which recorded it beside its plant state
+        OwnWrites(state.with_name(state.name + ".bms-writes"),
+                  f"{devices.bacnet.address}#{devices.bacnet.instance}").record(SETPOINT, 22.0)
+        agent = procs.start("B3", agent_command(devices.points_file, "--plant-state",
+                                                str(state)))
         bacnet = devices.bacnet
         # a tick every 0.25 s: the heartbeat counts up, our slot holds base + offset
         assert wait_for(lambda: (bacnet.priority_array(HEARTBEAT)[9] or 0) >= 4, 20.0), \
@@ -63,6 +68,20 @@ def test_agent_writes_beats_and_relinquishes_on_stop(tmp_path: Path, signum: int
         assert bacnet.present_value(SETPOINT) == 25.0  # its own schedule
         assert bacnet.priority_array(HEARTBEAT) == [None] * 16
         assert "left from a previous run: relinquished" in log
+
+
+def test_another_writer_at_its_priority_exits_2_writing_nothing(tmp_path: Path) -> None:
+    with bms_devices(tmp_path) as devices, processes(tmp_path) as procs:
+        devices.bacnet.command(SETPOINT, 22.0, 10)  # not this agent's: no record of it
+        agent = procs.start("B3", agent_command(devices.points_file, "--plant-state",
+                                                str(tmp_path / "B3-plant.json")))
+        assert agent.wait(30) == 2
+        errors = [line for line in procs.log("B3").splitlines() if " ERROR " in line]
+        assert len(errors) == 1 and "Traceback" not in procs.log("B3"), procs.log("B3")
+        assert "point 'zone-setpoint' (analog-value,1): priority 10 holds 22, which this " \
+            "agent did not write" in errors[0], errors[0]
+        assert devices.bacnet.priority_array(SETPOINT)[9] == 22.0  # left alone
+        assert devices.bacnet.priority_array(HEARTBEAT) == [None] * 16  # never beaten
 
 
 def test_unit_mismatch_exits_2_naming_the_point(tmp_path: Path) -> None:
