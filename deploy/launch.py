@@ -164,12 +164,14 @@ def merge_run(rrd_dir: Path) -> Path | None:
 
 def commit_via_console(args: argparse.Namespace, campus_args: list[str], endpoint: str,
                        log: Path, epoch: float, stop: threading.Event) -> None:
-    """Once the campus clock runs, commit the scenario with `leader-console start`."""
-    if stop.wait(max(0.0, epoch - time.time()) + 0.5):
+    """Commit the scenario with `leader-console start` as soon as the leader publishes: the
+    console starts now, while the agents warm up, and waits for the leader's first state."""
+    if stop.is_set():
         return
+    wait_s = max(0.0, epoch - time.time()) + 30.0
     command = [sys.executable, "-m", "leader_console.cli", "start", "--scenario", args.scenario,
                "--yes", "--operator", "launcher", "--log", str(log), *campus_args,
-               "--zenoh-mode", "client", "--connect", endpoint]
+               "--wait", f"{wait_s:.0f}", "--zenoh-mode", "client", "--connect", endpoint]
     print("$ leader-console start --scenario " + args.scenario + " --yes", flush=True)
     result = subprocess.run(command, stdin=subprocess.DEVNULL, timeout=120, check=False)
     if result.returncode != 0:

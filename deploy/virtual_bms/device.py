@@ -24,7 +24,8 @@ from typing import Any
 
 from bacpypes3.app import Application
 from bacpypes3.basetypes import EngineeringUnits, PriorityValue
-from bacpypes3.local.analog import AnalogInputObject, AnalogValueObjectCmd
+from bacpypes3.local.analog import AnalogInputObject, AnalogValueObject, AnalogValueObjectCmd
+from bacpypes3.local.binary import BinaryValueObjectCmd
 from bacpypes3.local.device import DeviceObject
 from bacpypes3.local.networkport import NetworkPortObject
 from pymodbus.server import ModbusTcpServer
@@ -75,10 +76,7 @@ class BacnetObjects:
         self.setpoint = AnalogValueObjectCmd(objectIdentifier=("analog-value", 1),
                                              objectName=f"{name}-zone-setpoint", units=units,
                                              presentValue=own, relinquishDefault=own)
-        self.heartbeat = AnalogValueObjectCmd(objectIdentifier=("analog-value", 2),
-                                              objectName=f"{name}-dr-heartbeat",
-                                              units=EngineeringUnits("noUnits"),
-                                              presentValue=0.0, relinquishDefault=0.0)
+        self.heartbeat = heartbeat_object(args.heartbeat, f"{name}-dr-heartbeat")
         self.power = AnalogInputObject(objectIdentifier=("analog-input", 10),
                                        objectName=f"{name}-building-power",
                                        units=EngineeringUnits("kilowatts"), presentValue=power_kw)
@@ -94,11 +92,26 @@ class BacnetObjects:
 
     def relinquish(self, priority: int) -> None:
         for obj in (self.setpoint, self.heartbeat):
-            obj.priorityArray[priority - 1] = PriorityValue(null=())
+            if getattr(obj, "priorityArray", None) is not None:  # a plain heartbeat has none
+                obj.priorityArray[priority - 1] = PriorityValue(null=())
 
     def publish(self, temperature_c: float, power_kw: float) -> None:
         self.zone.presentValue = to_unit(temperature_c, self.fahrenheit)
         self.power.presentValue = power_kw
+
+
+def heartbeat_object(kind: str, name: str) -> Any:
+    """The DR heartbeat as BMSes give it: a commandable analog value (AV 2), a plain writable
+    one without a priority array (AV 2), or a commandable binary value (BV 2)."""
+    if kind == "binary":
+        return BinaryValueObjectCmd(objectIdentifier=("binary-value", 2), objectName=name,
+                                    presentValue="inactive", relinquishDefault="inactive")
+    if kind == "plain":
+        return AnalogValueObject(objectIdentifier=("analog-value", 2), objectName=name,
+                                 units=EngineeringUnits("noUnits"), presentValue=0.0)
+    return AnalogValueObjectCmd(objectIdentifier=("analog-value", 2), objectName=name,
+                                units=EngineeringUnits("noUnits"), presentValue=0.0,
+                                relinquishDefault=0.0)
 
 
 class VirtualBms:
@@ -205,6 +218,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--heartbeat-timeout", type=float, default=30.0, metavar="S",
                    help="wall seconds without a heartbeat change before the watchdog "
                         "releases the DR slot (default 30)")
+    p.add_argument("--heartbeat", choices=["commandable", "plain", "binary"],
+                   default="commandable",
+                   help="the DR heartbeat: a commandable analog value AV 2 (default), a plain "
+                        "AV 2 without a priority array, or a commandable binary value BV 2")
     clock = p.add_argument_group("campus clock")
     clock.add_argument("--time-scale", type=float, default=1.0, metavar="K")
     clock.add_argument("--epoch", type=float, metavar="UNIX_S", help="default: now")

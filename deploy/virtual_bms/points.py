@@ -49,9 +49,15 @@ def _fmt(value: float) -> str:
     return f"{value:g}"
 
 
+HEARTBEAT_POINTS = {  # the virtual BMS's --heartbeat → the point list's [heartbeat] lines
+    "commandable": 'object = "analog-value,2"',
+    "plain": 'object = "analog-value,2"\npriority_array = false',
+    "binary": 'object = "binary-value,2"'}
+
+
 def render_point_list(building: BuildingConfig, endpoints: BmsEndpoints,
                       heartbeat_timeout_s: float, fahrenheit: bool = False,
-                      power_via: str = "modbus") -> str:
+                      power_via: str = "modbus", heartbeat: str = "commandable") -> str:
     """The POINTS.md point list of ``building`` on ``endpoints``: zone temperature AI 1,
     setpoint AV 1 (offset within ±Δθ of the campus file), heartbeat AV 2, power on Modbus
     input registers 0–1 (FLOAT32, kW) or ``power_via="bacnet"`` on AI 10."""
@@ -119,6 +125,6 @@ integral_time = "{INTEGRAL_TIME}"
 [heartbeat]
 name = "dr-heartbeat"
 protocol = "bacnet"
-object = "analog-value,2"
+{HEARTBEAT_POINTS[heartbeat]}
 timeout = "{_fmt(heartbeat_timeout_s)} s"
 """

@@ -9,18 +9,22 @@ heartbeat watchdog, and a clean stop on SIGTERM.
 from __future__ import annotations
 
 import asyncio
+import itertools
 import signal
 import subprocess
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 from campus_time import at, iso
 from pymodbus.client import AsyncModbusTcpClient
-from support import Processes, processes
+from support import PY, Processes, processes
 
 from deploy.virtual_bms.campus import VIRTUAL_BMS, free_udp_port, ready
 from deploy.virtual_bms.clients import BacnetClient, read_float32
+from deploy.virtual_bms.points import BmsEndpoints, render_point_list
+from edge_agent.config.campus import CampusConfig
 from edge_agent.net.session import free_port
 
 pytestmark = pytest.mark.integration
@@ -29,12 +33,14 @@ TIMEOUT_S = 2.0  # the watchdog's, wall seconds
 SCALE = 60.0
 
 
-def start_bms(procs: Processes, building: str, *extra: str) -> tuple[int, int]:
+def start_bms(procs: Processes, building: str, *extra: str, epoch: float | None = None
+              ) -> tuple[int, int]:
     bacnet, modbus = free_udp_port(), free_port()
     command = [*VIRTUAL_BMS, "--building", building,
                "--bacnet-address", f"127.0.0.1/32:{bacnet}", "--device-instance", "3003",
                "--modbus-port", str(modbus), "--time-scale", repr(SCALE),
-               "--epoch", repr(time.time()), "--start", iso(at("16:00")),
+               "--epoch", repr(time.time() if epoch is None else epoch),
+               "--start", iso(at("16:00")),
                "--heartbeat-timeout", repr(TIMEOUT_S), *extra]
     process = procs.start(f"bms-{building}", command, stdout_pipe=True)
     assert ready(process, 30.0), procs.log(f"bms-{building}")
@@ -157,3 +163,60 @@ def test_unknown_building_is_a_one_line_error(tmp_path: Path) -> None:
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 2
     assert "no building 'B9'" in result.stderr and "Traceback" not in result.stderr
+
+
+@pytest.mark.parametrize("heartbeat", ["plain", "binary"])
+def test_an_agent_drives_each_heartbeat_and_the_watchdog_releases_it(
+        tmp_path: Path, campus_config: CampusConfig, heartbeat: str) -> None:
+    """A BMS whose heartbeat is a plain analog value (no priority array) or a binary value:
+    the agent writes the setpoint at 10 through it, and once SIGKILLed the BMS's watchdog
+    releases priority 10 within its timeout (the agent had nothing to say)."""
+    with processes(tmp_path) as procs:
+        epoch = time.time()  # one campus clock for the BMS and the agent
+        bacnet, modbus = start_bms(procs, "B3", "--heartbeat", heartbeat, epoch=epoch)
+        points = tmp_path / "B3.toml"
+        points.write_text(render_point_list(
+            campus_config.building("B3"),
+            BmsEndpoints(bacnet_port=bacnet, device_instance=3003,
+                         agent_bacnet_port=free_udp_port(), modbus_port=modbus),
+            TIMEOUT_S, heartbeat=heartbeat))
+        agent = procs.start("B3", [
+            PY, "-m", "edge_agent.cli.agent", "--building", "B3", "--plant", "bms",
+            "--points", str(points), "--plant-state", str(tmp_path / "B3-plant.json"),
+            "--zenoh-mode", "peer", "--listen", f"tcp/127.0.0.1:{free_port()}",
+            "--time-scale", repr(SCALE), "--epoch", repr(epoch), "--start", iso(at("16:00"))])
+        slots = asyncio.run(_watch_release(bacnet, agent, heartbeat))
+        log = procs.log("bms-B3")
+    assert slots["following"][9] is not None, procs.log("B3")  # the agent's write at 10
+    assert slots["beats"] >= 3, slots  # the heartbeat changed, tick after tick
+    assert TIMEOUT_S - 0.5 < slots["released_after_s"] < TIMEOUT_S + 1.5, slots
+    assert slots["released"] == [None] * 16
+    assert log.count("watchdog:") == 1, log
+
+
+async def _watch_release(bacnet: int, agent: subprocess.Popen[bytes], heartbeat: str
+                         ) -> dict[str, Any]:
+    beat_object = "binary-value,2" if heartbeat == "binary" else "analog-value,2"
+    seen: dict[str, Any] = {"beats": 0}
+    async with BacnetClient(free_udp_port()) as c:
+        deadline = time.monotonic() + 30.0
+        values = []
+        # a tick is 83 ms at 60x: sample faster than the binary value toggles
+        while time.monotonic() < deadline and len(values) < 40:
+            slots = await c.priority_array(bacnet, "analog-value,1")
+            if slots[9] is not None:
+                values.append(str(await c.read(bacnet, beat_object)))
+            await asyncio.sleep(0.02)
+        seen["following"] = slots
+        seen["beats"] = sum(1 for a, b in itertools.pairwise(values) if a != b)
+        agent.kill()  # no relinquish: the watchdog's job
+        agent.wait()
+        killed = time.monotonic()
+        while time.monotonic() - killed < TIMEOUT_S + 5.0:
+            slots = await c.priority_array(bacnet, "analog-value,1")
+            if slots[9] is None:
+                break
+            await asyncio.sleep(0.05)
+        seen["released_after_s"] = time.monotonic() - killed
+        seen["released"] = slots
+    return seen
