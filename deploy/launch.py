@@ -49,7 +49,6 @@ from leader_console.simulation.recording import campus_blueprint, merge_recordin
 from leader_console.simulation.records import assemble
 from leader_console.simulation.simulate import LEAD_S, TAIL_S
 
-CONSOLE_START_WALL_S = 8.0  # wall seconds for `leader-console start` to start and commit
 BMS_WARMUP_S = 5.0  # extra wall seconds before the epoch: the virtual BMSs start first
 
 
@@ -227,7 +226,7 @@ class Run:
 
     campus: CampusConfig
     schedule: CommitmentSchedule
-    start_s: float  # campus time at the epoch: LEAD_S (or more) before the first change
+    start_s: float  # campus time at the epoch: LEAD_S before the first change
     duration_s: float  # to TAIL_S after the last change has ramped
     record_dir: Path
     endpoint: str  # the (first) router's
@@ -242,11 +241,7 @@ def plan_run(args: argparse.Namespace) -> Run:
     scenario = SCENARIOS[args.scenario]
     description = scenario.description
     schedule = scenario.on(calendar, calendar.day_of(time.time()))
-    # `leader-console start` refuses an event already past: the lead must cover the console's
-    # own start-up (a few wall seconds on a loaded host), which is long at a high time scale
-    lead_s = LEAD_S if args.plan_via == "agent" else max(LEAD_S,
-                                                         CONSOLE_START_WALL_S * args.time_scale)
-    start_s = schedule.start_s - lead_s
+    start_s = schedule.start_s - LEAD_S
     record_dir = args.record_dir or Path(tempfile.mkdtemp(prefix="campus-"))
     record_dir.mkdir(parents=True, exist_ok=True)
     mesh = RouterMesh.on_loopback(args.routers, args.port)

@@ -57,6 +57,7 @@ class BacnetObjects:
     # the DR heartbeat: a commandable analog value, a plain one (no priority array), or a
     # commandable binary value
     heartbeat: Literal["commandable", "plain", "binary"] = "commandable"
+    outdoor_air: float | None = None  # an outdoor-air AI 20 (in zone_units), if given
 
 
 class BacnetDevice:
@@ -75,6 +76,10 @@ class BacnetDevice:
         for k, value in enumerate(spec.zone_values, start=1):
             objs.append(AnalogInputObject(objectIdentifier=("analog-input", k),
                                           objectName=f"zone-{k}", presentValue=value,
+                                          units=UNITS[spec.zone_units]))
+        if spec.outdoor_air is not None:
+            objs.append(AnalogInputObject(objectIdentifier=("analog-input", 20),
+                                          objectName="outdoor-air", presentValue=spec.outdoor_air,
                                           units=UNITS[spec.zone_units]))
         objs.append(AnalogInputObject(objectIdentifier=("analog-input", 10), objectName="meter",
                                       presentValue=spec.meter_value,

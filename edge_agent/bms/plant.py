@@ -23,7 +23,14 @@ from edge_agent.bms.bacnet_client import BacnetClient
 from edge_agent.bms.connection import BmsConnection
 from edge_agent.bms.device_io import DeviceError
 from edge_agent.bms.own_writes import OwnWrites, check_heartbeat, claim, commanded
-from edge_agent.bms.points import BACNET_UNITS, Point, PointList, PointsError, to_si
+from edge_agent.bms.points import (
+    BACNET_UNITS,
+    OutdoorAir,
+    Point,
+    PointList,
+    PointsError,
+    to_si,
+)
 from edge_agent.bms.reads import TickReads, point_value
 from edge_agent.bms.setpoint_base import OffsetSetpoint, SetpointBase, base_without
 from edge_agent.config.campus import BuildingConfig
@@ -60,6 +67,22 @@ def check_units(points: PointList, read_units: Callable[[str], str]) -> None:
         if actual != BACNET_UNITS[units]:
             raise PointsError(f"point {name!r} ({obj}): the point list says {units} "
                               f"({BACNET_UNITS[units]}) but the device reports {actual}")
+
+
+PLAUSIBLE_OUTDOOR_C = (-60.0, 60.0)
+# a tick's values: zones, meters, outdoor air, the override (or its error), heartbeat and flags
+TickValues = tuple[list[Any], list[Any], list[Any], bool | BaseException, list[Any]]
+
+
+def outdoor_air_c(values: list[Any], points: list[OutdoorAir]) -> float | None:
+    """The outdoor-air point's reading in °C, or None (no point, or a read that failed or is
+    not plausible): then the campus file's profile, as without the point.  A bad outdoor
+    reading is not a fault of the building: its control does not depend on it."""
+    if not points or isinstance(values[0], BaseException):
+        return None
+    value = to_si(float(values[0]), points[0].units)
+    low, high = PLAUSIBLE_OUTDOOR_C
+    return value if math.isfinite(value) and low <= value <= high else None
 
 
 def has_flags(read_flags: Callable[[], Any]) -> bool:
@@ -167,7 +190,8 @@ class BmsPlant:
             try:
                 self._call(self.io.open())
                 check_units(self.points, lambda obj: self._call(self._bac().read_units(obj)))
-                for p in [*self.points.zone_temperatures, *self.points.meters]:
+                for p in [*self.points.zone_temperatures, *self.points.meters,
+                          *self.points.outdoor]:
                     named(p.name, where(p), partial(self._call, self.io.read_point(p)))
                 break
             except DeviceError as exc:
@@ -177,7 +201,10 @@ class BmsPlant:
                 time.sleep(0.2)
         self.flagged = [o for o in bacnet_inputs(self.points)
                         if has_flags(partial(self._call, self._bac().read(o, "status-flags")))]
-        self.reads = TickReads(self.points, bacnet_inputs(self.points), self.flagged)
+        # the outdoor air is read with the inputs; its flags are not the building's faults
+        outdoor = [p.object for p in self.points.outdoor if p.protocol == "bacnet" and p.object]
+        self.reads = TickReads(self.points, [*bacnet_inputs(self.points), *outdoor],
+                               self.flagged)
         refused = self.reads.probe(self._bac(), self._call)
         if refused is not None:
             self.log.info("no ReadPropertyMultiple (%s): one request per property", refused)
@@ -202,7 +229,7 @@ class BmsPlant:
             float(self.heartbeat)
 
     # --- Plant ---------------------------------------------------------------------------
-    async def _read_all(self) -> tuple[list[Any], list[Any], bool | BaseException, list[Any]]:
+    async def _read_all(self) -> TickValues:
         """Zones, meters, whether an operator overrides us (from the priority array, or from
         our write masked when it was not read); the heartbeat and status flags."""
         bac, reads = self._bac(), self.reads
@@ -211,8 +238,8 @@ class BmsPlant:
         heartbeat = self.points.heartbeat
         beat = bac.write(heartbeat.object, self._beat_value(),
                          self.actuator.priority if heartbeat.priority_array else None)
-        zones = len(self.points.zone_temperatures)
-        inputs = [*self.points.zone_temperatures, *self.points.meters]
+        zones, meters = len(self.points.zone_temperatures), len(self.points.meters)
+        inputs = [*self.points.zone_temperatures, *self.points.meters, *self.points.outdoor]
         modbus = [self.io.read_point(p) for p in inputs if p.protocol == "modbus"]
         gathered: list[Any] = list(await asyncio.gather(
             reads.run(bac, self.local.engaged), *modbus, beat, return_exceptions=True))
@@ -229,7 +256,8 @@ class BmsPlant:
             reads.masked(bacnet, self.written) if slots is None else \
             overridden(slots, self.actuator.priority)
         flags = [bacnet[(o, "status-flags")] for o in self.flagged]
-        return read[:zones], read[zones:], override, [answers[-1], *flags]
+        return read[:zones], read[zones:zones + meters], read[zones + meters:], override, \
+            [answers[-1], *flags]
 
     def read(self, campus_time_s: float) -> Measurement:
         """One bounded round, all requests at once: the heartbeat write, the zones (weighted
@@ -238,9 +266,10 @@ class BmsPlant:
         ``stale``); any failure, non-finite value or override is ``Measurement.fault``."""
         ambient = float(self.ambient(campus_time_s))
         try:
-            zones, meters, override, others = self._call(self._read_all())
+            zones, meters, outdoor, override, others = self._call(self._read_all())
         except DeviceError as exc:
             return Measurement(math.nan, math.nan, ambient, fault=exc.reason)
+        measured = outdoor_air_c(outdoor, self.points.outdoor)
         faults = [failure_reason(r, self.log) for r in (*zones, *meters, override, *others)
                   if isinstance(r, BaseException)]
         faults += [f for f in map(flag_fault, others[1:]) if f is not None]
@@ -260,7 +289,8 @@ class BmsPlant:
             faults.append("override")
         if self.write_fault is not None:
             faults.append(self.write_fault)
-        return Measurement(temperature, power_kw, ambient, fault=first_fault(faults))
+        return Measurement(temperature, power_kw, ambient if measured is None else measured,
+                           fault=first_fault(faults), ambient_measured=measured is not None)
 
     def command_ramp(self, ramp_kw_per_s: float, campus_time_s: float, step_s: float,
                      accepted_kw: float | None = None, held: bool = False) -> None:

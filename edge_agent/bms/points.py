@@ -162,6 +162,13 @@ class ZoneTemperature(Point):
     weight: float = Field(default=1.0, gt=0, allow_inf_nan=False)
 
 
+class OutdoorAir(Point):
+    """The building's outdoor-air temperature: the campus's weather where a BMS measures it
+    (the leader's preview and feasibility take it over the campus file's profile)."""
+
+    units: TemperatureUnits
+
+
 class PowerMeter(Point):
     units: PowerUnits
     # the building's power is the sum of its meters, each with its sign: -1 for a meter of
@@ -278,10 +285,15 @@ class PointList(_Strict):
                            Field(min_length=1, max_length=16)]
     actuator: Actuator
     heartbeat: Heartbeat
+    outdoor_air: OutdoorAir | None = None
 
     @property
     def meters(self) -> list[PowerMeter]:
         return self.power_meter
+
+    @property
+    def outdoor(self) -> list[OutdoorAir]:
+        return [] if self.outdoor_air is None else [self.outdoor_air]
 
     @model_validator(mode="after")
     def _devices(self) -> PointList:
@@ -290,12 +302,13 @@ class PointList(_Strict):
               for k, p in enumerate(self.zone_temperatures)),
             *((f"power_meter[{k}]" if len(self.meters) > 1 else "power_meter", m.protocol)
               for k, m in enumerate(self.meters)),
-            ("actuator", self.actuator.protocol), ("heartbeat", self.heartbeat.protocol)]
+            ("actuator", self.actuator.protocol), ("heartbeat", self.heartbeat.protocol),
+            *([("outdoor_air", self.outdoor_air.protocol)] if self.outdoor_air else [])]
         for where, protocol in points:
             if getattr(self, protocol) is None:
                 raise ValueError(f"{where}: protocol {protocol!r} but no [{protocol}] device "
                                  "section")
-        names = [p.name for p in [*self.zone_temperatures, *self.meters]] + [
+        names = [p.name for p in [*self.zone_temperatures, *self.meters, *self.outdoor]] + [
             self.actuator.name, self.heartbeat.name]
         duplicates = sorted({n for n in names if names.count(n) > 1})
         if duplicates:

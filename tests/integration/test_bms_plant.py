@@ -587,3 +587,27 @@ def test_a_binary_heartbeat_toggles(tmp_path: Path, campus_config: CampusConfig)
             plant.close()
         assert seen == [1.0, 0.0, 1.0, 0.0]  # active, inactive, ...: a change every tick
         assert devices.bacnet.priority_array("binary-value,2") == [None] * 16
+
+
+def test_an_outdoor_air_point_is_the_weather_and_a_bad_one_is_no_fault(
+        tmp_path: Path, campus_config: CampusConfig) -> None:
+    """An outdoor-air AI in °F: the reading's ambient is it, marked measured (the leader's
+    weather, docs/deploy.md); a NaN there falls back to the campus file's profile, and the
+    building keeps following."""
+    outdoor = {"name": "outdoor-air", "protocol": "bacnet", "object": "analog-input,20",
+               "units": "degF"}
+    zones = [{"name": "zone-1", "protocol": "bacnet", "object": "analog-input,1",
+              "units": "degF"}]
+    objects = BacnetObjects(zone_units="degF", zone_values=(77.0,), outdoor_air=104.0)
+    with bms_devices(tmp_path, objects) as devices:
+        plant = make_plant(devices, campus_config, outdoor_air=outdoor, zone_temperatures=zones)
+        try:
+            reading = plant.read(T0)
+            assert reading.fault is None and reading.ambient_measured
+            assert_allclose(reading.ambient_c, 40.0, atol=1e-4)  # 104 °F
+            devices.bacnet.set("analog-input,20", math.nan)
+            reading = plant.read(T0 + 5.0)
+            assert reading.fault is None and not reading.ambient_measured
+            assert reading.ambient_c == float(AmbientProfile.of_campus(campus_config)(T0 + 5.0))
+        finally:
+            plant.close()

@@ -152,3 +152,15 @@ def test_several_meters_summed_with_their_signs() -> None:
     del bacnet_sf["register"]
     with pytest.raises(PointsError, match="are for modbus points"):
         parse_points({**VALID, "power_meter": bacnet_sf})
+
+
+def test_an_outdoor_air_point() -> None:
+    outdoor = {"name": "outdoor-air", "protocol": "bacnet", "object": "analog-input,20",
+               "units": "degF"}
+    points = parse_points({**VALID, "outdoor_air": outdoor})
+    assert points.outdoor_air is not None and points.outdoor[0].units == "degF"
+    assert parse_points(VALID).outdoor == []
+    with pytest.raises(PointsError, match=r"outdoor_air\.units"):
+        parse_points({**VALID, "outdoor_air": {**outdoor, "units": "kW"}})
+    with pytest.raises(PointsError, match="duplicate point name zone-1"):
+        parse_points({**VALID, "outdoor_air": {**outdoor, "name": "zone-1"}})
