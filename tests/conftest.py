@@ -50,13 +50,25 @@ LONG_FILES_S = {
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Exclusive tests first (they run one at a time anyway), then integration tests by their
-    file's measured duration, longest first, then the unit tests."""
+    """The longest exclusive test first, the unit tests beside it (they take no lock: the
+    other worker would only wait), then the other exclusive tests (one at a time anyway), then
+    the integration tests by their file's measured duration, longest first."""
+    def exclusive(item: pytest.Item) -> bool:
+        return item.get_closest_marker("exclusive") is not None
+
+    def integration(item: pytest.Item) -> bool:
+        return item.get_closest_marker("integration") is not None
+
+    longest = max((i for i in items if integration(i) and exclusive(i)),
+                  key=lambda i: LONG_FILES_S.get(i.path.name, 0), default=None)
+
     def order(item: pytest.Item) -> tuple[int, float]:
-        if item.get_closest_marker("integration") is None:
-            return 2, 0.0
-        if item.get_closest_marker("exclusive") is not None:
+        if item is longest:
             return 0, 0.0
-        return 1, -LONG_FILES_S.get(item.path.name, 0)
+        if not integration(item):
+            return 1, 0.0
+        if exclusive(item):
+            return 2, 0.0
+        return 3, -LONG_FILES_S.get(item.path.name, 0)
 
     items.sort(key=order)

@@ -318,6 +318,9 @@ def run_with_loss(tmp: Path, config: CampusConfig, names: dict[str, str], percen
     return rms, counters
 
 
+# exclusive: with a second campus test on the other core, B3's lost and late inputs pile up
+# (200 late at B3/B4 instead of ~30) and the error measures the machine, not the loss
+@pytest.mark.exclusive
 def test_commitment_met_with_packet_loss(tmp_path: Path, campus_config: CampusConfig,
                                          lossy_link: dict[str, str]) -> None:
     (tmp_path / "clean").mkdir()

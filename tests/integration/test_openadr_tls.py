@@ -135,6 +135,8 @@ def test_ven_over_mutual_tls_with_signed_messages(tmp_path: Path,
                                  answers.append((event_id, opt_type)))
             call(add())
             wait_for(lambda: answers, 90.0, procs, "ven")
+            # the VEN marks the answer sent once the VTN's reply is back: not before it stops
+            wait_for(lambda: sent(tmp_path / "ven.sqlite"), 30.0, procs, "ven")
             wait_for(lambda: "VTN unreachable (refused: invalid answer" in
                      procs.log("impostor"), 60.0, procs, "impostor")
             impostor_log = procs.log("impostor")
@@ -154,6 +156,16 @@ def test_ven_over_mutual_tls_with_signed_messages(tmp_path: Path,
     assert ven_fingerprint in ven_log  # printed for the utility
     assert "registered with" not in impostor_log
     assert impostor_log.count("FingerprintMismatch") == 1  # one line, however many tries
+
+
+def sent(store_path: Path) -> bool:
+    """The store holds T1's answer as sent."""
+    store = VenStore(store_path)
+    try:
+        response = store.response("T1", 0)
+        return response is not None and response.sent_s is not None
+    finally:
+        store.close()
 
 
 def wait_for(predicate: Any, timeout_s: float, procs: Any, name: str) -> None:
