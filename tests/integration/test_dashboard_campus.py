@@ -138,7 +138,9 @@ def test_launcher_serves_the_web_viewer_and_leaves_the_campus_recording(
     env.pop("DISPLAY", None)
     env.pop("WAYLAND_DISPLAY", None)  # --open-viewer without a display: the web viewer
     launcher = subprocess.Popen(
-        [sys.executable, "-m", "deploy.launch", "--time-scale", "300",
+        # 150x (a 33 ms tick): at 300x, beside another campus test, most ticks' campus points
+        # were incomplete
+        [sys.executable, "-m", "deploy.launch", "--time-scale", "150",
          "--warmup", "8", "--progress", "2", "--record-dir", str(record_dir),
          "--rrd-dir", str(rrd_dir), "--open-viewer"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT, env=env)

@@ -304,7 +304,9 @@ def run_with_loss(tmp: Path, config: CampusConfig, names: dict[str, str], percen
     try:
         with processes(tmp) as procs:
             start_router(procs, [f"tcp/0.0.0.0:{port}"], prefix=prefix_for("router"))
-            campus = Campus(procs, config, tmp, 120.0, T16 - 600.0, 2700.0,
+            # 60x (an 83 ms tick): TCP's retransmissions of the lossy link fit in a period;
+            # at 120x under a loaded run B3's late inputs were 164 instead of ~30
+            campus = Campus(procs, config, tmp, 60.0, T16 - 600.0, 2700.0,
                             connect_for=connect_for, prefix_for=prefix_for,
                             leader_plan=["--schedule", str(schedule_file)])
             campus.wait([*config.ids, "meter"])

@@ -83,7 +83,10 @@ def test_vtn_events_answered_by_manager_and_policy(tmp_path: Path) -> None:
     vtn = TestVtn(free_port())
 
     def console(*args: str) -> subprocess.CompletedProcess[str]:
-        return subprocess.run([PY, "-m", "leader_console.cli", *args, "--log", str(log_path),
+        # status waits for the buildings' states: 5 s (its default) is short beside a second
+        # campus test on a 2-core machine
+        wait = ["--wait", "20"] if args[0] == "status" else []
+        return subprocess.run([PY, "-m", "leader_console.cli", *args, *wait, "--log", str(log_path),
                                "--store", str(store_path), "--campus", str(campus_file),
                                *zenoh], capture_output=True, text=True, timeout=60,
                               stdin=subprocess.DEVNULL)
