@@ -115,7 +115,9 @@ def test_vtn_events_answered_by_manager_and_policy(tmp_path: Path) -> None:
                                 "--policy", str(tmp_path / "policy.toml"), "--log",
                                 str(log_path), "--store", str(store_path), "--campus",
                                 str(campus_file), "--max-backoff", "2s", "--rrd",
-                                str(tmp_path / "ven.rrd"), *zenoh], prefix=["env", "-u", "RERUN"])
+                                str(tmp_path / "ven.rrd"),
+                                # its answers wait for the leader's state like `status` does
+                                "--wait", "20", *zenoh], prefix=["env", "-u", "RERUN"])
             wait_for(lambda: "registered with" in procs.log("ven"), 60.0, "the VEN registered")
             utility = Utility(vtn, start_evening_campus(procs, tmp_path, campus_file,
                                                         config.ids, zenoh, START, END, SCALE))
