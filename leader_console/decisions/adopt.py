@@ -77,19 +77,13 @@ def ask_leader(session: zenoh.Session, campus: CampusConfig, decoder: Decoder,
     None without a valid answer within ``timeout_s``."""
     key = keys.leader_accepted(campus.name)
     best: AcceptedPlan | None = None
-    deadline = time.monotonic() + timeout_s
-    # asked at once after the leader's first state, its queryable may not be routed yet: a
-    # query with no route ends at once, so ask again until one answers or the time is up
-    while best is None and (remaining := deadline - time.monotonic()) > 0:
-        for reply in session.get(key, timeout=remaining):
-            if reply.ok is None:
-                continue
-            answer = decoder.decode(reply.ok.payload.to_bytes(), AcceptedPlan, key,
-                                    expected_sender=campus.leader)
-            if answer is not None and (best is None or answer.plan_version > best.plan_version):
-                best = answer
-        if best is None:
-            time.sleep(min(0.1, max(0.0, deadline - time.monotonic())))
+    for reply in session.get(key, timeout=timeout_s):
+        if reply.ok is None:
+            continue
+        answer = decoder.decode(reply.ok.payload.to_bytes(), AcceptedPlan, key,
+                                expected_sender=campus.leader)
+        if answer is not None and (best is None or answer.plan_version > best.plan_version):
+            best = answer
     return best
 
 
