@@ -2,6 +2,7 @@
 
     sudo .venv/bin/python deploy/try_multihost.py                  # Scenario A at 50x, ~3 min
     sudo .venv/bin/python deploy/try_multihost.py --time-scale 20 --keep runs/multihost
+    sudo .venv/bin/python deploy/try_multihost.py --real-time      # the units' own commands, ~2 min
 
 Every host is a network namespace on one LAN (deploy/netns_lab.py): two meshed routers
 (``router-1``, ``router-2``), three agent hosts with two buildings each, and an operations host
@@ -13,13 +14,26 @@ operations host.  It checks that a plain tcp endpoint off the host is refused, a
 that the campus delivered Scenario A within 2 % of the commitment (RMS), and that each agent
 host's dashboards reached the viewer.  Exit 0 when every check passes.  Every process is
 stopped by its PID, every namespace deleted.
+
+``--real-time`` runs what the systemd units run instead: routers, agents and the meter with
+exactly their unit's ExecStart= (deploy/units.py: no clock argument, no epoch, no record),
+started one by one in random order a second or so apart, as systemd on several hosts would.
+It checks that ``leader-console status --check`` finds no problem once all are up, that a
+50 kW commitment starting 25 s later (30 s ramp, 75 s plateau) is delivered within 5 % (the campus
+reduction of ``status --json`` against the commitment, sampled over the plateau), and that the
+meter's history (its unit's ``--history``, in the unit's state directory) has every 1-min
+interval complete from the first whole minute after all were up: every building's reading of
+every tick was there, so the independently started processes agreed on the ticks.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import random
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -28,11 +42,13 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from deploy.netns_lab import LabError, NetnsLab
+from deploy.units import exec_start
 from edge_agent.cli.args import add_version_argument
 from edge_agent.cli.lifecycle import stop_by_pid
 from edge_agent.clock.calendar import CampusCalendar
 from edge_agent.config.campus import DEFAULT_CAMPUS, load_campus
 from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule
+from edge_agent.meter.history import INTERVAL_S, MeterHistory
 from leader_console.simulation.recording import rerun_executable
 from leader_console.simulation.records import assemble
 
@@ -48,11 +64,11 @@ class Children:
         self.log_dir = log_dir
         self.list: list[tuple[str, subprocess.Popen[bytes]]] = []
 
-    def start(self, name: str, command: list[str], stdout_pipe: bool = False
-              ) -> subprocess.Popen[bytes]:
+    def start(self, name: str, command: list[str], stdout_pipe: bool = False,
+              env: dict[str, str] | None = None) -> subprocess.Popen[bytes]:
         log = (self.log_dir / f"{name}.log").open("wb")
         process = subprocess.Popen(command, stdout=subprocess.PIPE if stdout_pipe else log,
-                                   stderr=log, stdin=subprocess.DEVNULL)
+                                   stderr=log, stdin=subprocess.DEVNULL, env=env)
         self.list.append((name, process))
         return process
 
@@ -118,6 +134,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--keep", type=Path, metavar="DIR",
                         help="keep certificates, records and logs here (default: a temp dir)")
     parser.add_argument("--no-viewer", action="store_true", help="skip the Rerun viewer")
+    parser.add_argument("--real-time", action="store_true",
+                        help="run the systemd units' own commands at real time (no clock "
+                             "argument), a 50 kW commitment for a minute; ~2.5 min")
     args = parser.parse_args(argv)
     work = args.keep or Path(tempfile.mkdtemp(prefix="campus-multihost-"))
     work.mkdir(parents=True, exist_ok=True)
@@ -126,6 +145,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     schedule = SCENARIOS["A"].on(calendar, calendar.day_of(time.time()))
     try:
         with NetnsLab(HOSTS) as lab:
+            if args.real_time:
+                return run_real_time(args, lab, work, campus.ids, calendar)
             return run(args, lab, work, campus.ids, schedule, calendar)
     except LabError as exc:
         print(f"try_multihost: {exc}", file=sys.stderr)
@@ -208,6 +229,144 @@ def run(args: argparse.Namespace, lab: NetnsLab, work: Path, ids: list[str],
         stop_by_pid(children.list, 5.0)
     for name, ok in checks.items():
         print(f"  {'PASS' if ok else 'FAIL'}  {name}")
+    return 0 if all(checks.values()) else 1
+
+
+# --real-time: a short commitment soon after all are up, within the ramp-limited ceiling (60 kW
+# for a 30 s ramp on the embedded campus: B1 binds)
+REAL_TIME_KW, REAL_TIME_LEAD_S, REAL_TIME_RAMP_S, REAL_TIME_FOR_S = 50.0, 25.0, 30.0, 105.0
+
+
+def run_real_time(args: argparse.Namespace, lab: NetnsLab, work: Path, ids: list[str],
+                  calendar: CampusCalendar) -> int:
+    """The units' own commands at real time (module docstring); exit 0 if every check passes."""
+    print(f"lab: {', '.join(f'{h} {lab.address(h)}' for h in HOSTS)}; files in {work}")
+    etc, venv = work / "etc", Path(sys.executable).parent.parent
+    tls = etc / "tls"
+    step("1. certificates and /etc/campus-dr (docs/deploy.md §2)")
+    etc.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(args.campus, etc / "campus.toml")
+    command = [PY, "-m", "deploy.secure.make_certs", "--out", str(tls), "--campus",
+               str(args.campus), "--router", lab.address("router-1"),
+               "--router", lab.address("router-2")]
+    show(command)
+    subprocess.run(command, check=True)
+    site = {"CAMPUS": str(etc / "campus.toml"), "MODE": "meter-campus"}
+
+    def unit(name: str, host: str, instance: str = "") -> tuple[list[str], dict[str, str]]:
+        """The unit's command on ``host``, and its environment (the host's own /var/lib)."""
+        state_root = work / "var-lib" / host
+        (state_root / "campus-dr").mkdir(parents=True, exist_ok=True)
+        argv = exec_start(name, instance=instance, environment=site, venv=venv,
+                          etc_dir=etc, state_root=state_root)
+        return argv, {**os.environ, "CAMPUS_DR_STATE": str(state_root / "campus-dr")}
+
+    children = Children(work)
+    checks: dict[str, bool] = {}
+    try:
+        step("2. secure by default: a plain tcp endpoint off the host is refused")
+        checks["plain tcp refused"] = check_plain_refused(lab, args.campus)
+        step("3. the routers' units (§3)")
+        for name in ("router-1", "router-2"):
+            argv, env = unit("campus-dr-router@.service", name, name)
+            show(argv)
+            process = children.start(name, [*lab.prefix(name), *argv], stdout_pipe=True,
+                                     env=env)
+            assert process.stdout is not None
+            if not process.stdout.readline().startswith(b"READY"):
+                raise LabError(f"{name} did not start:\n{children.log(name)}")
+        step("4. the agents' and the meter's units, one by one in random order (§4, §5)")
+        hosts = place(ids)
+        order = [*ids, "meter"]
+        random.shuffle(order)
+        for name in order:
+            host = "ops" if name == "meter" else hosts[name]
+            argv, env = (unit("campus-dr-meter.service", host) if name == "meter"
+                         else unit("edge-agent@.service", host, name))
+            print(f"[{host}] ", end="")
+            show(argv)
+            children.start(name, [*lab.prefix(host), *argv], env=env)
+            time.sleep(random.uniform(0.5, 2.0))
+        console_env = unit("campus-dr-meter.service", "ops")[1]
+        console = [PY, "-m", "leader_console.cli"]
+        zenoh = ["--campus", site["CAMPUS"], "--config", str(tls / "console.json5")]
+        step("5. leader-console status --check until every building is up (§10)")
+        up = _wait_all_up(lab, [*console, "status", "--check", *zenoh], console_env)
+        checks["status --check finds no problem"] = up is not None
+        if up is None:
+            return _report(checks)
+        start = time.time() + REAL_TIME_LEAD_S
+        step(f"6. a {REAL_TIME_KW:g} kW commitment from {calendar.format(start)}")
+        commit = [*console, "start", *zenoh, "--reduce", f"{REAL_TIME_KW:g}kW",
+                  "--start", calendar.iso(start), "--ramp", f"{REAL_TIME_RAMP_S:g}s",
+                  "--for", f"{REAL_TIME_FOR_S:g}s", "--yes", "--operator", "try_multihost",
+                  "--log", str(work / "decisions.jsonl"), "--wait", "20"]
+        show(commit)
+        result = subprocess.run([*lab.prefix("ops"), *commit], env=console_env, timeout=120,
+                                check=False)
+        checks["plan accepted"] = result.returncode == 0
+        reductions = _sample_reduction(lab, [*console, "status", "--json", *zenoh],
+                                       console_env, start)
+        print(f"campus reduction over the plateau: "
+              f"{', '.join(f'{r:.1f}' for r in reductions)} kW")
+        delivered = sum(reductions) / len(reductions) if reductions else 0.0
+        checks[f"{REAL_TIME_KW:g} kW delivered within 5 %"] = \
+            abs(delivered - REAL_TIME_KW) <= 0.05 * REAL_TIME_KW
+        checks["meter history complete since all were up"] = _history_complete(
+            work / "var-lib" / "ops" / "campus-dr", up, time.time())
+    finally:
+        stop_by_pid(children.list, 5.0)
+    return _report(checks)
+
+
+def _wait_all_up(lab: NetnsLab, check: list[str], env: dict[str, str],
+                 timeout_s: float = 90.0) -> float | None:
+    """The instant ``status --check`` first exits 0, None if it never does within timeout."""
+    deadline = time.time() + timeout_s
+    while time.time() < deadline:
+        result = subprocess.run([*lab.prefix("ops"), *check], env=env, capture_output=True,
+                                text=True, timeout=60, check=False)
+        if result.returncode == 0:
+            print("no problem: every building alive, the meter complete")
+            return time.time()
+        time.sleep(2.0)
+    print(f"status --check still finds problems:\n{result.stdout}")
+    return None
+
+
+def _sample_reduction(lab: NetnsLab, status: list[str], env: dict[str, str],
+                      start: float) -> list[float]:
+    """Campus baseline − campus power from ``status --json``, five times over the plateau."""
+    plateau = (start + REAL_TIME_RAMP_S + 25.0, start + REAL_TIME_FOR_S - 5.0)
+    found = []
+    for k in range(5):
+        time.sleep(max(0.0, plateau[0] + k * (plateau[1] - plateau[0]) / 4 - time.time()))
+        result = subprocess.run([*lab.prefix("ops"), *status], env=env, capture_output=True,
+                                text=True, timeout=30, check=False)
+        if result.returncode == 0:
+            snapshot = json.loads(result.stdout)
+            found.append(snapshot["campus_baseline_kw"] - snapshot["campus_power_kw"])
+    return found
+
+
+def _history_complete(state_dir: Path, since: float, until: float) -> bool:
+    """Every whole 1-min interval of the meter's history between the two instants complete."""
+    files = sorted(state_dir.glob("*-meter.sqlite"))
+    if not files:
+        print(f"no meter history in {state_dir}")
+        return False
+    first = (since // INTERVAL_S + 1) * INTERVAL_S
+    last = (until // INTERVAL_S) * INTERVAL_S  # the interval being built is not complete yet
+    intervals = MeterHistory(files[0], readonly=True).read(first, last)
+    print(f"{files[0].name}: {len(intervals)} intervals from {first:.0f} to {last:.0f}, "
+          f"{sum(i.complete for i in intervals)} complete")
+    return len(intervals) >= 1 and all(i.complete for i in intervals)
+
+
+def _report(checks: dict[str, bool]) -> int:
+    for name, ok in checks.items():
+        print(f"  {'PASS' if ok else 'FAIL'}  {name}")
+    print(json.dumps({"checks": checks}))
     return 0 if all(checks.values()) else 1
 
 

@@ -27,48 +27,92 @@ def campus(campus_config: CampusConfig) -> Campus:
 
 @pytest.fixture(autouse=True)
 def _share_the_machine(request: pytest.FixtureRequest) -> Iterator[None]:
-    """Under pytest-xdist: an ``exclusive`` test runs alone (tests/machine_share.py)."""
-    if request.node.get_closest_marker("integration") is None:
+    """Under pytest-xdist: an ``exclusive`` test runs alone (tests/machine_share.py); unit
+    tests and the light integration tests take no part in the share."""
+    if request.node.get_closest_marker("integration") is None or light(request.node):
         yield
         return
     with machine_share(request.node.get_closest_marker("exclusive") is not None):
         yield
 
 
-# Wall seconds of the longest integration test files, measured on the 2-core CI machine: under
-# pytest-xdist (``-n 2 --maxschedchunk 1``, one test at a time to the next free worker) the
-# longest start first, so that the two workers end together (longest-processing-time first).
-LONG_FILES_S = {
-    "test_bms_campus.py": 270, "test_openadr.py": 190, "test_hosts_leader_restart.py": 105,
+# Wall seconds of the integration test files (a file's tests in all), measured on the 2-core
+# CI machine: under pytest-xdist (``-n 2 --maxschedchunk 1``, one test at a time to the next
+# free worker) the longest start first, so that the two workers end together
+# (longest-processing-time first); a file not listed counts as 10 s.
+FILE_S = {
+    "test_bms_campus.py": 215, "test_openadr.py": 190, "test_hosts_leader_restart.py": 105,
     "test_console_campus.py": 88, "test_fault_campus.py": 190, "test_agent_campus.py": 81,
-    "test_hosts_router_failover.py": 80, "test_hosts_try_multihost.py": 80,
+    "test_hosts_router_failover.py": 80, "test_hosts_try_multihost.py": 230,
     "test_dashboard_campus.py": 90, "test_hosts_campus_and_clock.py": 56,
     "test_fault_fuzz.py": 40, "test_wheel_install.py": 57, "test_openadr3.py": 70,
     "test_openadr_2b.py": 81, "test_calendar_midnight.py": 57, "test_calendar_weather.py": 50,
-    "test_calendar_week.py": 15,
+    "test_calendar_week.py": 15, "test_calendar_independent_starts.py": 90,
+    "test_openadr3_notices.py": 25, "test_virtual_bms.py": 45, "test_bms_plant.py": 35,
+    "test_reproduction_doc_exact.py": 15, "test_cli_errors.py": 15, "test_heat_wave_cli.py": 10,
+    "test_hosts_systemd_units.py": 10, "test_lean_imports.py": 5, "test_recovery_cli.py": 3,
+    "test_hosts_secure_default.py": 6, "test_security.py": 35, "test_agent_lifecycle.py": 18,
+    "test_openadr_tls.py": 13, "test_launcher.py": 12, "test_bms_agent.py": 11,
+    "test_dashboard.py": 10, "test_hosts_sd_notify.py": 10, "test_meter_history.py": 7,
+    "test_console_cli.py": 4,
 }
+# Light integration tests: one process (or a client and its server) that needs at most one
+# core, asserts no wall-clock timing and starts no campus.  Like the unit tests they run
+# beside anything, an exclusive test too, and fill the other worker while one runs.
+LIGHT_FILES = frozenset({
+    "test_wheel_install.py", "test_reproduction_doc_exact.py", "test_cli_errors.py",
+    "test_heat_wave_cli.py", "test_recovery_cli.py", "test_hosts_systemd_units.py",
+    "test_lean_imports.py", "test_hosts_secure_default.py", "test_bms_plant.py",
+    "test_bms_agent.py", "test_meter_history.py", "test_console_cli.py", "test_openadr_tls.py",
+})
+
+
+UNIT_S = 45.0  # all the unit tests, one worker
+
+
+def light(item: pytest.Item) -> bool:
+    return item.path.name in LIGHT_FILES and item.get_closest_marker("exclusive") is None
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """The longest exclusive test first, the unit tests beside it (they take no lock: the
-    other worker would only wait), then the other exclusive tests (one at a time anyway), then
-    the integration tests by their file's measured duration, longest first."""
+    other worker would only wait), each other exclusive test after a batch of light tests
+    about as long as the exclusive test before it (what the other worker does meanwhile),
+    then the other integration tests longest first, then what is left of the light ones."""
     def exclusive(item: pytest.Item) -> bool:
         return item.get_closest_marker("exclusive") is not None
 
     def integration(item: pytest.Item) -> bool:
         return item.get_closest_marker("integration") is not None
 
-    longest = max((i for i in items if integration(i) and exclusive(i)),
-                  key=lambda i: LONG_FILES_S.get(i.path.name, 0), default=None)
+    per_file: dict[str, int] = {}
+    for item in items:
+        per_file[item.path.name] = per_file.get(item.path.name, 0) + 1
 
-    def order(item: pytest.Item) -> tuple[int, float]:
-        if item is longest:
-            return 0, 0.0
+    units = [i for i in items if not integration(i)]
+
+    def seconds(item: pytest.Item) -> float:
         if not integration(item):
-            return 1, 0.0
-        if exclusive(item):
-            return 2, 0.0
-        return 3, -LONG_FILES_S.get(item.path.name, 0)
+            return UNIT_S / len(units)
+        return FILE_S.get(item.path.name, 10.0) / per_file[item.path.name]
 
-    items.sort(key=order)
+    alone = sorted((i for i in items if integration(i) and exclusive(i)), key=seconds,
+                   reverse=True)
+    fillers = sorted((i for i in items if integration(i) and light(i)),
+                     key=seconds, reverse=True)
+    others = sorted((i for i in items if integration(i) and not light(i) and not exclusive(i)),
+                    key=seconds, reverse=True)
+    order: list[pytest.Item] = []
+    beside = -sum(seconds(i) for i in units)  # the unit tests run beside the first
+    for test in alone:
+        while fillers and beside > 0:
+            beside -= seconds(fillers[0])
+            order.append(fillers.pop(0))
+        order.append(test)
+        if test is alone[0]:
+            order += units
+        beside += seconds(test)
+    while fillers and beside > 0:  # beside the last exclusive test too
+        beside -= seconds(fillers[0])
+        order.append(fillers.pop(0))
+    items[:] = order + others + fillers

@@ -2,9 +2,9 @@
 and Modbus TCP on loopback, with the Zenoh router and the campus meter as always.
 
 1. ``deploy/launch.py --plant virtual-bms --time-scale 60``, Scenario A: the committed/delivered
-   summary and its JSON line, RMS error ≤ 3 % of the commitment; beside it the simulated-plant
-   campus of the same scenario through the same launcher (at 200x: the simulated plant costs
-   a fifth of the CPU; only its tick count is asserted, its error is reported).
+   summary and its JSON line, every tick of the launcher's window, RMS error ≤ 3 % of the
+   commitment (the simulated plant through the same launcher is test_launcher.py's; the two
+   side by side are tests/benchmarks/bench_bms.py's).
 2. One run driven by the test (``run_campus``, time scale 60, campus clock 15:57–16:50 of
    Scenario A), disturbances in disjoint windows, written by a test-side BACnet client as an
    operator's workstation would: an override at priority 8 on B3 16:10–16:16 that holds the
@@ -14,8 +14,8 @@ and Modbus TCP on loopback, with the Zenoh router and the campus meter as always
    B3 rejoins after the release; then SIGKILL of B5's agent at 16:40 — its BMS's watchdog
    releases priority 10 within the heartbeat timeout, the building is back on its own setpoint
    and its power heads back to baseline.
-Real processes, stopped by PID.  About 4.5 minutes of wall time in all (measured 266 s twice:
-launcher runs of 138 s at 60x and 53 s at 200x, the disturbance run of 75 s at 60x).
+Real processes, stopped by PID.  About 3.5 minutes of wall time in all (measured before: the
+launcher run 138 s at 60x, the disturbance run 75 s at 60x).
 """
 
 from __future__ import annotations
@@ -46,6 +46,7 @@ from deploy.virtual_bms.clients import BacnetClient, read_float32
 from edge_agent.clock.campus_clock import CampusClock
 from edge_agent.config.campus import DEFAULT_CAMPUS, CampusConfig
 from edge_agent.net.session import free_port
+from leader_console.simulation.simulate import LEAD_S, TAIL_S
 
 # exclusive: twelve processes at 60x, and the watchdog's wall-clock timeout is asserted
 pytestmark = [pytest.mark.integration, pytest.mark.exclusive]
@@ -55,10 +56,9 @@ pytestmark = [pytest.mark.integration, pytest.mark.exclusive]
 # docs/integrator.md).  Before that was cut, 60x needed about one core for the twelve
 # processes and agents fell behind on this shared 2-core host.
 SCALE = 60.0
-SIM_SCALE = 200.0  # the simulated plant's comparison run: 2 ms per tick, 40 ticks/s of six agents
 DISTURB_SCALE = 60.0
+STEP_S = 5.0  # the embedded campus's control step
 WARMUP_S = 20.0  # wall s before the epoch: twelve processes import bacpypes3, zenoh, numpy
-SIM_WARMUP_S = 10.0  # six agents and a meter, no BMS
 HEARTBEAT_S = 4.0  # the watchdog's timeout, wall seconds (4 campus minutes at 60x)
 DISTURB_WINDOW = (at("15:57"), at("16:50"))  # the campus clock of run 2
 KILLED, KILL_AT = "B5", at("16:40")
@@ -76,25 +76,22 @@ def launch(procs: Processes, name: str, *args: str, timeout_s: float) -> tuple[d
     return json.loads(line), out, wall
 
 
-def test_scenario_a_over_virtual_bms_beside_simulated(tmp_path: Path) -> None:
+def test_scenario_a_over_virtual_bms(tmp_path: Path) -> None:
     with processes(tmp_path) as procs:
         bms, out, bms_wall = launch(procs, "launch-bms", "--plant", "virtual-bms",
                                     "--time-scale", repr(SCALE), "--warmup", repr(WARMUP_S),
                                     "--record-dir", str(tmp_path / "bms"), timeout_s=600)
-        sim, _, sim_wall = launch(procs, "launch-sim", "--time-scale", repr(SIM_SCALE), "--warmup",
-                                  repr(SIM_WARMUP_S), "--record-dir", str(tmp_path / "sim"),
-                                  timeout_s=300)
-    print(f"\nScenario A, campus RMS error vs the 300 kW commitment:\n"
-          f"  virtual BMS over BACnet/Modbus ({SCALE:g}x):   {bms['rms_error_kw']:7.2f} kW "
+    print(f"\nScenario A, campus RMS error vs the 300 kW commitment, virtual BMS over "
+          f"BACnet/Modbus ({SCALE:g}x): {bms['rms_error_kw']:.2f} kW "
           f"({bms['rms_error_pct']:.2f} %), max {bms['max_error_kw']:.2f} kW, "
-          f"{bms['stale_inputs']} stale, {bms_wall:.0f} s wall\n"
-          f"  simulated plant, same launcher ({SIM_SCALE:g}x):  {sim['rms_error_kw']:7.2f} kW "
-          f"({sim['rms_error_pct']:.2f} %), max {sim['max_error_kw']:.2f} kW, "
-          f"{sim['stale_inputs']} stale, {sim_wall:.0f} s wall")
+          f"{bms['stale_inputs']} stale, {bms_wall:.0f} s wall")
     assert "committed: plan v1 (start, by launcher" in out
     assert "campus reduction vs commitment: RMS" in out
-    assert bms["plant"] == "virtual-bms" and sim["plant"] == "simulated"
-    assert bms["ticks"] == sim["ticks"]
+    assert bms["plant"] == "virtual-bms"
+    # every tick of the launcher's window: LEAD_S before the first change to TAIL_S after the end
+    schedule = scenario_schedule("A")
+    window_s = schedule.end_s + TAIL_S - (schedule.start_s - LEAD_S)
+    assert abs(bms["ticks"] - window_s / STEP_S) <= 1, (bms["ticks"], window_s)
     assert bms["rms_error_pct"] <= 3.0
     for building in ("B0", "B3"):  # each BMS ran, and no watchdog had to intervene
         log = (tmp_path / "bms" / f"bms-{building}.log").read_text()

@@ -6,6 +6,7 @@ units document it); anything else it reports fails the test."""
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import socket
 import subprocess
@@ -62,8 +63,10 @@ def test_the_meter_units_history_is_where_settle_looks(tmp_path: Path) -> None:
         port = probe.getsockname()[1]
     result = subprocess.run(
         [sys.executable, "-m", "edge_agent.cli.meter", "--history", "--duration", "120",
+         # the clock starts 16:00 three wall seconds from now: the meter is up by then even on
+         # a loaded machine (at 60x a second late would lose the 16:00 minute)
          "--time-scale", "60", "--start", "2026-07-15T16:00",
-         "--epoch", repr(time.time()), "--insecure",
+         "--epoch", repr(time.time() + 3.0), "--insecure",
          "--zenoh-mode", "peer", "--listen", f"tcp/127.0.0.1:{port}"],
         env=env, capture_output=True, text=True, timeout=60, check=False, cwd=ROOT)
     assert result.returncode == 0, result.stderr
@@ -73,8 +76,9 @@ def test_the_meter_units_history_is_where_settle_looks(tmp_path: Path) -> None:
                             cwd=ROOT)
     history = state / "ucr-campus-meter.sqlite"
     assert history.exists()
-    # settle opened that file: it holds the two minutes the meter ran (no building, so no
-    # power yet), not the hours before 16:00 that the baseline's adjustment needs
-    assert f"{history} holds 2026-07-15 16:00 PDT to 2026-07-15 16:0" in settle.stderr, \
-        settle.stderr
+    # settle opened that file: it holds the minutes the meter ran (no building, so no power
+    # yet; from a few minutes before 16:00, the clock's three wall seconds before the epoch),
+    # not the hours before 16:00 that the baseline's adjustment needs
+    assert re.search(rf"{re.escape(str(history))} holds 2026-07-15 (15:5\d|16:00) PDT to "
+                     r"2026-07-15 16:0\d PDT", settle.stderr), settle.stderr
     assert "the event needs 2026-07-15 1" in settle.stderr, settle.stderr

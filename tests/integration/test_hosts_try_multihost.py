@@ -31,3 +31,23 @@ def test_try_multihost_passes(tmp_path: Path) -> None:
     assert not any(line.startswith("cdr-") for line in subprocess.run(
         ["ip", "netns", "list"], capture_output=True, text=True, check=False).stdout.splitlines()
                    if tmp_path.name in line)
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="network namespaces need root")
+def test_try_multihost_real_time_with_the_units_commands(tmp_path: Path) -> None:
+    """The units' own ExecStart= (no clock argument), started one by one at real time: all up
+    with no problem, a 50 kW minute delivered within 5 %, the meter's history complete."""
+    result = subprocess.run([sys.executable, "-m", "deploy.try_multihost", "--real-time",
+                             "--keep", str(tmp_path)],
+                            capture_output=True, text=True, timeout=400, cwd=ROOT, check=False)
+    print(result.stdout[-3000:])
+    assert result.returncode == 0, result.stdout[-4000:] + result.stderr[-2000:]
+    checks = json.loads([line for line in result.stdout.splitlines()
+                         if line.startswith('{"checks')][-1])["checks"]
+    assert checks == {"plain tcp refused": True, "status --check finds no problem": True,
+                      "plan accepted": True, "50 kW delivered within 5 %": True,
+                      "meter history complete since all were up": True}
+    shown = [line for line in result.stdout.splitlines() if "edge-agent --campus" in line]
+    assert len(shown) == 6  # each agent ran its unit's command: no clock argument
+    assert not any(flag in line for line in shown for flag in ("--epoch", "--start",
+                                                                "--time-scale"))

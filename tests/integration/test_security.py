@@ -22,7 +22,7 @@ from typing import Any
 import pytest
 import zenoh
 from campus_time import at, iso, scenario_schedule
-from support import PY, ROUTER, processes
+from support import PY, ROUTER, processes, wait_for
 
 from edge_agent.clock.campus_clock import CampusClock
 from edge_agent.config.campus import CampusConfig
@@ -88,7 +88,8 @@ def test_rogue_identity_publishes_nothing_that_takes_effect(
     good = pki["good"]
     endpoint = f"tls/127.0.0.1:{free_port()}"
     campus = campus_config.name
-    clock = CampusClock(epoch=time.time() + 4.0, origin_s=START, time_scale=SCALE)
+    # 8 s: two agents on TLS, up before the campus clock runs even on a loaded machine
+    clock = CampusClock(epoch=time.time() + 8.0, origin_s=START, time_scale=SCALE)
     common = ["--mode", "meter", "--time-scale", repr(SCALE), "--epoch", repr(clock.epoch),
               "--start", iso(START), "--duration", repr(DURATION),
               "--zenoh-mode", "client", "--connect", endpoint]
@@ -108,6 +109,9 @@ def test_rogue_identity_publishes_nothing_that_takes_effect(
             accepted_key = keys.leader_accepted(campus)
             forged_queryable = rogue.declare_queryable(accepted_key, forge_accepted(accepted_key))
             clock.sleep_until(START + 20.0)
+            # the plan is put once: the leader must be subscribed (its state says it is up)
+            b0_state = keys.building_state(campus, "B0")
+            wait_for(lambda: any(key == b0_state for key, _ in seen), 20.0, "B0's first state")
             plan = LeaderPlan(sender="console", seq=0, tick=-1, campus_time_s=START,
                               wall_time_s=time.time(), plan_version=1,
                               schedule=scenario_schedule("A"))
