@@ -209,7 +209,8 @@ class RunningCampus:
                  connect_args: Callable[[str], list[str]],
                  agent_args: Callable[[str], list[str]] = lambda _: [],
                  env_for: Callable[[str], dict[str, str] | None] = lambda _: None,
-                 mode: str | None = None, warmup_s: float = 15.0) -> None:
+                 mode: str | None = None, warmup_s: float = 15.0, prefix: str = "") -> None:
+        """``prefix``: of every process's name (several campuses in one test)."""
         from edge_agent.clock.campus_clock import CampusClock
         from edge_agent.core.modes import DEFAULT_MODE
 
@@ -226,7 +227,7 @@ class RunningCampus:
                                 "--mode", mode or DEFAULT_MODE, *connect_args(b),
                                 "--plant-state", str(record_dir / f"{b}.plant.json"),
                                 *agent_args(b)]
-        self.env_for = env_for
+        self.env_for, self.prefix = env_for, prefix
         for name in ["meter", *campus.ids]:
             self.start(name, name)
 
@@ -236,13 +237,13 @@ class RunningCampus:
         record = [] if name == "meter" else ["--record", str(self.record_dir / f"{as_name}.jsonl")]
         extra = self.env_for(name)
         env = None if extra is None else {**os.environ, **extra}
-        log = (self.procs.log_dir / f"{as_name}.log").open("wb")
-        self.procs.children[as_name] = subprocess.Popen(
+        log = (self.procs.log_dir / f"{self.prefix}{as_name}.log").open("wb")
+        self.procs.children[self.prefix + as_name] = subprocess.Popen(
             [*self.commands[name], *record], stdout=log, stderr=log, stdin=subprocess.DEVNULL,
             cwd=ROOT, env=env)
 
     def wait(self, names: list[str], timeout_s: float) -> None:
-        self.procs.wait_ok(names, timeout_s)
+        self.procs.wait_ok([self.prefix + n for n in names], timeout_s)
 
 
 def start_routers(procs: Processes, endpoints: list[str], timeout_s: float = 20.0

@@ -104,7 +104,7 @@ def test_rogue_identity_publishes_nothing_that_takes_effect(
         console = zenoh.open(session_config(good / "console.json5", endpoint))
         rogue = zenoh.open(session_config(good / "B3.json5", endpoint))
         try:
-            console.declare_subscriber("dr/**", lambda s: seen.append(
+            console.declare_subscriber(f"dr/{campus}/**", lambda s: seen.append(
                 (str(s.key_expr), s.payload.to_bytes())))
             accepted_key = keys.leader_accepted(campus)
             forged_queryable = rogue.declare_queryable(accepted_key, forge_accepted(accepted_key))
