@@ -42,7 +42,8 @@ def _share_the_machine(request: pytest.FixtureRequest) -> Iterator[None]:
 # (longest-processing-time first); a file not listed counts as 10 s.
 FILE_S = {
     "test_bms_campus.py": 215, "test_openadr.py": 190, "test_hosts_leader_restart.py": 105,
-    "test_console_campus.py": 88, "test_fault_campus.py": 190, "test_agent_campus.py": 81,
+    "test_hosts_portfolio.py": 75,
+    "test_console_campus.py": 88, "test_fault_campus.py": 140, "test_agent_campus.py": 81,
     "test_hosts_router_failover.py": 80, "test_hosts_try_multihost.py": 230,
     "test_dashboard_campus.py": 90, "test_hosts_campus_and_clock.py": 56,
     "test_fault_fuzz.py": 40, "test_wheel_install.py": 57, "test_openadr3.py": 70,

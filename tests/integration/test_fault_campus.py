@@ -2,7 +2,8 @@
 
 (a) SIGKILL a follower mid-event, then restart it; (b) SIGKILL the console, and separately the
 router, mid-event; (c) 20 % packet loss on one building's link (nftables in a network
-namespace).  Measured numbers are printed (``pytest -s``) and reported in docs/failsafe.md.
+namespace), against the same schedule without loss in the in-process simulator.  Measured
+numbers are printed (``pytest -s``) and reported in docs/failsafe.md.
 """
 
 from __future__ import annotations
@@ -27,8 +28,10 @@ from edge_agent.config.campus import CampusConfig
 from edge_agent.core.modes import DEFAULT_MODE
 from edge_agent.core.schedule import CommitmentSchedule
 from edge_agent.net.session import free_port
-from leader_console.simulation.kpi import day_of_baseline
+from leader_console.simulation.kpi import commitment_tracking, day_of_baseline
 from leader_console.simulation.records import CampusRecord, assemble, read_record
+from leader_console.simulation.simulate import Campus as SimulatedCampus
+from leader_console.simulation.simulate import SimulationOptions, simulate
 
 pytestmark = pytest.mark.integration
 
@@ -320,14 +323,24 @@ def run_with_loss(tmp: Path, config: CampusConfig, names: dict[str, str], percen
     return rms, counters
 
 
+def loss_free_rms_kw(config: CampusConfig) -> float:
+    """The same schedule without loss: the in-process simulator, which a loss-free campus of
+    processes equals (test_agent_campus.py), at a fraction of a second instead of a campus run."""
+    sim = simulate(SimulatedCampus.from_config(config), LOSS_SCHEDULE, SimulationOptions(
+        mode=DEFAULT_MODE, lead_s=600.0, tail_s=T16 - 600.0 + 2700.0 - LOSS_SCHEDULE.end_s,
+        follow_recovery=False))
+    reduction = (day_of_baseline(sim.time, sim.power, sim.counterfactual, LOSS_SCHEDULE.start_s)
+                 - sim.power).sum(axis=1)
+    return commitment_tracking(sim.time, reduction, LOSS_SCHEDULE).rms_error_kw
+
+
 # exclusive: with a second campus test on the other core, B3's lost and late inputs pile up
 # (200 late at B3/B4 instead of ~30) and the error measures the machine, not the loss
 @pytest.mark.exclusive
 def test_commitment_met_with_packet_loss(tmp_path: Path, campus_config: CampusConfig,
                                          lossy_link: dict[str, str]) -> None:
-    (tmp_path / "clean").mkdir()
     (tmp_path / "lossy").mkdir()
-    clean, _ = run_with_loss(tmp_path / "clean", campus_config, lossy_link, 0)
+    clean = loss_free_rms_kw(campus_config)
     lossy, counters = run_with_loss(tmp_path / "lossy", campus_config, lossy_link, 20)
     dropped = [int(w) for line in counters.splitlines() if "packets" in line
                for w in [line.split("packets")[1].split()[0]]]
@@ -335,10 +348,12 @@ def test_commitment_met_with_packet_loss(tmp_path: Path, campus_config: CampusCo
     b4 = read_record(tmp_path / "lossy" / "B4.jsonl")
     late = sum(1 for r in b3 if r["neighbour_lag"]["B1"] != 0) + sum(
         1 for r in b4 if r["neighbour_lag"]["B3"] != 0)
-    print(f"(c) commitment RMS error {clean:.2f} kW loss-free, {lossy:.2f} kW with 20 % loss "
+    print(f"(c) commitment RMS error {clean:.2f} kW loss-free (the in-process simulator), "
+          f"{lossy:.2f} kW with 20 % loss "
           f"on B3's link (packets dropped out/in {dropped}, late inputs at B3/B4 {late})")
     assert sum(dropped) > 100, counters  # the loss was really there
-    # sub-kW errors are the noise of a loaded VM (loss-free 0.26–0.30 kW, lossy 0.09–0.39 kW
-    # in repeated runs): below 0.5 kW (0.17 % of the commitment) the ratio of two noise values
-    # would decide, so the loss-free error counts as at least that
+    # sub-kW errors are the noise of a loaded VM (a loss-free campus of processes measured
+    # 0.26–0.30 kW, lossy 0.09–0.39 kW in repeated runs): below 0.5 kW (0.17 % of the
+    # commitment) the ratio of two noise values would decide, so the loss-free error counts
+    # as at least that
     assert lossy <= 2.0 * max(clean, 0.5), (clean, lossy)
