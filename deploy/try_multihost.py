@@ -89,7 +89,16 @@ def place(campus_ids: list[str]) -> dict[str, str]:
     return {b: AGENT_HOSTS[(i // 2) % len(AGENT_HOSTS)] for i, b in enumerate(campus_ids)}
 
 
+def make_certificates(lab: NetnsLab, tls: Path, campus: Path) -> None:
+    command = [PY, "-m", "deploy.secure.make_certs", "--out", str(tls), "--campus",
+               str(campus), "--router", lab.address("router-1"),
+               "--router", lab.address("router-2")]
+    show(command)
+    subprocess.run(command, check=True)
+
+
 def check_plain_refused(lab: NetnsLab, campus: Path) -> bool:
+    step("2. secure by default: a plain tcp endpoint off the host is refused")
     command = [*lab.prefix("host-a"), PY, "-m", "edge_agent.cli.agent", "--campus", str(campus),
                "--building", "B1", "--connect", f"tcp/{lab.address('router-1')}:7447"]
     show(command[4:])
@@ -158,16 +167,10 @@ def run(args: argparse.Namespace, lab: NetnsLab, work: Path, ids: list[str],
     print(f"lab: {', '.join(f'{h} {lab.address(h)}' for h in HOSTS)}; files in {work}")
     tls = work / "tls"
     step("1. certificates and configurations (docs/deploy.md §2)")
-    command = [PY, "-m", "deploy.secure.make_certs", "--out", str(tls), "--campus",
-               str(args.campus), "--router", lab.address("router-1"),
-               "--router", lab.address("router-2")]
-    show(command)
-    subprocess.run(command, check=True)
+    make_certificates(lab, tls, args.campus)
     children = Children(work)
-    checks: dict[str, bool] = {}
+    checks = {"plain tcp refused": check_plain_refused(lab, args.campus)}
     try:
-        step("2. secure by default: a plain tcp endpoint off the host is refused")
-        checks["plain tcp refused"] = check_plain_refused(lab, args.campus)
         step("3. two meshed routers (§3)")
         start_routers(lab, children, tls)
         viewer = None if args.no_viewer else start_viewer(lab, children)
@@ -246,11 +249,7 @@ def run_real_time(args: argparse.Namespace, lab: NetnsLab, work: Path, ids: list
     step("1. certificates and /etc/campus-dr (docs/deploy.md §2)")
     etc.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(args.campus, etc / "campus.toml")
-    command = [PY, "-m", "deploy.secure.make_certs", "--out", str(tls), "--campus",
-               str(args.campus), "--router", lab.address("router-1"),
-               "--router", lab.address("router-2")]
-    show(command)
-    subprocess.run(command, check=True)
+    make_certificates(lab, tls, args.campus)
     site = {"CAMPUS": str(etc / "campus.toml"), "MODE": "meter-campus"}
 
     def unit(name: str, host: str, instance: str = "") -> tuple[list[str], dict[str, str]]:
@@ -262,10 +261,8 @@ def run_real_time(args: argparse.Namespace, lab: NetnsLab, work: Path, ids: list
         return argv, {**os.environ, "CAMPUS_DR_STATE": str(state_root / "campus-dr")}
 
     children = Children(work)
-    checks: dict[str, bool] = {}
+    checks = {"plain tcp refused": check_plain_refused(lab, args.campus)}
     try:
-        step("2. secure by default: a plain tcp endpoint off the host is refused")
-        checks["plain tcp refused"] = check_plain_refused(lab, args.campus)
         step("3. the routers' units (§3)")
         for name in ("router-1", "router-2"):
             argv, env = unit("campus-dr-router@.service", name, name)
