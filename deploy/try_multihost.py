@@ -197,10 +197,12 @@ def run(args: argparse.Namespace, lab: NetnsLab, work: Path, ids: list[str],
         print("[ops] ", end="")
         show(meter)
         children.start("meter", [*lab.prefix("ops"), *meter])
-        time.sleep(max(0.0, epoch - time.time()) + 1.0)
+        # the console starts now, while the agents warm up, and waits for the leader's first
+        # state: started after the epoch, its own start-up would eat the lead at 100x
+        wait_s = max(0.0, epoch - time.time()) + 30.0
         console = [PY, "-m", "leader_console.cli", "start", "--campus", str(args.campus),
                    "--scenario", "A", "--yes", "--operator", "try_multihost",
-                   "--log", str(work / "decisions.jsonl"), "--wait", "20",
+                   "--log", str(work / "decisions.jsonl"), "--wait", f"{wait_s:.0f}",
                    "--config", str(tls / "console.json5")]
         print("[ops] ", end="")
         show(console)
