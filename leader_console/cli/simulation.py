@@ -29,7 +29,13 @@ from leader_console.cli.settlement import add_simulated_history_arguments, run_s
 from leader_console.planning.certify import certify
 from leader_console.planning.feasibility import feasibility
 from leader_console.simulation.kpi import event_kpis
-from leader_console.simulation.simulate import Campus, SimulationOptions, simulate
+from leader_console.simulation.simulate import (
+    Campus,
+    SimulationOptions,
+    SimulationResult,
+    StreamedResult,
+    simulate,
+)
 from leader_console.simulation.synthetic import synthetic_campus
 
 if TYPE_CHECKING:
@@ -183,18 +189,23 @@ def run_simulate(args: argparse.Namespace) -> int:
     options = SimulationOptions(mode=args.mode, sensor_noise=args.sensor_noise,
                                 quantization=args.quantization, model_error=args.model_error,
                                 seed=args.seed, step=args.step or None)
-    result = simulate(campus, schedule, options,
-                      progress=ProgressBar(f"simulating {label}") if not args.json else None)
+    progress = ProgressBar(f"simulating {label}") if not args.json else None
+    # the (T, n) histories only for what draws them: a district's would not fit in memory
+    if args.plot is not None or args.rrd is not None:
+        result: SimulationResult | StreamedResult = simulate(campus, schedule, options,
+                                                             progress)
+    else:
+        result = simulate(campus, schedule, options, progress, history="kpis")
     kpis = event_kpis(result, label)
     kpis["feasibility"] = {"feasible": check.feasible, "ceiling_kw": check.ceiling_kw,
                            "binding_building": check.binding_building,
                            "binding_limit": check.binding_limit}
-    if args.plot is not None:
+    if isinstance(result, SimulationResult) and args.plot is not None:
         # measured lazy import: matplotlib costs ~1 s, paid only by --plot
         from leader_console.simulation.plots import write_figures
         args.plot.mkdir(parents=True, exist_ok=True)
         kpis["figures"] = [str(p) for p in write_figures(result, args.plot)]
-    if args.rrd is not None:
+    if isinstance(result, SimulationResult) and args.rrd is not None:
         # measured lazy import: rerun costs ~1.1 s, paid only by --rrd
         from leader_console.simulation.recording import write_simulation_rrd
         kpis["recording"] = str(write_simulation_rrd(result, args.rrd, label))

@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from edge_agent.core.arrays import FloatArray
 from edge_agent.core.schedule import CommitmentSchedule
-from leader_console.simulation.rebound import recovery_kpis
+from leader_console.simulation.rebound import RecoveryTotals, recovery_block, recovery_totals
 
 SETTLE_S = 600.0
 PRE_EVENT_WINDOW_S = 600.0
@@ -98,72 +98,125 @@ def sign_reversals(ramp: FloatArray) -> FloatArray:
     return counts
 
 
-def event_kpis(result: Any, scenario: str = "custom", settle_s: float = SETTLE_S
-               ) -> dict[str, Any]:
-    """All KPIs of a :class:`~leader_console.simulation.simulate.SimulationResult` as plain
-    JSON types."""
+@dataclass(frozen=True)
+class EventTotals:
+    """What the KPIs reduce a run to: (T,) campus series and (n,) or scalar reductions over
+    the buildings; from the full histories (:func:`event_totals`) or streamed step by step
+    (``leader_console/simulation/streaming.py``), so that either feeds :func:`kpis_of`."""
+
+    baseline_at_start: FloatArray  # (n,) day-of baseline at the event's first sample [kW]
+    campus_reduction: FloatArray  # (T,) Σ_i baseline − power [kW]
+    discomfort_kh: FloatArray  # (n,) during the event and after
+    band_use_max: float
+    comfort_index_max: FloatArray  # (n,) true ε, during and after
+    comfort_spread_max: float
+    consensus_gap_max_settled: float  # nan: no settled sample
+    power_variation_kw: float  # Σ |ΔP| during and after
+    sign_reversals: FloatArray  # (n,) of u, during and after
+    reduction_in_event: FloatArray  # (n,) Σ baseline − power over the event [kW·samples]
+    observer_comfort_error_max: float  # nan: no settled sample
+    observer_rate_error_max: float
+    recovery: RecoveryTotals
+    settle_s: float = SETTLE_S  # of the settled samples above
+
+
+def event_totals(result: Any, settle_s: float = SETTLE_S) -> EventTotals:
+    """The totals of a run that kept its full histories."""
     time = result.time
     schedule: CommitmentSchedule = result.schedule
     params = result.campus.params
-    ids = params.ids
     step = float(time[1] - time[0])
     baseline = day_of_baseline(time, result.power, result.counterfactual, schedule.start_s)
     reduction = baseline - result.power  # (T, n)
-    campus_reduction = reduction.sum(axis=1)
-    tracking = commitment_tracking(time, campus_reduction, schedule, settle_s)
     k0 = min(int(np.searchsorted(time, schedule.start_s)), len(time) - 1)
     during = time >= schedule.start_s
     in_event = (time >= schedule.start_s) & (time < schedule.end_s)
-    hours = float(np.count_nonzero(during)) * step / 3600.0
-
     deviation = np.abs(result.temperature - params.setpoint)
-    discomfort = np.sum(np.maximum(deviation - params.tolerance, 0.0)[during], axis=0) * step \
-        / 3600.0
-    band_use = (deviation / params.tolerance)[during]
     comfort = result.comfort_index[during]
-    spread = comfort.max(axis=1) - comfort.min(axis=1)
     settled = settled_mask(time, schedule, settle_s)
     consensus_gap = np.abs(result.comfort_index - result.comfort_index[:, [result.campus.leader]])
-    power_variation = np.sum(np.abs(np.diff(result.power[during], axis=0))) / hours
-    reversals = sign_reversals(result.ramp[during]) / hours
-    total = float(np.sum(campus_reduction[in_event]))
     observer_error = result.observer_error[settled]
+    return EventTotals(
+        baseline_at_start=baseline[k0],
+        campus_reduction=reduction.sum(axis=1),
+        discomfort_kh=np.sum(np.maximum(deviation - params.tolerance, 0.0)[during], axis=0)
+        * step / 3600.0,
+        band_use_max=float((deviation / params.tolerance)[during].max()),
+        comfort_index_max=comfort.max(axis=0),
+        comfort_spread_max=float((comfort.max(axis=1) - comfort.min(axis=1)).max()),
+        consensus_gap_max_settled=float(consensus_gap[settled].max()) if settled.any()
+        else float("nan"),
+        power_variation_kw=float(np.sum(np.abs(np.diff(result.power[during], axis=0)))),
+        sign_reversals=sign_reversals(result.ramp[during]),
+        reduction_in_event=np.sum(reduction[in_event], axis=0),
+        observer_comfort_error_max=float(np.abs(observer_error[..., 0]).max())
+        if observer_error.size else float("nan"),
+        observer_rate_error_max=float(np.abs(observer_error[..., 1]).max())
+        if observer_error.size else float("nan"),
+        recovery=recovery_totals(result, baseline), settle_s=settle_s)
 
+
+def event_kpis(result: Any, scenario: str = "custom", settle_s: float = SETTLE_S
+               ) -> dict[str, Any]:
+    """All KPIs of a :class:`~leader_console.simulation.simulate.SimulationResult` (full
+    histories) or a :class:`~leader_console.simulation.simulate.StreamedResult` (KPIs
+    streamed during the run) as plain JSON types."""
+    streamed: EventTotals | None = getattr(result, "totals", None)
+    if streamed is not None and streamed.settle_s != settle_s:
+        raise ValueError(f"this run streamed its KPIs with a settling window of "
+                         f"{streamed.settle_s:g} s, not {settle_s:g} s: simulate it with "
+                         "history='full' or that window")
+    totals = streamed if streamed is not None else event_totals(result, settle_s)
+    return kpis_of(result, totals, scenario, settle_s)
+
+
+def kpis_of(result: Any, totals: EventTotals, scenario: str = "custom",
+            settle_s: float = SETTLE_S) -> dict[str, Any]:
+    """The KPI block of ``simulate --json`` from a run's totals and (T,) series."""
+    time = result.time
+    schedule: CommitmentSchedule = result.schedule
+    ids = result.campus.params.ids
+    step = float(time[1] - time[0])
+    campus_reduction = totals.campus_reduction
+    tracking = commitment_tracking(time, campus_reduction, schedule, settle_s)
+    in_event = (time >= schedule.start_s) & (time < schedule.end_s)
+    hours = float(np.count_nonzero(time >= schedule.start_s)) * step / 3600.0
+    discomfort = totals.discomfort_kh
+    total = float(np.sum(campus_reduction[in_event]))
+    baseline = totals.baseline_at_start
+    comfort_max = totals.comfort_index_max
     return {
         "scenario": scenario,
         "mode": result.mode.name,
         "schedule": schedule.describe(result.campus.calendar),
         "step_s": step,
-        "baseline_kw": float(baseline[k0].sum()),
+        "baseline_kw": float(baseline.sum()),
         "commitment": {**asdict(tracking), "peak_kw": schedule.peak_kw},
         "comfort": {
             "discomfort_kh": dict(zip(ids, map(float, discomfort), strict=True)),
-            "band_use_max": float(band_use.max()),
-            "comfort_index_max": float(comfort.max()),
-            "comfort_spread_max": float(spread.max()),
-            "consensus_gap_max_settled": float(consensus_gap[settled].max()) if settled.any()
-            else float("nan"),
+            "band_use_max": totals.band_use_max,
+            "comfort_index_max": float(comfort_max.max()),
+            "comfort_spread_max": totals.comfort_spread_max,
+            "consensus_gap_max_settled": totals.consensus_gap_max_settled,
         },
         "actuation": {
-            "power_variation_kw_per_h": float(power_variation),
-            "input_sign_reversals_per_h": float(reversals.mean()),
+            "power_variation_kw_per_h": totals.power_variation_kw / hours,
+            "input_sign_reversals_per_h": float((totals.sign_reversals / hours).mean()),
         },
         "observer": {
-            "comfort_error_max": float(np.abs(observer_error[..., 0]).max())
-            if observer_error.size else float("nan"),
-            "rate_error_max_per_s": float(np.abs(observer_error[..., 1]).max())
-            if observer_error.size else float("nan"),
+            "comfort_error_max": totals.observer_comfort_error_max,
+            "rate_error_max_per_s": totals.observer_rate_error_max,
         },
         "buildings": {
             building: {
-                "baseline_kw": float(baseline[k0, i]),
-                "reduction_share": float(np.sum(reduction[in_event, i]) / total)
+                "baseline_kw": float(baseline[i]),
+                "reduction_share": float(totals.reduction_in_event[i] / total)
                 if total else float("nan"),
                 "discomfort_kh": float(discomfort[i]),
-                "comfort_index_max": float(comfort[:, i].max()),
+                "comfort_index_max": float(comfort_max[i]),
             }
             for i, building in enumerate(ids)
         },
-        "recovery": recovery_kpis(result, baseline),
+        "recovery": recovery_block(result, totals.recovery),
         "wall_time_s": float(result.wall_time_s),
     }

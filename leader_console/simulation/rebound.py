@@ -134,19 +134,43 @@ def fit_default_cap(schedule: CommitmentSchedule, model: BuildingParameters, lea
     return schedule.model_copy(update={"recovery": fitted})
 
 
+def fit_and_plan(schedule: CommitmentSchedule, model: BuildingParameters, leader: int,
+                 ambient: AmbientProfile, following: NDArray[np.bool_] | None = None
+                 ) -> tuple[CommitmentSchedule, RecoveryPlan]:
+    """:func:`fit_default_cap` and the plan of the schedule it returns, planned once when the
+    default cap stands (the simulator's use: planning is the price of a few steps)."""
+    choice = schedule.recovery
+    if not schedule.recovers or choice.cap_kw is not None or choice.within_s is not None:
+        return schedule, plan_recovery(schedule, model, leader, ambient, following=following)
+    plan = plan_recovery(schedule, model, leader, ambient, following=following)
+    if plan.cap_kw <= plan.max_cap_kw or plan.max_cap_kw <= 0:
+        return schedule, plan
+    fitted = schedule.model_copy(
+        update={"recovery": choice.model_copy(update={"cap_kw": 0.95 * plan.max_cap_kw})})
+    return fitted, plan_recovery(fitted, model, leader, ambient, following=following)
+
+
+def tail_of(plan: RecoveryPlan) -> float:
+    """Simulated time the recovery of ``plan`` needs after the event (0 without one)."""
+    return plan.time_to_baseline_s if plan.enabled and plan.feasible else 0.0
+
+
 def recovery_tail_s(schedule: CommitmentSchedule, model: BuildingParameters, leader: int,
                     ambient: AmbientProfile, following: NDArray[np.bool_] | None = None
                     ) -> float:
     """Simulated time the recovery needs after the event (0 without one)."""
-    plan = plan_recovery(schedule, model, leader, ambient, following=following)
-    return plan.time_to_baseline_s if plan.enabled and plan.feasible else 0.0
+    return tail_of(plan_recovery(schedule, model, leader, ambient, following=following))
+
+
+def pre_event_window(time: FloatArray, start_s: float) -> NDArray[np.bool_]:
+    """The samples of the window before the event (the first sample if it has none)."""
+    window = (time >= start_s - PRE_EVENT_WINDOW_S) & (time < start_s)
+    return np.asarray(window if window.any() else time <= time[0])
 
 
 def pre_event_comfort(time: FloatArray, comfort: FloatArray, start_s: float) -> FloatArray:
     """Each building's mean ε over the window before the event."""
-    window = (time >= start_s - PRE_EVENT_WINDOW_S) & (time < start_s)
-    if not window.any():
-        window = time <= time[0]
+    window = pre_event_window(time, start_s)
     return np.asarray(comfort[window].mean(axis=0), dtype=np.float64)
 
 
@@ -155,41 +179,80 @@ def comfort_return(time: FloatArray, comfort: FloatArray, start_s: float, end_s:
     """(seconds after ``end_s`` until every building is within ``tolerance`` of its pre-event
     ε — None if not within the run —, the largest gap at the run's end)."""
     gap = np.abs(comfort - pre_event_comfort(time, comfort, start_s)).max(axis=1)
+    return first_back(time, gap, end_s, tolerance), float(gap[-1])
+
+
+def first_back(time: FloatArray, gap: FloatArray, end_s: float, tolerance: float
+               ) -> float | None:
+    """Seconds after ``end_s`` of the first sample whose ``gap`` is within ``tolerance``."""
     back = (gap <= tolerance) & (time >= end_s)
-    first = float(time[int(np.argmax(back))] - end_s) if back.any() else None
-    return first, float(gap[-1])
+    return float(time[int(np.argmax(back))] - end_s) if back.any() else None
+
+
+@dataclass(frozen=True)
+class RecoveryTotals:
+    """What the recovery KPIs reduce a run to (from full histories or streamed)."""
+
+    above_kw: FloatArray  # (T,) campus power above its day-of baseline
+    time_to_comfort_s: float | None  # after the event, the following buildings back
+    comfort_gap_end: float  # their largest |ε − ε_pre| at the run's end
+    comfort_spread_max: float  # their largest ε spread after the event (0: no sample)
+
+
+def recovery_following(result: Any) -> NDArray[np.bool_]:
+    """The buildings asked to come back: a saturated one warms whatever the plan."""
+    campus = result.campus
+    schedule: CommitmentSchedule = result.schedule
+    return saturation.for_event(campus.params, campus.ambient, schedule.start_s,
+                                schedule.end_s, campus.graph.source, campus.graph.target,
+                                campus.leader)
+
+
+def recovery_totals(result: Any, baseline: FloatArray) -> RecoveryTotals:
+    """The recovery totals of a run that kept its full histories."""
+    schedule: CommitmentSchedule = result.schedule
+    time = result.time
+    after = time >= schedule.end_s
+    following = recovery_following(result)
+    back, gap_end = comfort_return(time, result.comfort_index[:, following], schedule.start_s,
+                                   schedule.end_s, schedule.recovery.tolerance)
+    comfort = result.comfort_index[after][:, following]
+    return RecoveryTotals(
+        above_kw=(result.power - baseline).sum(axis=1), time_to_comfort_s=back,
+        comfort_gap_end=gap_end,
+        comfort_spread_max=float((comfort.max(axis=1) - comfort.min(axis=1)).max())
+        if after.any() else 0.0)
 
 
 def recovery_kpis(result: Any, baseline: FloatArray) -> dict[str, Any]:
     """The recovery block of ``simulate --json``, measured on the true plant."""
+    return recovery_block(result, recovery_totals(result, baseline))
+
+
+def recovery_block(result: Any, totals: RecoveryTotals) -> dict[str, Any]:
+    """The recovery block from a run's totals; the plan is the one the run followed when it
+    carries it (``result.recovery_plan``), else planned again."""
     schedule: CommitmentSchedule = result.schedule
     time = result.time
     step = float(time[1] - time[0])
     after = time >= schedule.end_s
-    above = (result.power - baseline).sum(axis=1)
-    tolerance = schedule.recovery.tolerance
-    campus = result.campus
-    following = saturation.for_event(campus.params, campus.ambient, schedule.start_s,
-                                     schedule.end_s, campus.graph.source, campus.graph.target,
-                                     campus.leader)
-    # a saturated building warms whatever the plan: "back" is asked of those that follow
-    back, gap_end = comfort_return(time, result.comfort_index[:, following], schedule.start_s,
-                                   schedule.end_s, tolerance)
-    comfort = result.comfort_index[after][:, following]
-    plan = plan_recovery(schedule, result.model, campus.leader, campus.ambient,
-                         following=following)
+    above = totals.above_kw
+    plan: RecoveryPlan | None = getattr(result, "recovery_plan", None)
+    if plan is None:
+        campus = result.campus
+        plan = plan_recovery(schedule, result.model, campus.leader, campus.ambient,
+                             following=recovery_following(result))
     # the open-loop baseline cuts R*/N each and follows no trajectory: it has no recovery
     followed = plan.enabled and result.mode.estimator != "open-loop"
     return {
         "enabled": followed,
         "cap_kw": plan.cap_kw if followed else None,
         "rebound_peak_kw": float(above[after].max()) if after.any() else 0.0,
-        "time_to_comfort_s": back,
+        "time_to_comfort_s": totals.time_to_comfort_s,
         "predicted_time_to_comfort_s": plan.time_to_comfort_s if followed else None,
-        "tolerance": tolerance,
-        "comfort_gap_end": gap_end,
-        "comfort_spread_max": float((comfort.max(axis=1) - comfort.min(axis=1)).max())
-        if after.any() else 0.0,
+        "tolerance": schedule.recovery.tolerance,
+        "comfort_gap_end": totals.comfort_gap_end,
+        "comfort_spread_max": totals.comfort_spread_max,
         "energy_paid_back_kwh": float(np.sum(above[after]) * step / 3600.0),
         # the rebound against the leader's plan for it, 10 min after the recovery began
         "tracking_rms_kw": _rms(above + result.effective_commitment,

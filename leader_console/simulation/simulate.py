@@ -12,6 +12,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from functools import cached_property
+from typing import Literal, overload
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,7 +32,10 @@ from edge_agent.core.thermal import (
     ThermalPlant,
 )
 from edge_agent.core.trajectory import TrajectoryGenerator
-from leader_console.simulation.rebound import fit_default_cap, recovery_tail_s
+from leader_console.simulation.kpi import EventTotals
+from leader_console.simulation.rebound import RecoveryPlan, fit_and_plan, tail_of
+from leader_console.simulation.streaming import KpiStream
+from leader_console.simulation.true_consensus import consensus_over_time
 
 # simulated time before the first change and after the last change has ramped (the launcher's
 # campus runs the same window)
@@ -121,6 +125,7 @@ class SimulationResult:
     guard: NDArray[np.int8]  # (T, n) comfort guard overriding DR (+1 too warm, −1 too cold)
     isolated: NDArray[np.bool_]  # (T, n) no live source: returning to baseline
     wall_time_s: float = 0.0
+    recovery_plan: RecoveryPlan | None = None  # the one the run followed (None: plan again)
 
     @property
     def ids(self) -> tuple[str, ...]:
@@ -130,13 +135,36 @@ class SimulationResult:
     def consensus_error(self) -> FloatArray:
         """(T, n, 2) true δ of eq. (9), from the true states (computed on first use)."""
         graph = self.campus.graph
-        return np.stack([_consensus_over_time(graph, self.comfort_index, self.reference[:, 0]),
-                         _consensus_over_time(graph, self.comfort_rate, self.reference[:, 1])],
+        return np.stack([consensus_over_time(graph, self.comfort_index, self.reference[:, 0]),
+                         consensus_over_time(graph, self.comfort_rate, self.reference[:, 1])],
                         axis=2)
 
     @property
     def observer_error(self) -> FloatArray:
         return self.consensus_error - self.consensus_estimate
+
+
+@dataclass
+class StreamedResult:
+    """A run whose KPIs were streamed (``simulate(..., history="kpis")``): only (T,) campus
+    series and the totals of leader_console/simulation/kpi.py, no (T, n) history."""
+
+    campus: Campus
+    schedule: CommitmentSchedule
+    mode: EstimationMode
+    options: SimulationOptions
+    model: BuildingParameters
+    time: FloatArray  # (T,)
+    reference: FloatArray  # (T, 2)
+    commitment: FloatArray  # (T,)
+    effective_commitment: FloatArray  # (T,)
+    totals: EventTotals
+    recovery_plan: RecoveryPlan
+    wall_time_s: float = 0.0
+
+    @property
+    def ids(self) -> tuple[str, ...]:
+        return self.campus.params.ids
 
 
 def _model_error_factors(n: int, fraction: float, rng: np.random.Generator
@@ -210,43 +238,112 @@ class _Outages:
         return alive
 
 
+@overload
+def simulate(campus: Campus, schedule: CommitmentSchedule,
+             options: SimulationOptions = ..., progress: Callable[[float], None] | None = ...,
+             history: Literal["full"] = ...) -> SimulationResult: ...
+
+
+@overload
+def simulate(campus: Campus, schedule: CommitmentSchedule,
+             options: SimulationOptions = ..., progress: Callable[[float], None] | None = ...,
+             *, history: Literal["kpis"]) -> StreamedResult: ...
+
+
 def simulate(campus: Campus, schedule: CommitmentSchedule,
              options: SimulationOptions = SimulationOptions(),
-             progress: Callable[[float], None] | None = None) -> SimulationResult:
-    """Run ``schedule`` on ``campus``; ``progress`` is called with the fraction done."""
+             progress: Callable[[float], None] | None = None,
+             history: Literal["full", "kpis"] = "full") -> SimulationResult | StreamedResult:
+    """Run ``schedule`` on ``campus``; ``progress`` is called with the fraction done.
+
+    ``history="full"`` keeps every (T, n) series (plots, recordings, traces);
+    ``history="kpis"`` streams the KPIs instead (leader_console/simulation/streaming.py):
+    memory then grows with buildings + steps, not with their product.
+    """
     started = time.perf_counter()
+    run = _prepare(campus, schedule, options)
+    n, steps = len(campus.params), len(run.times)
+    sink: _Trace | KpiStream = _Trace.empty(steps, n) if history == "full" else KpiStream(
+        campus.params, campus.graph, run.schedule, run.times, run.ambient, run.following)
+    _step_all(campus, run, sink, progress)
+    if isinstance(sink, KpiStream):
+        return StreamedResult(
+            campus=campus, schedule=run.schedule, mode=run.mode, options=options,
+            model=run.model, time=run.times, reference=sink.reference,
+            commitment=sink.commitment, effective_commitment=sink.effective,
+            totals=sink.finish(), recovery_plan=run.plan,
+            wall_time_s=time.perf_counter() - started)
+    trace, truth, ambient = sink, campus.params, run.ambient
+    # the true states, for KPIs and observer errors, computed once over the whole run
+    comfort = truth.comfort_index(trace.temperature)
+    rate = truth.a * comfort + truth.b * trace.power + truth.r(ambient[:, None])
+    return SimulationResult(
+        campus=campus, schedule=run.schedule, mode=run.mode, options=options, model=run.model,
+        time=run.times, temperature=trace.temperature, measured_temperature=trace.measured,
+        power=trace.power, ramp=trace.ramp, comfort_index=comfort, comfort_rate=rate,
+        consensus_estimate=trace.delta_hat, reference=trace.reference,
+        commitment=trace.commitment, effective_commitment=trace.effective,
+        counterfactual=truth.counterfactual_power(ambient[:, None]), guard=trace.guard,
+        isolated=trace.isolated, wall_time_s=time.perf_counter() - started,
+        recovery_plan=run.plan)
+
+
+@dataclass(frozen=True)
+class _Run:
+    """A run's set-up: what the controllers believe, the plan and its recovery, the samples."""
+
+    mode: EstimationMode
+    control: ControlConfig
+    model: BuildingParameters
+    schedule: CommitmentSchedule  # with the default cap fitted
+    plan: RecoveryPlan
+    following: NDArray[np.bool_]
+    times: FloatArray  # (T,)
+    ambient: FloatArray  # (T,) at each sample
+    ambient_mid: FloatArray  # (T,) at mid-step
+    rng: np.random.Generator
+    options: SimulationOptions
+
+
+def _prepare(campus: Campus, schedule: CommitmentSchedule, options: SimulationOptions) -> _Run:
     mode = get_mode(options.mode)
     control = campus.control.model_copy(update={"step": control_step(campus, mode, options)})
     h = control.step
     rng = np.random.default_rng(options.seed)
     truth = campus.params
-    n = len(truth)
-    model = truth.with_model_error(*_model_error_factors(n, options.model_error, rng))
-    graph = campus.graph
+    model = truth.with_model_error(*_model_error_factors(len(truth), options.model_error, rng))
+    following = following_for(campus, schedule)
+    # the recovery is planned once: its cap fitted, its length, its predicted KPIs
+    schedule, plan = fit_and_plan(schedule, model, campus.leader, campus.ambient, following)
+    t0 = schedule.start_s - options.lead_s
+    tail = options.tail_s + (tail_of(plan) if options.follow_recovery else 0.0)
+    steps = int(np.ceil((schedule.end_s + tail - t0) / h))
+    times = (t0 + h * np.arange(steps)).astype(np.float64)
+    return _Run(mode=mode, control=control, model=model, schedule=schedule, plan=plan,
+                following=following, times=times, ambient=campus.ambient(times),
+                ambient_mid=campus.ambient(times + 0.5 * h), rng=rng, options=options)
+
+
+def _step_all(campus: Campus, run: _Run, sink: _Trace | KpiStream,
+              progress: Callable[[float], None] | None) -> None:
+    """The closed loop over every sample: sensors, plan, consensus core, plant."""
+    truth, graph, control, h = campus.params, campus.graph, run.control, run.control.step
+    rng, times, ambient, ambient_mid = run.rng, run.times, run.ambient, run.ambient_mid
+    n, steps = len(truth), len(times)
     sources = graph.source_index()
+    options = run.options
     sensor = TemperatureSensor(
         campus.sensor_noise if options.sensor_noise is None else options.sensor_noise,
         campus.sensor_quantization if options.quantization is None else options.quantization)
-    core = ConsensusCore(model, graph.in_edges(), mode, control,
-                         source_ramp_limit=model.ramp_limit[sources], campus_size=n,
+    core = ConsensusCore(run.model, graph.in_edges(), run.mode, control,
+                         source_ramp_limit=run.model.ramp_limit[sources], campus_size=n,
                          sensor_quantization=sensor.quantization)
-    following = following_for(campus, schedule)
-    schedule = fit_default_cap(schedule, model, campus.leader, campus.ambient, following)
     generator = TrajectoryGenerator(
-        schedule, model, campus.leader, h, campus_loop=mode.campus_loop,
+        run.schedule, run.model, campus.leader, h, campus_loop=run.mode.campus_loop,
         loop_time_constant=control.campus_loop_time_constant,
         loop_authority=control.campus_loop_authority,
-        following=following)
-
-    t0 = schedule.start_s - options.lead_s
-    tail = options.tail_s + (recovery_tail_s(schedule, model, campus.leader, campus.ambient,
-                                             following) if options.follow_recovery else 0.0)
-    steps = int(np.ceil((schedule.end_s + tail - t0) / h))
-    times = (t0 + h * np.arange(steps)).astype(np.float64)
-    ambient = campus.ambient(times)
-    ambient_mid = campus.ambient(times + 0.5 * h)
+        following=run.following)
     plant = ThermalPlant.at_setpoint(truth, float(ambient[0]))
-    trace = _Trace.empty(steps, n)
     outages = _Outages(graph, sources, options.outages)
 
     initial = truth.comfort_index(sensor.read(plant.temperature, rng))
@@ -259,8 +356,8 @@ def simulate(campus: Campus, schedule: CommitmentSchedule,
         ref = generator.reference(t, campus_meter_kw=float(power.sum()),
                                   ambient=float(ambient[k]))
         result = core.step(measured, power, ambient[k], shared[sources], ref, outages.alive(t))
-        trace.store(k, plant.temperature, measured, power, result, ref,
-                    generator.effective_commitment_kw)
+        sink.store(k, plant.temperature, measured, power, result, ref,
+                   generator.effective_commitment_kw)
         plant.step(result.ramp, ambient_mid[k], h)
         shared = result.shared
         if progress is not None and k % report_every == 0:
@@ -268,36 +365,9 @@ def simulate(campus: Campus, schedule: CommitmentSchedule,
     if progress is not None:
         progress(1.0)
 
-    # the true states, for KPIs and observer errors, computed once over the whole run
-    comfort = truth.comfort_index(trace.temperature)
-    rate = truth.a * comfort + truth.b * trace.power + truth.r(ambient[:, None])
-    return SimulationResult(
-        campus=campus, schedule=schedule, mode=mode, options=options, model=model, time=times,
-        temperature=trace.temperature, measured_temperature=trace.measured,
-        power=trace.power, ramp=trace.ramp, comfort_index=comfort, comfort_rate=rate,
-        consensus_estimate=trace.delta_hat, reference=trace.reference,
-        commitment=trace.commitment, effective_commitment=trace.effective,
-        counterfactual=truth.counterfactual_power(ambient[:, None]), guard=trace.guard,
-        isolated=trace.isolated, wall_time_s=time.perf_counter() - started)
-
 
 def following_for(campus: Campus, schedule: CommitmentSchedule) -> NDArray[np.bool_]:
     """The buildings that can follow through the event (edge_agent/core/saturation.py)."""
     graph = campus.graph
     return saturation.for_event(campus.params, campus.ambient, schedule.start_s,
                                 schedule.end_s, graph.source, graph.target, graph.leader)
-
-
-def _consensus_over_time(graph: CommunicationGraph, values: FloatArray, plan: FloatArray
-                         ) -> FloatArray:
-    """eq. (9) for every sample at once: (T, n) values, (T,) plan → (T, n)."""
-    received = np.zeros_like(values)
-    order = np.argsort(graph.target, kind="stable")
-    targets = graph.target[order]
-    weighted = values[:, graph.source[order]] * graph.weight[order]
-    if len(targets):
-        starts = np.flatnonzero(np.r_[True, targets[1:] != targets[:-1]])
-        received[:, targets[starts]] = np.add.reduceat(weighted, starts, axis=1)
-    out = graph.in_degree() * values - received
-    out[:, graph.leader] -= plan
-    return np.asarray(out, dtype=np.float64)
