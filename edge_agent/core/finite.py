@@ -5,7 +5,7 @@ reading guard holds a bad sensor's last good value); this is the last line, insi
 :class:`~edge_agent.core.consensus.ConsensusCore`, so that one NaN can never make the observer state
 NaN for good or switch the comfort guard off: a non-finite entry is replaced by the last
 finite value seen for that entry (the fallback before any), and counted.  The all-finite case,
-every period but the rare bad one, costs one ``isfinite`` per input and no copy.
+every period but the rare bad one, costs one ``isfinite`` per input.
 """
 
 from __future__ import annotations
@@ -24,10 +24,10 @@ def all_finite(*values: FloatArray | float) -> bool:
             if not math.isfinite(value):
                 return False
         else:
-            flat = np.ravel(value)
-            # x·x is finite iff every entry is (NaN and ±inf propagate; readings are far from
-            # overflowing): one BLAS call, half the cost of isfinite().all()
-            if not math.isfinite(float(flat @ flat)):
+            # not x·x (one BLAS call): BLAS threads that dot product from ~10^4 entries on,
+            # and on a busy machine each call then cost milliseconds (3.6 ms at 10,000
+            # buildings: half of a district's run); isfinite stays a few µs
+            if not np.isfinite(value).all():
                 return False
     return True
 

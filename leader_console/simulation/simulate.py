@@ -355,7 +355,9 @@ def _step_all(campus: Campus, run: _Run, sink: _Trace | KpiStream,
         power = plant.power
         ref = generator.reference(t, campus_meter_kw=float(power.sum()),
                                   ambient=float(ambient[k]))
-        result = core.step(measured, power, ambient[k], shared[sources], ref, outages.alive(t))
+        # np.take, not shared[sources]: the same rows, ~10× faster for a district
+        received = np.take(shared, sources, axis=0)
+        result = core.step(measured, power, ambient[k], received, ref, outages.alive(t))
         sink.store(k, plant.temperature, measured, power, result, ref,
                    generator.effective_commitment_kw)
         plant.step(result.ramp, ambient_mid[k], h)

@@ -35,9 +35,10 @@ from leader_console.simulation.kpi import (
 from leader_console.simulation.rebound import RecoveryTotals, first_back, pre_event_window
 from leader_console.simulation.true_consensus import consensus_over_time
 
-# floats buffered per (T, n) series: 16 MiB each, ~100 MiB for the stream's buffers and their
-# temporaries whatever the campus's size
-CHUNK_ELEMENTS = 1 << 21
+# floats buffered per (T, n) series: 256 KiB each, so that a chunk's reductions run in the
+# cache (measured at 10,000 buildings: 1 MiB chunks cost 1.3× as much); a district of
+# 100,000 buildings is reduced step by step
+CHUNK_ELEMENTS = 1 << 16
 
 
 class KpiStream:
@@ -54,6 +55,9 @@ class KpiStream:
         self.times, self.ambient, self.following, self.settle_s = times, ambient, following, \
             settle_s
         self.rows = max(1, min(steps, chunk_elements // max(n, 1)))
+        # eq. (4)'s coefficients, computed once (BuildingParameters computes them per call)
+        self._a, self._b = params.a, params.b
+        self._everyone = bool(following.all())
         # the buffered chunk: samples [start, start + count)
         self.temperature = np.empty((self.rows, n))
         self.power = np.empty((self.rows, n))
@@ -183,15 +187,16 @@ class KpiStream:
             self.pre_comfort = self._comfort_sum / np.count_nonzero(self.comfort_window)
 
     def _in_event(self, lo: int, hi: int, reduction: FloatArray) -> None:
-        take = self.in_event[lo:hi]
-        if take.any():
-            self.reduction_in_event += np.sum(reduction[take], axis=0)
+        mask = self.in_event[lo:hi]
+        if mask.any():
+            self.reduction_in_event += np.sum(reduction[_rows(mask)], axis=0)
 
     def _during(self, lo: int, hi: int, temperature: FloatArray, power: FloatArray,
                 comfort: FloatArray) -> None:
-        take = self.during[lo:hi]
-        if not take.any():
+        mask = self.during[lo:hi]
+        if not mask.any():
             return
+        take = _rows(mask)
         params = self.params
         deviation = np.abs(temperature[take] - params.setpoint)
         self.discomfort += np.sum(np.maximum(deviation - params.tolerance, 0.0), axis=0)
@@ -201,34 +206,34 @@ class KpiStream:
         self.spread_max = max(self.spread_max, float((used.max(axis=1) - used.min(axis=1))
                                                      .max()))
         drawn = power[take]
-        if self._last_power is not None:
-            drawn = np.vstack([self._last_power[None, :], drawn])
-        self.variation += float(np.sum(np.abs(np.diff(drawn, axis=0))))
+        if self._last_power is not None:  # the step from the last chunk into this one
+            self.variation += float(np.sum(np.abs(drawn[0] - self._last_power)))
+        if len(drawn) > 1:
+            self.variation += float(np.sum(np.abs(np.diff(drawn, axis=0))))
         self._last_power = drawn[-1].copy()
         self._count_reversals(self.ramp[:hi - lo][take])
 
     def _count_reversals(self, ramp: FloatArray) -> None:
         """kpi.sign_reversals over the chunks: each non-zero sign against the previous
         non-zero one of the same building (carried over from the last chunk)."""
-        signs = np.vstack([self._last_sign[None, :], np.sign(ramp)])
-        rows = np.arange(len(signs))[:, None]
-        latest = np.maximum.accumulate(np.where(signs != 0, rows, 0), axis=0)
-        filled = np.take_along_axis(signs, latest, axis=0)  # last non-zero sign so far
-        current, previous = signs[1:], filled[:-1]
-        flips = (current != 0) & (previous != 0) & (current != previous)
-        self.reversals += np.count_nonzero(flips, axis=0)
-        self._last_sign = filled[-1].copy()
+        last = self._last_sign
+        for row in ramp:
+            signs = np.sign(row)
+            self.reversals += signs * last < 0.0  # −1·+1: a flip; a zero on either side: none
+            last = np.where(signs != 0.0, signs, last)
+        self._last_sign = last
 
     def _settled(self, lo: int, hi: int, power: FloatArray, comfort: FloatArray) -> None:
-        take = self.settled[lo:hi]
-        if not take.any():
+        mask = self.settled[lo:hi]
+        if not mask.any():
             return
+        take = _rows(mask)
         leader = self.graph.leader
         used = comfort[take]
         self.gap_max_settled = max(self.gap_max_settled,
                                    float(np.abs(used - used[:, [leader]]).max()))
         params = self.params
-        rate = params.a * used + params.b * power[take] + params.r(
+        rate = self._a * used + self._b * power[take] + params.r(
             self.ambient[lo:hi][take][:, None])
         reference = self.reference[lo:hi][take]
         estimate = self.estimate[:hi - lo][take]
@@ -242,13 +247,19 @@ class KpiStream:
         if self.pre_comfort is None:
             return
         following = self.following
-        ours = comfort[:, following]
-        self.gap[lo:hi] = np.abs(ours - self.pre_comfort[following]).max(axis=1)
-        take = self.after[lo:hi]
-        if take.any():
-            later = ours[take]
+        ours = comfort if self._everyone else comfort[:, following]
+        pre = self.pre_comfort if self._everyone else self.pre_comfort[following]
+        self.gap[lo:hi] = np.abs(ours - pre).max(axis=1)
+        mask = self.after[lo:hi]
+        if mask.any():
+            later = ours[_rows(mask)]
             self.after_spread_max = max(self.after_spread_max,
                                         float((later.max(axis=1) - later.min(axis=1)).max()))
+
+
+def _rows(mask: NDArray[np.bool_]) -> slice | NDArray[np.bool_]:
+    """The chunk's rows that ``mask`` selects: a slice (a view, no copy) when it is all."""
+    return slice(None) if mask.all() else mask
 
 
 def _finite_or_nan(value: float) -> float:
