@@ -33,7 +33,7 @@ from leader_console.simulation.kpi import (
     settled_mask,
 )
 from leader_console.simulation.rebound import RecoveryTotals, first_back, pre_event_window
-from leader_console.simulation.true_consensus import consensus_over_time
+from leader_console.simulation.true_consensus import ConsensusError
 
 # floats buffered per (T, n) series: 256 KiB each, so that a chunk's reductions run in the
 # cache (measured at 10,000 buildings: 1 MiB chunks cost 1.3× as much); a district of
@@ -58,6 +58,7 @@ class KpiStream:
         # eq. (4)'s coefficients, computed once (BuildingParameters computes them per call)
         self._a, self._b = params.a, params.b
         self._everyone = bool(following.all())
+        self._consensus_error = ConsensusError(graph)
         # the buffered chunk: samples [start, start + count)
         self.temperature = np.empty((self.rows, n))
         self.power = np.empty((self.rows, n))
@@ -238,8 +239,7 @@ class KpiStream:
         reference = self.reference[lo:hi][take]
         estimate = self.estimate[:hi - lo][take]
         for column, values in enumerate((used, rate)):
-            error = consensus_over_time(self.graph, values, reference[:, column]) \
-                - estimate[..., column]
+            error = self._consensus_error(values, reference[:, column]) - estimate[..., column]
             self.observer_max[column] = max(self.observer_max[column],
                                             float(np.abs(error).max()))
 

@@ -149,9 +149,11 @@ def district_table(sizes: list[int], src: Path, baseline: Path | None, baseline_
 
 def recovery_table(src: Path, baseline: Path | None, cap_gb: float, repeat: int) -> None:
     print("\n(2) RECOVERY OVERHEAD: the same run with and without --no-recovery "
-          f"(best of {repeat}); ratio of wall times, and of wall time per simulated step")
-    print(f"  {'code':<10}{'N':>6}  {'with: wall  steps':>18}  {'without: wall  steps':>21}"
-          f"  {'ratio':>6}  {'per step':>8}  target ≤ 1.20")
+          f"(best of {repeat}); ratios of the whole runs' wall and CPU times, and of the CPU "
+          "time per simulated step")
+    print(f"  {'code':<10}{'N':>6}  {'with: wall  CPU  steps':>24}  "
+          f"{'without: wall  CPU  steps':>26}  {'wall':>5} {'CPU':>5} {'CPU/step':>8}"
+          "  target ≤ 1.20 (CPU)")
     for who, tree in (("this tree", src), ("baseline", baseline)):
         if tree is None:
             continue
@@ -163,12 +165,13 @@ def recovery_table(src: Path, baseline: Path | None, cap_gb: float, repeat: int)
             if not (on.ok and off.ok and on.steps and off.steps):
                 print(f"  {who:<10}{n:>6}  failed: {on.note or off.note}")
                 continue
-            ratio = on.wall_s / off.wall_s
-            per_step = (on.wall_s / on.steps) / (off.wall_s / off.steps)
-            print(f"  {who:<10}{n:>6}  {on.wall_s:8.2f} s {on.steps:6d}  {off.wall_s:10.2f} s "
-                  f"{off.steps:6d}  {ratio:6.2f}  {per_step:8.2f}  "
-                  f"{'meets' if ratio <= 1.2 else 'misses'} (per step: "
-                  f"{'meets' if per_step <= 1.2 else 'misses'})", flush=True)
+            cpu = on.cpu_s / off.cpu_s
+            per_step = (on.cpu_s / on.steps) / (off.cpu_s / off.steps)
+            print(f"  {who:<10}{n:>6}  {on.wall_s:6.2f} s {on.cpu_s:6.2f} s {on.steps:5d}  "
+                  f"{off.wall_s:8.2f} s {off.cpu_s:6.2f} s {off.steps:5d}  "
+                  f"{on.wall_s / off.wall_s:5.2f} {cpu:5.2f} {per_step:8.2f}  "
+                  f"run {'meets' if cpu <= 1.2 else 'misses'}, per step "
+                  f"{'meets' if per_step <= 1.2 else 'misses'}", flush=True)
 
 
 def main() -> int:
