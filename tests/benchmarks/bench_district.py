@@ -44,9 +44,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 PY = sys.executable
 TARGETS = {10_000: (5.0, 1.0), 100_000: (60.0, 4.0)}  # wall s, peak GB
-# the baseline's histories: ~14 float64 (T, n) series (the result, the KPIs' temporaries)
-BASELINE_SERIES = 14
-STEPS_C = 4176  # Scenario C with its recovery, the 5 s step of the default mode
+# the baseline's peak RSS grows with its (T, n) histories: 6.7 GB at 10,000 buildings (issue 23)
+BASELINE_PEAK_GB_PER_BUILDING = 6.7e-4
 
 
 @dataclass(frozen=True)
@@ -89,8 +88,9 @@ def run_case(src: Path, args: list[str], cap_gb: float) -> Case:
 
 
 def best(src: Path, args: list[str], cap_gb: float, repeat: int) -> Case:
+    """The run of least CPU time: on a shared machine the least disturbed one."""
     cases = [run_case(src, args, cap_gb) for _ in range(repeat)]
-    return min(cases, key=lambda c: (not c.ok, c.wall_s))
+    return min(cases, key=lambda c: (not c.ok, c.cpu_s))
 
 
 def export_main(into: Path) -> Path:
@@ -134,11 +134,11 @@ def district_table(sizes: list[int], src: Path, baseline: Path | None, baseline_
         if baseline is not None and n <= baseline_max:
             old = best(baseline, ["--synthetic", str(n)], cap_gb, repeat)
         elif baseline is not None:
-            need = BASELINE_SERIES * STEPS_C * n * 8 / 2**30
-            notes.append(f"baseline at {n}: not run: its (T, n) histories need ~{need:.0f} GB "
-                         f"(~{BASELINE_SERIES} series × {STEPS_C} steps × {n} × 8 B; issue 23 "
-                         "measured 6.7 GB at 10,000), above --baseline-max "
-                         f"{baseline_max} / the {cap_gb:g} GB cap")
+            need = BASELINE_PEAK_GB_PER_BUILDING * n
+            notes.append(f"baseline at {n}: not run: it keeps every (T, n) history, a peak "
+                         f"of ~{need:.0f} GB ({BASELINE_PEAK_GB_PER_BUILDING * 1e4:.1f} GB "
+                         "per 10,000 buildings, issue 23's measure), above the "
+                         f"{cap_gb:g} GB cap / --baseline-max {baseline_max}")
         for case, who in ((new, "this tree"), (old, "baseline")):
             if case is not None and not case.ok:
                 notes.append(f"{who} at {n}: {case.note}")
@@ -149,7 +149,7 @@ def district_table(sizes: list[int], src: Path, baseline: Path | None, baseline_
 
 def recovery_table(src: Path, baseline: Path | None, cap_gb: float, repeat: int) -> None:
     print("\n(2) RECOVERY OVERHEAD: the same run with and without --no-recovery "
-          f"(best of {repeat}); ratios of the whole runs' wall and CPU times, and of the CPU "
+          f"(least CPU of {repeat}); ratios of the whole runs' wall and CPU times, and of the CPU "
           "time per simulated step")
     print(f"  {'code':<10}{'N':>6}  {'with: wall  CPU  steps':>24}  "
           f"{'without: wall  CPU  steps':>26}  {'wall':>5} {'CPU':>5} {'CPU/step':>8}"
@@ -187,10 +187,12 @@ def main() -> int:
                              "10,000 it needs ~6.7 GB, more than a helper may use here)")
     parser.add_argument("--memory-cap-gb", type=float, default=8.0, metavar="GB",
                         help="address-space cap of every process (default %(default)s)")
-    parser.add_argument("--repeat", type=int, default=1, help="best of this many (not 100k)")
-    parser.add_argument("--recovery-repeat", type=int, default=3,
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="least CPU of this many runs (100,000: always one)")
+    parser.add_argument("--recovery-repeat", type=int, default=5,
                         help="best of this many in table 2 (default %(default)s)")
     parser.add_argument("--skip-recovery", action="store_true", help="table 1 only")
+    parser.add_argument("--skip-district", action="store_true", help="table 2 only")
     args = parser.parse_args()
     try:
         sizes = [int(s) for s in args.sizes.split(",") if s]
@@ -206,8 +208,9 @@ def main() -> int:
         if not args.no_baseline:
             baseline = args.baseline_src or export_main(Path(scratch))
             print(f"  baseline: {'main (git archive)' if args.baseline_src is None else baseline}")
-        district_table(sizes, ROOT, baseline, args.baseline_max, args.memory_cap_gb,
-                       args.repeat)
+        if not args.skip_district:
+            district_table(sizes, ROOT, baseline, args.baseline_max, args.memory_cap_gb,
+                           args.repeat)
         if not args.skip_recovery:
             recovery_table(ROOT, baseline, args.memory_cap_gb, args.recovery_repeat)
     print(f"\n  load average {load()} at the end (2 cores shared: wall times above the CPU "
