@@ -2,6 +2,7 @@
 
     .venv/bin/python tests/benchmarks/bench_district.py                      # ~5 min at 2 cores
     .venv/bin/python tests/benchmarks/bench_district.py --sizes 1000,10000 --no-baseline
+    .venv/bin/python tests/benchmarks/bench_district.py --skip-district     # tables 2 and 3
 
 Every case is one ``leader-console simulate`` process (``python -m leader_console.cli``, text
 output: the per-building JSON of ``--json`` alone costs 5 s at 10,000 buildings), whose wall
@@ -21,6 +22,10 @@ Two tables, side by side in one run:
    campus file) and 1,000, for this tree and the baseline.  The recovery simulates the
    campus's return to comfort, ~2 h more than the run without it (the steps column), so the
    table gives the ratio of the whole runs and that of their cost per simulated step.
+3. Recovery at the price of a step: in one process (``simulate()`` and the KPIs, no import
+   or start-up), the run with the recovery against the run without it over the same
+   simulated horizon (its tail lengthened by the recovery's): what planning and following the
+   recovery cost, apart from simulating the ~2 h that the campus takes to return to comfort.
 
 Targets (issue 23): 10,000 buildings ≤ 5 s and ≤ 1 GB peak RSS, 100,000 ≤ 60 s and ≤ 4 GB,
 recovery ≤ 20 % on top of the run without it.  The machine is shared: the load average is
@@ -174,6 +179,74 @@ def recovery_table(src: Path, baseline: Path | None, cap_gb: float, repeat: int)
                   f"{'meets' if per_step <= 1.2 else 'misses'}", flush=True)
 
 
+def equal_horizon_child(n: int, repeat: int) -> None:
+    """In this process: the recovery's run against the run without it over the same
+    simulated horizon (its tail lengthened by the recovery's), least CPU of ``repeat`` each,
+    alternating; prints one JSON line."""
+    import dataclasses
+    import datetime as dt
+    import json
+
+    from edge_agent.config.campus import load_campus
+    from edge_agent.core.recovery import RecoveryChoice
+    from edge_agent.core.schedule import SCENARIOS
+    from leader_console.planning.feasibility import feasibility
+    from leader_console.simulation.kpi import event_kpis
+    from leader_console.simulation.rebound import tail_of
+    from leader_console.simulation.simulate import Campus, SimulationOptions, simulate
+    from leader_console.simulation.synthetic import synthetic_campus
+
+    config = load_campus()
+    reference = Campus.from_config(config)
+    campus = reference if n == 6 else synthetic_campus(n, 0, base=config)
+    schedule = SCENARIOS["C"].on(campus.calendar, dt.date(2026, 7, 15))
+    if n != 6:  # scaled as `simulate --synthetic` scales it
+        ambient = float(campus.ambient(schedule.start_s))
+        factor = float(campus.params.counterfactual_power(ambient).sum()
+                       / reference.params.counterfactual_power(ambient).sum())
+        ceiling = feasibility(schedule.scaled(factor), campus.params, campus.leader,
+                              campus.ambient).ceiling_kw
+        factor = min(factor, 0.8 * ceiling / schedule.peak_kw)
+        schedule = schedule.scaled(factor)
+    options = SimulationOptions(sensor_noise=0.01)
+    off_schedule = schedule.model_copy(update={"recovery": RecoveryChoice(enabled=False)})
+    on_cpu, off_cpu, steps = [], [], (0, 0)
+    for _ in range(repeat):
+        started = time.process_time()
+        on = simulate(campus, schedule, options, history="kpis")
+        event_kpis(on)
+        on_cpu.append(time.process_time() - started)
+        longer = dataclasses.replace(options, tail_s=options.tail_s + tail_of(on.recovery_plan))
+        started = time.process_time()
+        off = simulate(campus, off_schedule, longer, history="kpis")
+        event_kpis(off)
+        off_cpu.append(time.process_time() - started)
+        steps = (len(on.time), len(off.time))
+    print(json.dumps({"on": min(on_cpu), "off": min(off_cpu), "steps": steps}))
+
+
+def equal_horizon_table(src: Path, cap_gb: float, repeat: int) -> None:
+    import json
+    print("\n(3) RECOVERY AT THE PRICE OF A STEP: in one process, simulate() + KPIs with the "
+          "recovery against without it over the same simulated horizon (least CPU of "
+          f"{repeat}, alternating)")
+    print(f"  {'N':>6}  {'steps':>11}  {'with':>8}  {'without':>8}  {'ratio':>6}  target ≤ 1.20")
+    for n in (6, 1000):
+        env = {**os.environ, "PYTHONPATH": str(src)}
+        done = subprocess.run([PY, __file__, "--child-equal-horizon", str(n),
+                               "--recovery-repeat", str(repeat)], env=env, cwd=src,
+                              capture_output=True, text=True,
+                              preexec_fn=capped(int(cap_gb * 2**30)))
+        if done.returncode != 0:
+            print(f"  {n:>6}  failed: {done.stderr.strip().splitlines()[-1:]}")
+            continue
+        figures = json.loads(done.stdout.strip().splitlines()[-1])
+        ratio = figures["on"] / figures["off"]
+        steps = "/".join(map(str, figures["steps"]))
+        print(f"  {n:>6}  {steps:>11}  {figures['on']:6.2f} s  {figures['off']:6.2f} s  "
+              f"{ratio:6.2f}  {'meets' if ratio <= 1.2 else 'misses'}", flush=True)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--sizes", default="1000,10000,100000",
@@ -191,9 +264,15 @@ def main() -> int:
                         help="least CPU of this many runs (100,000: always one)")
     parser.add_argument("--recovery-repeat", type=int, default=5,
                         help="best of this many in table 2 (default %(default)s)")
-    parser.add_argument("--skip-recovery", action="store_true", help="table 1 only")
-    parser.add_argument("--skip-district", action="store_true", help="table 2 only")
+    parser.add_argument("--skip-district", action="store_true", help="no table 1")
+    parser.add_argument("--skip-recovery", action="store_true", help="no table 2")
+    parser.add_argument("--skip-equal-horizon", action="store_true", help="no table 3")
+    parser.add_argument("--child-equal-horizon", type=int, default=None, metavar="N",
+                        help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.child_equal_horizon is not None:
+        equal_horizon_child(args.child_equal_horizon, args.recovery_repeat)
+        return 0
     try:
         sizes = [int(s) for s in args.sizes.split(",") if s]
     except ValueError:
@@ -213,6 +292,8 @@ def main() -> int:
                            args.repeat)
         if not args.skip_recovery:
             recovery_table(ROOT, baseline, args.memory_cap_gb, args.recovery_repeat)
+        if not args.skip_equal_horizon:
+            equal_horizon_table(ROOT, args.memory_cap_gb, args.recovery_repeat)
     print(f"\n  load average {load()} at the end (2 cores shared: wall times above the CPU "
           "column waited for a core)")
     return 0
