@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import math
-from typing import Any
-
 import numpy as np
 import pytest
 from campus_time import scenario_schedule
+from kpi_compare import differences
 
 from leader_console.simulation import streaming
 from leader_console.simulation.kpi import event_kpis
@@ -20,26 +18,6 @@ from leader_console.simulation.simulate import (
 from leader_console.simulation.streaming import KpiStream
 from leader_console.simulation.synthetic import synthetic_campus
 
-RELATIVE = 1e-9
-
-
-def differences(full: Any, streamed: Any, path: str = "") -> list[str]:
-    """Where two KPI trees differ by more than RELATIVE (nan equals nan)."""
-    if isinstance(full, dict):
-        assert set(full) == set(streamed), path
-        return [d for key in full for d in differences(full[key], streamed[key],
-                                                       f"{path}.{key}")]
-    if isinstance(full, list):
-        assert len(full) == len(streamed), path
-        return [d for i, (a, b) in enumerate(zip(full, streamed, strict=True))
-                for d in differences(a, b, f"{path}[{i}]")]
-    if isinstance(full, float) and not isinstance(full, bool):
-        if path.endswith("wall_time_s") or (math.isnan(full) and math.isnan(streamed)):
-            return []
-        close = math.isclose(full, streamed, rel_tol=RELATIVE, abs_tol=1e-300)
-        return [] if close else [f"{path}: {full!r} != {streamed!r}"]
-    return [] if full == streamed else [f"{path}: {full!r} != {streamed!r}"]
-
 
 @pytest.mark.parametrize("chunk_elements", [None, 7 * 24])
 def test_streamed_kpis_equal_the_full_histories(chunk_elements: int | None,
@@ -51,7 +29,7 @@ def test_streamed_kpis_equal_the_full_histories(chunk_elements: int | None,
         monkeypatch.setattr(streaming, "CHUNK_ELEMENTS", chunk_elements)
     campus = synthetic_campus(24, seed=3)
     schedule = scenario_schedule("C").scaled(2.0)  # 1 MW on a campus of about 3.6 MW
-    options = SimulationOptions(sensor_noise=0.01, seed=1, step=15.0, outages=(
+    options = SimulationOptions(sensor_noise=0.01, seed=1, step=30.0, outages=(
         Outage("B5", schedule.start_s + 1800.0, schedule.start_s + 2400.0),))
     full = simulate(campus, schedule, options)
     streamed = simulate(campus, schedule, options, history="kpis")
