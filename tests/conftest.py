@@ -103,7 +103,7 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
                      key=seconds, reverse=True)
     others = sorted((i for i in items if integration(i) and not light(i) and not exclusive(i)),
                     key=seconds, reverse=True)
-    order: list[pytest.Item] = []
+    order: list[pytest.Item] = [] if alone else list(units)
     beside = -sum(seconds(i) for i in units)  # the unit tests run beside the first
     for test in alone:
         while fillers and beside > 0:
