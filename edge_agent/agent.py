@@ -109,7 +109,12 @@ class EdgeAgent:
                 campus_loop=self.mode.campus_loop,
                 loop_time_constant=campus.control.campus_loop_time_constant,
                 loop_authority=campus.control.campus_loop_authority,
-                following_for=saturation.for_campus(campus, weather.ambient)),
+                # who the sums count: live, as the buildings saturate at the ambient this
+                # leader reads each tick; the paper's mode keeps its fixed count per plan
+                following_for=saturation.for_campus(campus, weather.ambient)
+                if self.mode.from_paper else None,
+                participation=None if self.mode.from_paper
+                else saturation.Participation.of_campus(campus)),
                 self.link, self.mode.campus_loop, self.log,
                 None if settings.leader_state is None else LeaderCheckpointFile(
                     settings.leader_state, campus_digest(campus), self.log),

@@ -112,6 +112,8 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         if test is alone[0]:
             order += units
         beside += seconds(test)
+    if not alone:  # only unit tests (and light ones) collected: they run all the same
+        order += units
     while fillers and beside > 0:  # beside the last exclusive test too
         beside -= seconds(fillers[0])
         order.append(fillers.pop(0))

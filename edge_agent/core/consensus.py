@@ -30,8 +30,7 @@ from edge_agent.core.modes import EstimationMode
 from edge_agent.core.observer import ObserverGains, sta_explicit, sta_implicit
 from edge_agent.core.open_loop import OpenLoopBaseline
 from edge_agent.core.power_observer import PowerObserver
-from edge_agent.core.saturation import thresholds as saturation_thresholds
-from edge_agent.core.saturation import update as update_saturation
+from edge_agent.core.saturation import Hysteresis
 from edge_agent.core.thermal import BuildingParameters
 
 # what a building publishes for its neighbours, one row per building (docs/design.md, "One
@@ -138,10 +137,7 @@ class ConsensusCore:
         self.held_power = LastFinite(np.zeros(n))
         self.held_ambient = LastFinite(model.setpoint.copy())  # with P = 0: settled
         # baseline above rated power: cannot follow (edge_agent/core/saturation.py)
-        self.saturated = np.zeros(n, dtype=bool)
-        self._saturation_limits = saturation_thresholds(model)
-        self._release_floor = float(np.min(self._saturation_limits[1]))
-        self._any_saturated = False
+        self.saturation = Hysteresis(model)
         self._live_cache: dict[bytes, tuple[InEdges, NDArray[np.bool_]]] = {}
 
     def checkpoint(self) -> ObserverCheckpoint:
@@ -209,7 +205,7 @@ class ConsensusCore:
             estimate = self._output_estimate(edges, comfort, power, neighbours, plan)
             ramp = self._feedback(edges, neighbours, plan)
 
-        not_following = self._update_saturation(ambient) | isolated
+        not_following = self.saturation.update(ambient) | isolated
         if np.any(not_following):
             back = saturate((self._baseline_estimate(power, ambient) - power) / h,
                             self.model.ramp_limit)
@@ -227,15 +223,10 @@ class ConsensusCore:
         return StepResult(ramp=ramp, shared=shared, consensus_estimate=estimate,
                           own_state=shared[:, :2], guard=guard, isolated=isolated)
 
-    def _update_saturation(self, ambient: FloatArray | float) -> NDArray[np.bool_]:
-        """Buildings whose baseline exceeds their rated power (edge_agent/core/saturation.py);
-        checked only when some could be, so that a mild day costs one comparison."""
-        warmest = ambient if isinstance(ambient, float) else float(np.max(ambient))
-        if self._any_saturated or warmest > self._release_floor:
-            self.saturated = update_saturation(self.saturated, self.model, ambient,
-                                               self._saturation_limits)
-            self._any_saturated = bool(self.saturated.any())
-        return self.saturated
+    @property
+    def saturated(self) -> NDArray[np.bool_]:
+        """Buildings whose baseline exceeds their rated power (edge_agent/core/saturation.py)."""
+        return self.saturation.state
 
     def _output_estimate(self, edges: InEdges, comfort: FloatArray, power: FloatArray,
                          neighbours: FloatArray, plan: PlanReference) -> FloatArray:

@@ -5,12 +5,16 @@ power n·rated cannot even hold its setpoint: it runs at rated power and warms w
 says, so it cannot follow the leader's comfort state (for Table 1, B4 above about 36.5 °C).
 Such a building stops following (it publishes ``following = 0`` and stays at what it can
 draw, like an isolated one), and a follower that hears the leader only through saturated
-buildings is cut off and returns to its baseline too.  The leader's trajectory and the
-feasibility ceiling count only the buildings that still follow, which carry the others' shares
-(beyond the paper, which assumes every building can always follow).
+buildings is cut off and returns to its baseline too (beyond the paper, which assumes every
+building can always follow).
 
 Hysteresis: saturated from baseline ≥ rated, released below RELEASE_FRACTION of rated, so an
-ambient hovering at the threshold does not make a building flap.
+ambient hovering at the threshold does not make a building flap.  :class:`Hysteresis` is that
+state in time, one ambient reading per control period: each building's core runs it on its
+own ambient, and the leader's trajectory generator runs :class:`Participation` (the same
+hysteresis for every building, and who is cut off behind the saturated) on the same ambient,
+so its sums S_a, S_b change at the tick a building saturates or is released, and the
+feasibility ceiling steps the same state along the forecast (docs/design.md, item 9).
 """
 
 from __future__ import annotations
@@ -48,6 +52,58 @@ def update(state: BoolArray, model: BuildingParameters, ambient: FloatArray | fl
     ``thresholds(model)``, precomputed by a caller that updates every control period."""
     on, off = thresholds(model) if limits is None else limits
     return np.asarray((ambient >= on) | (state & (ambient > off)), dtype=bool)
+
+
+class Hysteresis:
+    """The saturation state of a set of buildings, updated once per control period; checked
+    only when some building could be saturated, so that a mild day costs one comparison."""
+
+    def __init__(self, model: BuildingParameters) -> None:
+        self.model = model
+        self.limits = thresholds(model)
+        self._release_floor = float(np.min(self.limits[1]))
+        self.state: BoolArray = np.zeros(len(model), dtype=bool)
+        self._any = False
+
+    def update(self, ambient: FloatArray | float) -> BoolArray:
+        """The state after this ambient reading [°C] (one per building, or one for all)."""
+        warmest = ambient if isinstance(ambient, float) else float(np.max(ambient))
+        if self._any or warmest > self._release_floor:
+            self.state = update(self.state, self.model, ambient, self.limits)
+            self._any = bool(self.state.any())
+        return self.state
+
+
+class Participation:
+    """Who follows the leader at each tick: not saturated (:class:`Hysteresis`, every building
+    at the ambient the leader reads, as the buildings at theirs) and not cut off behind a
+    saturated building (:func:`cut_off`, at the same tick)."""
+
+    def __init__(self, model: BuildingParameters, source: NDArray[np.intp],
+                 target: NDArray[np.intp], leader: int) -> None:
+        self.hysteresis = Hysteresis(model)
+        self.source, self.target, self.leader = source, target, leader
+        n = len(model)
+        self.saturated: BoolArray = np.zeros(n, dtype=bool)
+        self.cut_off: BoolArray = np.zeros(n, dtype=bool)
+        self.following: BoolArray = np.ones(n, dtype=bool)
+
+    @classmethod
+    def of_campus(cls, config: Any) -> Participation:
+        """For a campus file (a ``CampusConfig``): what the leader's generator tracks."""
+        graph = CommunicationGraph.from_config(config)
+        return cls(BuildingParameters.from_config(config.buildings), graph.source,
+                   graph.target, graph.leader)
+
+    def update(self, ambient: float) -> bool:
+        """One ambient reading [°C]; whether who follows changed."""
+        hot = self.hysteresis.update(ambient)
+        if np.array_equal(hot, self.saturated):
+            return False
+        self.saturated = hot.copy()
+        self.cut_off = cut_off(hot, self.source, self.target, self.leader)
+        self.following = np.asarray(~hot & ~self.cut_off, dtype=bool)
+        return True
 
 
 def cut_off(excluded: BoolArray, source: NDArray[np.intp], target: NDArray[np.intp],

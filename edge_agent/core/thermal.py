@@ -108,6 +108,11 @@ class BuildingParameters:
         """Power that holds θ = θset at this ambient (ξ = 0 at ε = ½): n(θamb − θset)/(ηR)."""
         return self.tcl_count * (np.asarray(ambient) - self.setpoint) / (self.cop * self.resistance)
 
+    def drawn_without_dr(self, ambient: FloatArray | float) -> FloatArray:
+        """What the building draws with no DR event: its counterfactual power, but never more
+        than its rated power (a saturated building runs at rated and warms: saturation.py)."""
+        return np.minimum(self.counterfactual_power(ambient), self.max_power)
+
     def reduction_for_state(self, comfort_index: FloatArray | float,
                             comfort_rate: FloatArray | float) -> FloatArray:
         """Reduction below baseline that realises (ε, ξ): (ξ + |a|(ε − ½))/|b| [kW].

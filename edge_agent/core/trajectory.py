@@ -31,6 +31,7 @@ from edge_agent.core.arrays import FloatArray
 from edge_agent.core.consensus import PlanReference
 from edge_agent.core.non_following import NonFollowing
 from edge_agent.core.recovery import Aggregate, RecoveryLeg
+from edge_agent.core.saturation import Participation
 from edge_agent.core.schedule import CommitmentSchedule
 from edge_agent.core.thermal import BuildingParameters
 
@@ -79,18 +80,21 @@ class TrajectoryGenerator:
                  step: float, campus_loop: bool = False, loop_time_constant: float = 600.0,
                  loop_authority: float = 0.3, settle_s: float = 300.0,
                  following: NDArray[np.bool_] | None = None,
-                 following_for: Callable[[CommitmentSchedule], NDArray[np.bool_]] | None = None
-                 ) -> None:
-        """``following``: the buildings that follow (default all); ``following_for``: how to
-        tell for each new schedule (edge_agent/core/saturation.py)."""
+                 following_for: Callable[[CommitmentSchedule], NDArray[np.bool_]] | None = None,
+                 participation: Participation | None = None) -> None:
+        """Who the sums count (edge_agent/core/saturation.py): ``participation``, tick by tick
+        from the ambient each ``reference`` is given (saturation, and who is cut off behind
+        it, as the buildings see it); else ``following`` (default all), or ``following_for``
+        each new schedule (fixed over the plan: the paper modes, as before)."""
         self.schedule = schedule
         self._model, self._leader, self._following_for = model, leader, following_for
-        if following is None and following_for is not None:
+        self.participation = participation
+        if participation is not None:
+            following = participation.following if participation.following.any() else None
+        elif following is None and following_for is not None:
             following = following_for(schedule)
         self.outside = NonFollowing(model, following, step)
         self.aggregate = CampusAggregate.from_model(model, leader, self.outside.mask)
-        self.sensitivity_kw_per_degc = float(np.sum(
-            model.tcl_count / (model.cop * model.resistance)))
         self.step_s = step
         self.campus_loop = campus_loop
         self.loop_time_constant = loop_time_constant
@@ -114,7 +118,8 @@ class TrajectoryGenerator:
         same_end = (schedule.end_s, schedule.recovery) == (self.schedule.end_s,
                                                            self.schedule.recovery)
         self.schedule = schedule
-        following = None if self._following_for is None else self._following_for(schedule)
+        following = None if self._following_for is None or self.participation is not None \
+            else self._following_for(schedule)
         if following is not None:
             self.outside.base = following
             self._sum_followers()
@@ -140,8 +145,10 @@ class TrajectoryGenerator:
             loop.baseline_ambient = ambient
         if before_event:
             return
-        baseline = loop.baseline_power_kw + self.sensitivity_kw_per_degc * (
-            ambient - loop.baseline_ambient)
+        # a building at its rated power draws no more as it gets warmer (saturation.py)
+        drawn = self._model.drawn_without_dr
+        baseline = loop.baseline_power_kw + float(np.sum(drawn(ambient)
+                                                         - drawn(loop.baseline_ambient)))
         delivered = baseline - campus_meter_kw
         change = self.schedule.changes[self.schedule.change_index(t)]
         settling = t < change.time_s + change.ramp_s + self.settle_s
@@ -153,20 +160,35 @@ class TrajectoryGenerator:
             bound = self.loop_authority * abs(commitment)
             loop.correction_kw = min(max(loop.correction_kw, -bound), bound)
 
+    def _update_participation(self, ambient: float | None) -> bool:
+        """Who follows after this ambient reading (None: no reading, hold); whether it
+        changed (the caller then sums S_a, S_b anew, for the recovery leg too)."""
+        if self.participation is None or ambient is None or \
+                not self.participation.update(ambient):
+            return False
+        following = self.participation.following
+        if not following.any():  # nobody can follow (the leader saturated): hold the sums
+            return False
+        self.outside.base = following
+        return True
+
     def reference(self, t: float, campus_meter_kw: float | None = None,
-                  ambient: float = 0.0, not_following: Mapping[int, float] | None = None,
+                  ambient: float | None = None, not_following: Mapping[int, float] | None = None,
                   rejoining: Mapping[int, float] | None = None) -> PlanReference:
         """The plan at time t; call once per control period, in time order.
+        ``ambient``: the leader's reading [°C] (None: none, the participation is held);
         ``not_following``: building index → metered kW of the buildings that said they do not
         follow at this tick (the campus meter's list; None: unknown, as before);
         ``rejoining``: those that follow again since shortly, with theirs."""
+        air = 0.0 if ambient is None else ambient
         commitment = self.schedule.level_at(t)
+        joined = self._update_participation(ambient)
         planned = self.recovery.commitment(t, commitment, self.comfort_index)
         if self.campus_loop:
-            self._update_loop(t, planned, campus_meter_kw, ambient)
+            self._update_loop(t, planned, campus_meter_kw, air)
         effective = planned + self.loop.correction_kw
-        changed = self.outside.update(not_following, ambient, self.comfort_index, self._rate,
-                                      committing=planned != 0.0, rejoining=rejoining)
+        changed = self.outside.update(not_following, air, self.comfort_index, self._rate,
+                                      committing=planned != 0.0, rejoining=rejoining) or joined
         if changed:
             self._sum_followers()
         outside_kw = self.outside.delivered_kw  # what the non-followers deliver themselves
@@ -200,10 +222,28 @@ def leader_trajectory(schedule: CommitmentSchedule, model: BuildingParameters, l
                       times: FloatArray, following: NDArray[np.bool_] | None = None
                       ) -> tuple[FloatArray, FloatArray]:
     """(ε_ref, ξ_ref) of the open-loop plan at uniformly spaced ``times``."""
-    step = float(times[1] - times[0]) if len(times) > 1 else 1.0
-    generator = TrajectoryGenerator(schedule, model, leader, step, following=following)
-    comfort, rate = np.empty(len(times)), np.empty(len(times))
-    for k, t in enumerate(times):
-        ref = generator.reference(float(t))
-        comfort[k], rate[k] = ref.comfort_index, ref.comfort_rate
+    comfort, rate, _ = participating_trajectory(schedule, model, leader, times,
+                                                following=following)
     return comfort, rate
+
+
+def participating_trajectory(schedule: CommitmentSchedule, model: BuildingParameters,
+                             leader: int, times: FloatArray,
+                             following: NDArray[np.bool_] | None = None,
+                             ambient: FloatArray | None = None,
+                             participation: Participation | None = None
+                             ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    """(ε_ref, ξ_ref, who the sums count (T, n)) of the open-loop plan at uniformly spaced
+    ``times``; with ``participation``, stepped on ``ambient`` (one value per time) as the
+    leader steps it on its readings."""
+    step = float(times[1] - times[0]) if len(times) > 1 else 1.0
+    generator = TrajectoryGenerator(schedule, model, leader, step, following=following,
+                                    participation=participation)
+    comfort, rate = np.empty(len(times)), np.empty(len(times))
+    counted = np.empty((len(times), len(model)), dtype=bool)
+    for k, t in enumerate(times):
+        ref = generator.reference(float(t), ambient=None if ambient is None
+                                  else float(ambient[k]))
+        comfort[k], rate[k] = ref.comfort_index, ref.comfort_rate
+        counted[k] = generator.outside.mask
+    return comfort, rate, counted

@@ -9,10 +9,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from edge_agent.core.saturation import participating, saturated
+from edge_agent.core.arrays import FloatArray
+from edge_agent.core.saturation import Participation
 from edge_agent.core.schedule import CommitmentSchedule
 from edge_agent.core.thermal import AmbientProfile, BuildingParameters
-from edge_agent.core.trajectory import leader_trajectory
+from edge_agent.core.trajectory import participating_trajectory
 
 
 @dataclass(frozen=True)
@@ -43,38 +44,51 @@ class Feasibility:
 def feasibility(schedule: CommitmentSchedule, model: BuildingParameters, leader: int,
                 ambient: AmbientProfile, step: float = 30.0, ramp_headroom: float = 0.05,
                 tail_s: float = 3600.0,
-                edges: tuple[NDArray[np.intp], NDArray[np.intp]] | None = None) -> Feasibility:
+                edges: tuple[NDArray[np.intp], NDArray[np.intp]] | None = None,
+                history_s: float = 3600.0) -> Feasibility:
     """The feasibility ceiling: no building may need negative power, more than its rated power,
-    or a ramp beyond (1 − headroom)·ū, anywhere on the consensus trajectory of the schedule.
+    or a ramp beyond (1 − headroom)·ū, anywhere on the consensus trajectory of the schedule,
+    over the event and the ``tail_s`` after it (the plan still moves every building's share
+    as ε_ref relaxes; the recovery leg is checked by ``rebound.plan_recovery``).
 
     Everything is linear in the schedule's scale, so one unit-scaled trajectory gives the
-    ceiling as the minimum over buildings and time of limit/requirement.  Buildings saturated
-    at the event's warmest ambient, and those cut off behind them (``edges`` = the graph's
-    source, target arrays), do not follow: the others carry the commitment
-    (edge_agent/core/saturation.py).  The recovery leg is checked by ``rebound.plan_recovery``.
+    ceiling as the minimum over buildings and time of limit/requirement.  Who follows changes
+    in time as the leader's does (edge_agent/core/saturation.py ``Participation``, stepped on
+    the forecast from ``history_s`` before the event for its hysteresis): a building counts
+    while it is neither saturated nor cut off behind a saturated one (``edges`` = the graph's
+    source, target arrays; without them every building is taken to hear the leader), and the
+    others carry the commitment.  At the tick who follows changes, the followers' shares step:
+    they take the step up at their ramp limit within a tick or two, a transient the ramp
+    check leaves out (it would bind any schedule at 1/step).
     """
     peak = schedule.peak_kw
     unit = schedule.scaled(1.0 / peak) if peak > 0 else schedule
     unit = unit.model_copy(update={"recovery": unit.recovery.model_copy(
         update={"enabled": False})})
     times = np.arange(schedule.start_s, schedule.end_s + tail_s, step)
-    hottest = float(np.max(ambient(times)))
-    if edges is None:  # no graph given: only the saturated themselves drop out
-        hot = saturated(model, hottest)
-        following, lost = ~hot, np.zeros(len(model), dtype=bool)
-    else:
-        following, hot, lost = participating(model, hottest, *edges, leader)
-    comfort, rate = leader_trajectory(unit, model, leader, times, following)
+    air = ambient(times)
+    source, target = edges if edges is not None else (
+        np.full(len(model) - 1, leader, dtype=np.intp),
+        np.array([i for i in range(len(model)) if i != leader], dtype=np.intp))
+    since = schedule.start_s - history_s
+    comfort, rate, _ = participating_trajectory(
+        unit, model, leader, times, ambient=air,
+        participation=_warmed(model, source, target, leader, ambient, since, times[0], step))
+    following, hot, lost = _participation_over(
+        _warmed(model, source, target, leader, ambient, since, times[0], step), air)
     reduction = model.reduction_for_state(comfort[:, None], rate[:, None])  # (T, n) per unit
-    reduction = np.where(following, reduction, 0.0)
-    baseline = model.counterfactual_power(ambient(times)[:, None])
     reduction_rate = np.gradient(reduction, step, axis=0)
+    switched = np.zeros(len(times), dtype=bool)
+    switched[1:] = np.any(following[1:] != following[:-1], axis=1)
+    steady = following & ~(switched | np.r_[switched[1:], False])[:, None]
+    reduction = np.where(following, reduction, 0.0)
+    baseline = model.counterfactual_power(air[:, None])
     with np.errstate(divide="ignore", invalid="ignore"):
         limits = {
             "zero power": np.where(reduction > 1e-12, baseline / reduction, np.inf),
             "rated power": np.where(reduction < -1e-12, (model.max_power - baseline) / -reduction,
                                     np.inf),
-            "ramp limit": np.where(np.abs(reduction_rate) > 1e-15,
+            "ramp limit": np.where(steady & (np.abs(reduction_rate) > 1e-15),
                                    (1 - ramp_headroom) * model.ramp_limit
                                    / np.abs(reduction_rate), np.inf),
         }
@@ -84,12 +98,35 @@ def feasibility(schedule: CommitmentSchedule, model: BuildingParameters, leader:
         if values[index] < best_value:
             best_name, best_value, best_index = name, float(values[index]), (int(index[0]),
                                                                             int(index[1]))
-    ceiling = max(best_value, 0.0) if following.any() else 0.0
+    in_event = times < schedule.end_s
+    ceiling = max(best_value, 0.0) if following[in_event].any(axis=1).all() else 0.0
     return Feasibility(feasible=peak <= ceiling, ceiling_kw=ceiling,
                        binding_building=model.ids[best_index[1]], binding_limit=best_name,
                        binding_time_s=float(times[best_index[0]]), peak_kw=peak,
                        saturated=_names(model.ids, hot), cut_off=_names(model.ids, lost),
-                       peak_ambient_c=hottest)
+                       peak_ambient_c=float(np.max(air)))
+
+
+def _warmed(model: BuildingParameters, source: NDArray[np.intp], target: NDArray[np.intp],
+            leader: int, ambient: AmbientProfile, from_s: float, to_s: float, step: float
+            ) -> Participation:
+    """The leader's ``Participation`` stepped on the ambient from ``from_s`` to ``to_s``."""
+    who = Participation(model, source, target, leader)
+    for before in ambient(np.arange(from_s, to_s, step)):
+        who.update(float(before))
+    return who
+
+
+def _participation_over(who: Participation, air: FloatArray
+                        ) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.bool_]]:
+    """Who follows at each ambient of ``air`` (T, n), and who saturates or is cut off at
+    some of them."""
+    following = np.empty((len(air), len(who.following)), dtype=bool)
+    hot, lost = who.saturated.copy(), who.cut_off.copy()
+    for k, a in enumerate(air):
+        who.update(float(a))
+        following[k], hot, lost = who.following, hot | who.saturated, lost | who.cut_off
+    return following, hot, lost
 
 
 def _names(ids: tuple[str, ...], mask: NDArray[np.bool_]) -> tuple[str, ...]:

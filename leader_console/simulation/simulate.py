@@ -117,9 +117,11 @@ class SimulationResult:
     reference: FloatArray  # (T, 2) ε_ref, ξ_ref
     commitment: FloatArray  # (T,) R*
     effective_commitment: FloatArray  # (T,) R* + campus-loop correction
-    counterfactual: FloatArray  # (T, n) power that holds the setpoint (true plant)
+    counterfactual: FloatArray  # (T, n) power that holds the setpoint, at most rated (true)
     guard: NDArray[np.int8]  # (T, n) comfort guard overriding DR (+1 too warm, −1 too cold)
     isolated: NDArray[np.bool_]  # (T, n) no live source: returning to baseline
+    counted: NDArray[np.bool_]  # (T, n) the leader's sums S_a, S_b count the building
+    saturated: NDArray[np.bool_]  # (T, n) the building's own saturation state (its core's)
     wall_time_s: float = 0.0
 
     @property
@@ -167,6 +169,8 @@ class _Trace:
     reference: FloatArray  # (T, 2)
     commitment: FloatArray  # (T,)
     effective: FloatArray  # (T,)
+    counted: NDArray[np.bool_]  # the leader's sums count each building
+    saturated: NDArray[np.bool_]  # each building's own saturation state
 
     @classmethod
     def empty(cls, steps: int, n: int) -> _Trace:
@@ -175,7 +179,8 @@ class _Trace:
                    guard=np.zeros((steps, n), dtype=np.int8),
                    isolated=np.zeros((steps, n), dtype=bool), delta_hat=np.empty((steps, n, 2)),
                    reference=np.empty((steps, 2)), commitment=np.empty(steps),
-                   effective=np.empty(steps))
+                   effective=np.empty(steps), counted=np.zeros((steps, n), dtype=bool),
+                   saturated=np.zeros((steps, n), dtype=bool))
 
     def store(self, k: int, temperature: FloatArray, measured: FloatArray, power: FloatArray,
               result: StepResult, ref: PlanReference, effective: float) -> None:
@@ -236,7 +241,8 @@ def simulate(campus: Campus, schedule: CommitmentSchedule,
         schedule, model, campus.leader, h, campus_loop=mode.campus_loop,
         loop_time_constant=control.campus_loop_time_constant,
         loop_authority=control.campus_loop_authority,
-        following=following)
+        following=following if mode.from_paper else None,
+        participation=None if mode.from_paper else leader_participation(model, graph))
 
     t0 = schedule.start_s - options.lead_s
     tail = options.tail_s + (recovery_tail_s(schedule, model, campus.leader, campus.ambient,
@@ -261,6 +267,7 @@ def simulate(campus: Campus, schedule: CommitmentSchedule,
         result = core.step(measured, power, ambient[k], shared[sources], ref, outages.alive(t))
         trace.store(k, plant.temperature, measured, power, result, ref,
                     generator.effective_commitment_kw)
+        trace.counted[k], trace.saturated[k] = generator.outside.mask, core.saturated
         plant.step(result.ramp, ambient_mid[k], h)
         shared = result.shared
         if progress is not None and k % report_every == 0:
@@ -277,8 +284,17 @@ def simulate(campus: Campus, schedule: CommitmentSchedule,
         power=trace.power, ramp=trace.ramp, comfort_index=comfort, comfort_rate=rate,
         consensus_estimate=trace.delta_hat, reference=trace.reference,
         commitment=trace.commitment, effective_commitment=trace.effective,
-        counterfactual=truth.counterfactual_power(ambient[:, None]), guard=trace.guard,
-        isolated=trace.isolated, wall_time_s=time.perf_counter() - started)
+        counterfactual=truth.drawn_without_dr(ambient[:, None]), guard=trace.guard,
+        isolated=trace.isolated, counted=trace.counted, saturated=trace.saturated,
+        wall_time_s=time.perf_counter() - started)
+
+
+def leader_participation(model: BuildingParameters, graph: CommunicationGraph
+                         ) -> saturation.Participation:
+    """Who the leader's sums count, tick by tick as the buildings saturate (the same
+    hysteresis on the same ambient).  The paper's mode keeps its behaviour: who follows at
+    the event's warmest ambient (``following_for``), fixed over the plan."""
+    return saturation.Participation(model, graph.source, graph.target, graph.leader)
 
 
 def following_for(campus: Campus, schedule: CommitmentSchedule) -> NDArray[np.bool_]:
