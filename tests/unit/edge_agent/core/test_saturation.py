@@ -10,7 +10,7 @@ import pytest
 from campus_files import heat_wave_file
 from campus_time import at, scenario_schedule
 
-from edge_agent.config.campus import parse_campus
+from edge_agent.config.campus import CampusConfig, parse_campus
 from edge_agent.core import saturation
 from edge_agent.core.recovery import RecoveryChoice
 from edge_agent.core.schedule import CommitmentSchedule
@@ -96,3 +96,30 @@ def test_the_leaders_generator_asks_who_follows_for_each_plan(tmp_path: Path) ->
     assert generator.aggregate.slope_capacity == pytest.approx(float(np.sum(flexibility)))
     generator.replace_schedule(scenario_schedule("A"))  # 16:00, 38 °C
     assert generator.aggregate.slope_capacity == pytest.approx(float(np.sum(flexibility[:3])))
+
+
+
+def test_the_leaders_live_count_follows_its_ambient_readings(campus_config: CampusConfig,
+                                                            campus: Campus) -> None:
+    """What the edge agent's leader runs outside the paper's mode (saturation.Participation
+    in its generator): the sums change at the reading that saturates B3 and B4 (B5 cut off
+    behind B4), hold without a reading (a resumed leader's missed ticks), and come back only
+    below the release threshold (hysteresis)."""
+    from edge_agent.core.trajectory import TrajectoryGenerator
+
+    participation = saturation.Participation.of_campus(campus_config)
+    generator = TrajectoryGenerator(scenario_schedule("A"), campus.params, campus.leader, 5.0,
+                                    participation=participation)
+    flexibility = campus.params.flexibility
+    t = at("16:00")
+    generator.reference(t, ambient=30.0)
+    assert generator.aggregate.slope_capacity == pytest.approx(float(np.sum(flexibility)))
+    generator.reference(t + 5.0, ambient=38.0)
+    assert generator.aggregate.slope_capacity == pytest.approx(float(np.sum(flexibility[:3])))
+    assert list(np.flatnonzero(participation.cut_off)) == [5]
+    generator.reference(t + 10.0)  # no reading: held
+    assert generator.aggregate.slope_capacity == pytest.approx(float(np.sum(flexibility[:3])))
+    generator.reference(t + 15.0, ambient=36.3)  # B3 released (< 37.25), B4 not (> 36.25)
+    assert generator.aggregate.slope_capacity == pytest.approx(float(np.sum(flexibility[:4])))
+    generator.reference(t + 20.0, ambient=36.2)
+    assert generator.aggregate.slope_capacity == pytest.approx(float(np.sum(flexibility)))
