@@ -57,6 +57,7 @@ class LeaderReference:
         self._resumed = checkpoint is None
         self._index = {b: i for i, b in enumerate(generator.model_ids)}
         self._outside: frozenset[str] = frozenset()  # left out of the trajectory's sums
+        self._dropped: tuple[tuple[str, ...], tuple[str, ...]] = ((), ())  # live count
 
     def followed_at(self, t: float) -> tuple[int, float]:
         """(plan version, R*(t)) of the plan followed so far: what the campus meter records."""
@@ -99,6 +100,20 @@ class LeaderReference:
                              ", ".join(sorted(outside)) or "none")
             self._outside = outside
 
+    def _log_participation(self, t: float, ambient: float) -> None:
+        """Once per change: who the live count leaves out (saturated, cut off behind them)."""
+        who = self.generator.participation
+        if who is None:
+            return
+        ids = self.generator.model_ids
+        saturated, cut_off = (tuple(ids[j] for j in mask.nonzero()[0])
+                              for mask in (who.saturated, who.cut_off))
+        if (saturated, cut_off) != self._dropped:
+            self.log.warning("%s: at %.1f °C saturated: %s; cut off behind them: %s "
+                             "(the trajectory's sums count the others)", self.calendar.format(t),
+                             ambient, ", ".join(saturated) or "none", ", ".join(cut_off) or "none")
+            self._dropped = (saturated, cut_off)
+
     def _observe_weather(self, t: float, ambient: float, measured: bool) -> None:
         if self.weather is None:
             return
@@ -136,6 +151,7 @@ class LeaderReference:
         plan = self.generator.reference(t, campus_meter_kw=meter_kw, ambient=ambient,
                                         not_following=not_following, rejoining=rejoining)
         self._log_outside(t)
+        self._log_participation(t, ambient)
         if self.checkpoint is not None:
             self.checkpoint.save(capture(self.generator, self.plan_version, t,
                                          self.checkpoint.digest))

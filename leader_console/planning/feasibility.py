@@ -26,9 +26,10 @@ class Feasibility:
     binding_limit: str  # "zero power", "rated power" or "ramp limit"
     binding_time_s: float
     peak_kw: float
+    # at some instant of the event and the hour after (the leader counts each out then)
     saturated: tuple[str, ...] = ()  # baseline above rated power: cannot follow
     cut_off: tuple[str, ...] = ()  # hear the leader only through saturated buildings
-    peak_ambient_c: float = float("nan")  # the warmest ambient of the event
+    peak_ambient_c: float = float("nan")  # the warmest ambient evaluated
 
     def saturation_note(self) -> str:
         """'' or who cannot follow at this ambient and why, in one line."""
@@ -71,10 +72,10 @@ def feasibility(schedule: CommitmentSchedule, model: BuildingParameters, leader:
         np.full(len(model) - 1, leader, dtype=np.intp),
         np.array([i for i in range(len(model)) if i != leader], dtype=np.intp))
     since = schedule.start_s - history_s
-    comfort, rate, _ = participating_trajectory(
+    comfort, rate, following = participating_trajectory(
         unit, model, leader, times, ambient=air,
         participation=_warmed(model, source, target, leader, ambient, since, times[0], step))
-    following, hot, lost = _participation_over(
+    hot, lost = _dropping_out(
         _warmed(model, source, target, leader, ambient, since, times[0], step), air)
     reduction = model.reduction_for_state(comfort[:, None], rate[:, None])  # (T, n) per unit
     reduction_rate = np.gradient(reduction, step, axis=0)
@@ -99,7 +100,9 @@ def feasibility(schedule: CommitmentSchedule, model: BuildingParameters, leader:
             best_name, best_value, best_index = name, float(values[index]), (int(index[0]),
                                                                             int(index[1]))
     in_event = times < schedule.end_s
-    ceiling = max(best_value, 0.0) if following[in_event].any(axis=1).all() else 0.0
+    # nobody left to follow at some instant of the event (the leader saturated): no ceiling
+    nobody = hot[leader] or not following[in_event].any(axis=1).all()
+    ceiling = 0.0 if nobody else max(best_value, 0.0)
     return Feasibility(feasible=peak <= ceiling, ceiling_kw=ceiling,
                        binding_building=model.ids[best_index[1]], binding_limit=best_name,
                        binding_time_s=float(times[best_index[0]]), peak_kw=peak,
@@ -117,16 +120,14 @@ def _warmed(model: BuildingParameters, source: NDArray[np.intp], target: NDArray
     return who
 
 
-def _participation_over(who: Participation, air: FloatArray
-                        ) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.bool_]]:
-    """Who follows at each ambient of ``air`` (T, n), and who saturates or is cut off at
-    some of them."""
-    following = np.empty((len(air), len(who.following)), dtype=bool)
+def _dropping_out(who: Participation, air: FloatArray
+                  ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """Who saturates, and who is cut off behind them, at some ambient of ``air``."""
     hot, lost = who.saturated.copy(), who.cut_off.copy()
-    for k, a in enumerate(air):
+    for a in air:
         who.update(float(a))
-        following[k], hot, lost = who.following, hot | who.saturated, lost | who.cut_off
-    return following, hot, lost
+        hot, lost = hot | who.saturated, lost | who.cut_off
+    return hot, lost
 
 
 def _names(ids: tuple[str, ...], mask: NDArray[np.bool_]) -> tuple[str, ...]:
