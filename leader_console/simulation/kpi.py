@@ -1,7 +1,8 @@
 """Key performance indicators of a DR event (BOPTEST / CityLearn conventions, docs/design.md).
 
 Baseline.  The counterfactual is the power that holds each building's setpoint at the same
-ambient (eq. 1 at steady state with the plant's true parameters), aligned to the building's
+ambient (eq. 1 at steady state with the plant's true parameters; at most its rated power, what
+a saturated building draws without DR: edge_agent/core/saturation.py), aligned to the building's
 metered power over the 10 minutes before the event (a utility's day-of adjustment): a building
 that sat a little off its setpoint before the event, e.g. because of a quantized thermostat, is
 not paid for that offset.
