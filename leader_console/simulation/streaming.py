@@ -161,7 +161,7 @@ class KpiStream:
         self._count = 0
         params = self.params
         temperature, power = self.temperature[:m], self.power[:m]
-        counterfactual = params.counterfactual_power(self.ambient[lo:hi, None])
+        counterfactual = params.drawn_without_dr(self.ambient[lo:hi, None])
         comfort = params.comfort_index(temperature)
         self._pre_event(lo, hi, power, counterfactual, comfort)
         if self.offset is None:  # before the event: the offset is added in finish()
