@@ -36,7 +36,7 @@ from edge_agent.core.schedule import CommitmentSchedule
 from edge_agent.core.thermal import AmbientProfile, BuildingParameters
 from edge_agent.core.trajectory import TrajectoryGenerator
 from edge_agent.core.weather import WeatherSource
-from edge_agent.leader import IDLE_SCHEDULE, LeaderReference
+from edge_agent.leader import IDLE_SCHEDULE, ExcludedDuring, LeaderReference
 from edge_agent.leader_checkpoint import LeaderCheckpointFile
 from edge_agent.link import AgentLink
 from edge_agent.net.wire import Decoder
@@ -100,20 +100,21 @@ class EdgeAgent:
             campus_loop=self.mode.campus_loop, latest_plausible_s=self._latest_plausible_s,
             stale_after_s=max(settings.stale_after_s,
                               3.0 * self.step_s / settings.clock.time_scale), log=self.log,
-            campus_digest=campus_digest(campus))
+            campus_digest=campus_digest(campus), leader_id=campus.leader)
         leader = None
         if self.is_leader:
             weather = settings.weather or WeatherSource(AmbientProfile.of_campus(campus))
+            excluded = ExcludedDuring(campus.ids, campus.calendar)
             leader = LeaderReference(TrajectoryGenerator(
                 settings.schedule or IDLE_SCHEDULE, params, graph.leader, self.step_s,
                 campus_loop=self.mode.campus_loop,
                 loop_time_constant=campus.control.campus_loop_time_constant,
                 loop_authority=campus.control.campus_loop_authority,
-                following_for=saturation.for_campus(campus, weather.ambient)),
+                following_for=saturation.for_campus(campus, weather.ambient, excluded)),
                 self.link, self.mode.campus_loop, self.log,
                 None if settings.leader_state is None else LeaderCheckpointFile(
                     settings.leader_state, campus_digest(campus), self.log),
-                campus.calendar, weather)
+                campus.calendar, weather, excluded)
         observer_file = None
         if settings.observer_state is not None and self.mode.estimator == "meter":
             observer_file = ObserverCheckpointFile(settings.observer_state, self.log)
@@ -121,7 +122,8 @@ class EdgeAgent:
         self.reading_guard = ReadingGuard(float(model.max_power[0]), settings.reading_guard,
                                           nominal=lambda ambient: nominal_reading(model, ambient))
         self.tick = ControlTick(building, self.model, self.core, plant, self.link, leader,
-                                self._deadline, observer_file, self.reading_guard)
+                                self._deadline, observer_file, self.reading_guard,
+                                campus.calendar)
         self.dashboard: DashboardFeed | None = None
         if dashboard is not None:
             # measured lazy import: rerun costs every agent ~67 MB and ~0.7 s

@@ -11,10 +11,15 @@ from __future__ import annotations
 
 import logging
 import threading
+from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 from edge_agent.clock.calendar import UTC, CampusCalendar
+from edge_agent.core.arrays import BoolArray
 from edge_agent.core.consensus import PlanReference
+from edge_agent.core.participation import Exclusions, excluded_during
 from edge_agent.core.schedule import Change, CommitmentSchedule
 from edge_agent.core.trajectory import TrajectoryGenerator
 from edge_agent.core.weather import LiveReading, WeatherSource
@@ -23,6 +28,27 @@ from edge_agent.link import AgentLink
 
 MAX_RESUME_GAP_S = 6 * 3600.0  # a checkpoint older than this is of another run, not a restart
 IDLE_SCHEDULE = CommitmentSchedule(changes=(Change(time_s=0.0, level_kw=0.0, ramp_s=0.0),))
+
+
+class ExcludedDuring:
+    """``schedule ↦ the buildings excluded from its event`` under the plan the leader follows
+    (what its trajectory generator asks of each new plan, with the saturated: saturation.py);
+    the leader sets ``exclusions`` before it hands the generator a new schedule."""
+
+    def __init__(self, ids: Sequence[str], calendar: CampusCalendar) -> None:
+        self.ids, self.calendar = tuple(ids), calendar
+        self.exclusions: Exclusions = ()
+
+    def __call__(self, schedule: CommitmentSchedule) -> BoolArray | None:
+        if not self.exclusions:
+            return None
+        return excluded_during(self.exclusions, self.ids, schedule.start_s, schedule.end_s,
+                               self.calendar)
+
+    def names(self, schedule: CommitmentSchedule) -> list[str]:
+        mask = self(schedule)
+        return [] if mask is None else [b for b, m in zip(self.ids, np.asarray(mask),
+                                                          strict=True) if m]
 
 
 @dataclass(frozen=True)
@@ -40,7 +66,8 @@ class LeaderReference:
 
     def __init__(self, generator: TrajectoryGenerator, link: AgentLink, campus_loop: bool,
                  log: logging.Logger, checkpoint: LeaderCheckpointFile | None = None,
-                 calendar: CampusCalendar = UTC, weather: WeatherSource | None = None) -> None:
+                 calendar: CampusCalendar = UTC, weather: WeatherSource | None = None,
+                 excluded: ExcludedDuring | None = None) -> None:
         """``checkpoint``: the accepted plan and the trajectory's state, saved every tick and
         resumed at the first (a restarted leader needs no console to resend its plan);
         ``weather``: what the feasibility of a new plan evaluates (fed the leader's own
@@ -57,6 +84,12 @@ class LeaderReference:
         self._resumed = checkpoint is None
         self._index = {b: i for i, b in enumerate(generator.model_ids)}
         self._outside: frozenset[str] = frozenset()  # left out of the trajectory's sums
+        self.excluded = excluded or ExcludedDuring(generator.model_ids, calendar)
+
+    @property
+    def exclusions(self) -> Exclusions:
+        """The exclusions of the plan it follows."""
+        return self.excluded.exclusions
 
     def followed_at(self, t: float) -> tuple[int, float]:
         """(plan version, R*(t)) of the plan followed so far: what the campus meter records."""
@@ -73,6 +106,7 @@ class LeaderReference:
             self.log.warning("leader state of %s not resumed at %s (a checkpoint from another "
                              "run)", show(saved.campus_time_s), show(t))
             return
+        self.excluded.exclusions = saved.exclusions  # before: the generator asks for them
         missed = resume(self.generator, saved, t, self.generator.step_s)
         self.plan_version = saved.plan_version
         self.log.warning("leader state resumed: plan v%d (%s), ε_ref %.4f at %s, advanced over "
@@ -84,10 +118,13 @@ class LeaderReference:
         plan = self.link.take_plan()
         # not newer than the resumed one: the same plan again (a console's cache)
         if plan is not None and plan.plan_version > self.plan_version:
+            self.excluded.exclusions = plan.exclusions  # before: the generator asks for them
             self.generator.replace_schedule(plan.schedule)
             self.plan_version = plan.plan_version
-            self.log.info("plan v%d from %s: %s", plan.plan_version, plan.sender,
-                          plan.schedule.describe(self.calendar))
+            self.log.info("plan v%d from %s: %s%s", plan.plan_version, plan.sender,
+                          plan.schedule.describe(self.calendar),
+                          "" if not plan.exclusions else "; excluded " + ", ".join(
+                              e.describe() for e in plan.exclusions))
 
     def _log_outside(self, t: float) -> None:
         ids = self.generator.model_ids
@@ -116,7 +153,9 @@ class LeaderReference:
             self._resume(t)
         self._observe_weather(t, ambient, outdoor_air_measured)
         self._apply_newest_plan()
-        self.link.set_accepted(self.plan_version, self.generator.schedule, k, t)
+        self.link.set_accepted(self.plan_version, self.generator.schedule, k, t,
+                               self.exclusions)
+        self.link.publish_participation(self.plan_version, self.exclusions, k, t)
         meter_kw: float | None = None
         meter_lag: int | None = None
         not_following: dict[int, float] | None = None
@@ -138,5 +177,5 @@ class LeaderReference:
         self._log_outside(t)
         if self.checkpoint is not None:
             self.checkpoint.save(capture(self.generator, self.plan_version, t,
-                                         self.checkpoint.digest))
+                                         self.checkpoint.digest, self.exclusions))
         return LeaderInputs(plan=plan, meter_kw=meter_kw, meter_lag=meter_lag, stale=stale)

@@ -22,6 +22,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from edge_agent.core.participation import Exclusion, Exclusions
 from edge_agent.core.schedule import CommitmentSchedule
 from edge_agent.core.trajectory import TrajectoryGenerator
 
@@ -39,17 +40,19 @@ class LeaderCheckpoint(BaseModel):
     baseline_power_kw: float | None
     baseline_ambient: float
     previous_effective_kw: float | None
+    # the plan's exclusions (edge_agent/core/participation.py); none in an older checkpoint
+    exclusions: tuple[Exclusion, ...] = ()
 
 
-def capture(generator: TrajectoryGenerator, plan_version: int, campus_time_s: float, digest: str
-            ) -> LeaderCheckpoint:
+def capture(generator: TrajectoryGenerator, plan_version: int, campus_time_s: float, digest: str,
+            exclusions: Exclusions = ()) -> LeaderCheckpoint:
     loop = generator.loop
     return LeaderCheckpoint(
         campus_digest=digest, plan_version=plan_version, schedule=generator.schedule,
         campus_time_s=campus_time_s, comfort_index=float(generator.comfort_index),
         correction_kw=float(loop.correction_kw), baseline_power_kw=loop.baseline_power_kw,
         baseline_ambient=float(loop.baseline_ambient),
-        previous_effective_kw=generator._previous_effective)
+        previous_effective_kw=generator._previous_effective, exclusions=exclusions)
 
 
 def resume(generator: TrajectoryGenerator, checkpoint: LeaderCheckpoint, next_tick_s: float,

@@ -19,6 +19,7 @@ import numpy as np
 import zenoh
 
 from edge_agent.core.consensus import StepResult
+from edge_agent.core.participation import Exclusions
 from edge_agent.core.schedule import CommitmentSchedule
 from edge_agent.inbox import TickInbox
 from edge_agent.net import keys
@@ -29,7 +30,9 @@ from edge_agent.net.wire import (
     CampusMeter,
     Decoder,
     LeaderPlan,
+    Participation,
     PowerReading,
+    plan_version_for,
 )
 from edge_agent.plant.base import Measurement
 
@@ -40,10 +43,12 @@ class AgentLink:
     def __init__(self, session: zenoh.Session, campus: str, building: str,
                  neighbours: Sequence[str], *, leader: bool, campus_loop: bool,
                  latest_plausible_s: Callable[[], float], stale_after_s: float,
-                 log: logging.Logger, campus_digest: str | None = None) -> None:
+                 log: logging.Logger, campus_digest: str | None = None,
+                 leader_id: str | None = None) -> None:
         """``neighbours``: one per in-edge, in core order; ``latest_plausible_s``: the newest
         campus time an honest sender can be at now; ``stale_after_s``: wall s without a
-        message before a neighbour is dropped."""
+        message before a neighbour is dropped; ``leader_id``: the campus leader, whose
+        exclusions every agent hears (None: none heard)."""
         self.session, self.campus, self.building = session, campus, building
         self.neighbours = list(neighbours)
         self.leader, self.campus_loop = leader, campus_loop
@@ -58,9 +63,14 @@ class AgentLink:
         self._pending_plan: LeaderPlan | None = None
         self._taken_version = -1
         self._plan_lock = threading.Lock()
-        self._seq = {"state": 0, "power": 0, "accepted": 0}
-        # the leader: (version, schedule, tick, campus time) it follows, for its queryable
-        self._accepted: tuple[int, CommitmentSchedule, int, float] | None = None
+        self._seq = {"state": 0, "power": 0, "accepted": 0, "participation": 0}
+        # the leader: (version, schedule, tick, campus time, exclusions) it follows, for its
+        # queryable
+        self._accepted: tuple[int, CommitmentSchedule, int, float, Exclusions] | None = None
+        # the leader's newest exclusions (every agent; None: not heard yet, so nobody is
+        # excluded: a plan without exclusions runs as before)
+        self.participation: Participation | None = None
+        self.leader_id = leader_id
         self._declared: list[Any] = []
         self._tokens: dict[str, bool] = {s: True for s in self.neighbours}
 
@@ -94,6 +104,29 @@ class AgentLink:
                                           if self._pending_plan else -1):
                 self._pending_plan = message
 
+    def _on_participation(self, sample: zenoh.Sample) -> None:
+        message = self.decoder.decode(sample.payload.to_bytes(), Participation,
+                                      str(sample.key_expr), expected_sender=self.leader_id,
+                                      not_after_s=self._latest_plausible_s())
+        if message is not None:
+            self.participation = message  # one reference, replaced whole
+
+    @property
+    def exclusions(self) -> Exclusions:
+        """The leader's exclusions as last heard (none before the first)."""
+        heard = self.participation
+        return () if heard is None else heard.exclusions
+
+    def publish_participation(self, version: int, exclusions: Exclusions, tick: int,
+                              t: float) -> None:
+        """The leader: the exclusions of the plan it follows, for every agent."""
+        message = Participation(sender=self.building, seq=self._seq["participation"],
+                                tick=tick, campus_time_s=t, wall_time_s=time.time(),
+                                plan_version=version, exclusions=exclusions,
+                                campus_digest=self.digest)
+        self._seq["participation"] += 1
+        self._participation_pub.put(message.encode())
+
     def _on_alive(self, source: str) -> Any:
         def callback(sample: zenoh.Sample) -> None:
             alive = sample.kind == zenoh.SampleKind.PUT
@@ -107,18 +140,19 @@ class AgentLink:
         accepted = self._accepted  # one reference, replaced whole by the control thread
         if accepted is None:
             return None
-        version, schedule, tick, t = accepted
+        version, schedule, tick, t, exclusions = accepted
         with self._plan_lock:
             seq = self._seq["accepted"]
             self._seq["accepted"] += 1
-        return AcceptedPlan(sender=self.building, seq=seq, tick=tick, campus_time_s=t,
-                            wall_time_s=time.time(), plan_version=version, schedule=schedule,
+        return AcceptedPlan(schema_version=plan_version_for(exclusions), sender=self.building,
+                            seq=seq, tick=tick, campus_time_s=t, wall_time_s=time.time(),
+                            plan_version=version, schedule=schedule, exclusions=exclusions,
                             campus_digest=self.digest).encode()
 
     def set_accepted(self, version: int, schedule: CommitmentSchedule, tick: int,
-                     t: float) -> None:
+                     t: float, exclusions: Exclusions = ()) -> None:
         """The plan the leader follows from tick ``tick`` on (what its queryable answers)."""
-        self._accepted = (version, schedule, tick, t)
+        self._accepted = (version, schedule, tick, t, exclusions)
 
     # --- reading -------------------------------------------------------------------------
     def take_plan(self) -> LeaderPlan | None:
@@ -149,6 +183,11 @@ class AgentLink:
         self._power_pub = session.declare_publisher(keys.building_power(campus, self.building))
         self._declared.append(session.liveliness().declare_token(
             keys.building_alive(campus, self.building)))
+        if self.leader_id is not None:  # the leader's exclusions (its own, too: one path)
+            key = keys.participation(campus, self.leader_id)
+            if self.leader:
+                self._participation_pub = session.declare_publisher(key)
+            self._declared.append(session.declare_subscriber(key, self._on_participation))
         sources = sorted(set(self.neighbours))
         for source in sources:
             key = keys.building_state(campus, source)
@@ -174,8 +213,10 @@ class AgentLink:
     def publish_state(self, tick: int, t: float, shared: Sequence[float], reading: Measurement,
                       ramp: float, measured_comfort: float, result: StepResult | None,
                       stale: list[str], plan_version: int | None,
-                      commitment_kw: float | None, fault: str | None = None) -> None:
+                      commitment_kw: float | None, fault: str | None = None,
+                      excluded: bool = False) -> None:
         message = BuildingState(
+            schema_version=3 if excluded else 2, excluded=excluded,  # v2 unless excluded
             sender=self.building, seq=self._seq["state"], tick=tick, campus_time_s=t,
             wall_time_s=time.time(), comfort_index=shared[0], comfort_rate=shared[1],
             input_effect=shared[2], following=shared[3], temperature_c=reading.temperature_c,

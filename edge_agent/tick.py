@@ -6,6 +6,12 @@
 3. the leader takes its reference (:mod:`edge_agent.leader`);
 4. ``core.step`` → ramp, shared row; command the ramp; publish the state of tick k.
 
+On a local day the leader's exclusions name this building (edge_agent/core/participation.py)
+it is a declared non-follower: ``following = 0`` in its power reading and state, its core
+holds its baseline, and the plant is released instead of commanded, so a BMS plant writes
+nothing at its priority (it relinquishes once if it held the slot when the day began, and
+never takes it while excluded; its heartbeat keeps running: the agent is alive and says so).
+
 Tick −1 only publishes the initial state (measured ε, 0, 0, 1), as the simulator's initial rows.
 """
 
@@ -19,6 +25,7 @@ from collections.abc import Callable
 import numpy as np
 
 from edge_agent.checkpoint import ObserverCheckpointFile
+from edge_agent.clock.calendar import UTC, CampusCalendar
 from edge_agent.core.consensus import (
     SHARED_COLUMNS,
     ConsensusCore,
@@ -26,6 +33,7 @@ from edge_agent.core.consensus import (
     StepResult,
     initial_row,
 )
+from edge_agent.core.participation import excluded_at
 from edge_agent.core.thermal import BuildingParameters
 from edge_agent.leader import LeaderInputs, LeaderReference
 from edge_agent.link import AgentLink
@@ -41,9 +49,11 @@ class ControlTick:
                  plant: Plant, link: AgentLink, leader: LeaderReference | None,
                  deadline: Callable[[float], float],
                  observer_file: ObserverCheckpointFile | None = None,
-                 reading_guard: ReadingGuard | None = None) -> None:
+                 reading_guard: ReadingGuard | None = None,
+                 calendar: CampusCalendar = UTC) -> None:
         """``deadline(t)``: the wall time until which the tick at campus time t waits;
-        ``reading_guard``: what judges the plant's readings (edge_agent/reading_guard.py)."""
+        ``reading_guard``: what judges the plant's readings (edge_agent/reading_guard.py);
+        ``calendar``: the campus's local days, which the exclusions name."""
         self.building, self.model, self.core, self.plant = building, model, core, plant
         self.link, self.leader, self.deadline = link, leader, deadline
         self.observer_file = observer_file
@@ -53,6 +63,8 @@ class ControlTick:
         self.reading_guard = reading_guard or ReadingGuard(float(model.max_power[0]))
         self.fault: str | None = None  # the reading guard's verdict, published in the state
         self._following = True
+        self.calendar = calendar
+        self.excluded = False  # the leader's exclusions name this building today
         self.log = logging.getLogger(f"edge_agent.{building}")
         # wall seconds of the last plant read and command (a BMS's round trips: the metrics)
         self.plant_round_trip_s = {"read": 0.0, "command": 0.0}
@@ -68,7 +80,7 @@ class ControlTick:
                  ramp: float, result: StepResult | None, commitment_kw: float | None) -> None:
         self.link.publish_state(k, t, shared, reading, ramp, self._comfort(reading.temperature_c),
                                 result, self._stale, self.plan_version, commitment_kw,
-                                fault=self.fault)
+                                fault=self.fault, excluded=self.excluded)
 
     def _guarded(self, raw: Measurement) -> GuardVerdict:
         verdict = self.reading_guard.check(raw)
@@ -79,6 +91,17 @@ class ControlTick:
                              "control has the actuator")
         self.fault, self._following = verdict.fault, verdict.following
         return verdict
+
+    def _excluded_at(self, t: float) -> bool:
+        excluded = self.building in excluded_at(self.link.exclusions, t, self.calendar)
+        if excluded != self.excluded:
+            self.log.warning("%s: %s", self.calendar.format(t),
+                             "excluded today: not following, holding the baseline, nothing "
+                             "written to the building" if excluded else
+                             "no longer excluded: following again")
+        self.excluded = excluded
+        self.core.excluded[0] = excluded
+        return excluded
 
     def initial(self, k: int, t: float) -> None:
         """Publish the state the simulator starts from; resume the observer if checkpointed."""
@@ -117,7 +140,8 @@ class ControlTick:
         reading = verdict.measurement  # never a bad value: the last good one is held
         temperature = np.array([reading.temperature_c])
         power = np.array([reading.power_kw])
-        self.link.publish_power(k, t, reading.power_kw, verdict.following, verdict.quality,
+        following = verdict.following and not self._excluded_at(t)
+        self.link.publish_power(k, t, reading.power_kw, following, verdict.quality,
                                 None if self.leader is None else self.leader.followed_at(t))
         measured_comfort = float(self.model.comfort_index(temperature)[0])
 
@@ -134,16 +158,17 @@ class ControlTick:
         result = self.core.step(temperature, power, reading.ambient_c, rows, plan, alive)
         ramp = float(result.ramp[0])
         began = time.perf_counter()
-        if verdict.following:
+        if following:
             # the plant's local loop (a BMS's) sees only what the guard accepted
             self.plant.command_ramp(ramp, t, self.core.step_s, accepted_kw=reading.power_kw,
                                     held=verdict.fault is not None)
-        else:  # the BMS has the actuator: following = 0, the neighbours drop this building
+        else:  # the BMS has the actuator (overridden, or excluded today): following = 0, the
+            # neighbours drop this building
             ramp = release_ramp(self.model, result, reading, self.core.step_s)
             self.plant.release(ramp, t, self.core.step_s)
         self.plant_round_trip_s["command"] = time.perf_counter() - began
         shared = [float(v) for v in result.shared[0]]
-        if not verdict.following:
+        if not following:
             shared[3] = 0.0  # FOLLOWING
         if self.observer_file is not None:
             self.observer_file.save(self.core)

@@ -142,6 +142,10 @@ class ConsensusCore:
         self._saturation_limits = saturation_thresholds(model)
         self._release_floor = float(np.min(self._saturation_limits[1]))
         self._any_saturated = False
+        # left out of today's events by the manager (edge_agent/core/participation.py): a
+        # declared non-follower, back to its baseline like a saturated building (beyond the
+        # paper; all False unless something is excluded)
+        self.excluded = np.zeros(n, dtype=bool)
         self._live_cache: dict[bytes, tuple[InEdges, NDArray[np.bool_]]] = {}
 
     def checkpoint(self) -> ObserverCheckpoint:
@@ -209,7 +213,7 @@ class ConsensusCore:
             estimate = self._output_estimate(edges, comfort, power, neighbours, plan)
             ramp = self._feedback(edges, neighbours, plan)
 
-        not_following = self._update_saturation(ambient) | isolated
+        not_following = self._update_saturation(ambient) | isolated | self.excluded
         if np.any(not_following):
             back = saturate((self._baseline_estimate(power, ambient) - power) / h,
                             self.model.ramp_limit)

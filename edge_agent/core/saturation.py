@@ -71,27 +71,34 @@ def cut_off(excluded: BoolArray, source: NDArray[np.intp], target: NDArray[np.in
 
 
 def participating(model: BuildingParameters, peak_ambient: float, source: NDArray[np.intp],
-                  target: NDArray[np.intp], leader: int) -> tuple[BoolArray, BoolArray, BoolArray]:
-    """(following, saturated, cut off) at the warmest ambient of an event."""
+                  target: NDArray[np.intp], leader: int, excluded: BoolArray | None = None
+                  ) -> tuple[BoolArray, BoolArray, BoolArray]:
+    """(following, saturated, cut off) at the warmest ambient of an event; ``excluded``: the
+    buildings the manager left out of it (edge_agent/core/participation.py), which do not
+    follow either, and cut off those behind them in the same way."""
     hot = saturated(model, peak_ambient)
-    lost = cut_off(hot, source, target, leader)
-    return np.asarray(~hot & ~lost, dtype=bool), hot, lost
+    out = hot if excluded is None else np.asarray(hot | excluded, dtype=bool)
+    lost = cut_off(out, source, target, leader)
+    return np.asarray(~out & ~lost, dtype=bool), hot, lost
 
 
 def for_event(model: BuildingParameters, ambient: AmbientProfile, start_s: float, end_s: float,
               source: NDArray[np.intp], target: NDArray[np.intp], leader: int,
-              step_s: float = 60.0) -> BoolArray:
-    """Who follows the leader through an event: not saturated at its warmest ambient, not cut
-    off behind a saturated building."""
+              step_s: float = 60.0, excluded: BoolArray | None = None) -> BoolArray:
+    """Who follows the leader through an event: not saturated at its warmest ambient, not
+    excluded, not cut off behind a saturated or excluded building."""
     times = np.arange(start_s, max(end_s, start_s) + step_s, step_s)
-    return participating(model, float(np.max(ambient(times))), source, target, leader)[0]
+    return participating(model, float(np.max(ambient(times))), source, target, leader,
+                         excluded)[0]
 
 
-def for_campus(config: Any, weather: Callable[[], AmbientProfile] | None = None
+def for_campus(config: Any, weather: Callable[[], AmbientProfile] | None = None,
+               excluded: Callable[[Any], BoolArray | None] | None = None
                ) -> Callable[[Any], BoolArray]:
     """``schedule ↦ who follows through it`` for a campus file (a ``CampusConfig``), at the
     best ambient there is when the plan arrives (``weather``, default the campus file's
-    profile): what the leader's trajectory generator asks of each new plan."""
+    profile) and without the buildings ``excluded(schedule)`` names: what the leader's
+    trajectory generator asks of each new plan."""
     params = BuildingParameters.from_config(config.buildings)
     graph = CommunicationGraph.from_config(config)
     profile = AmbientProfile.of_campus(config)
@@ -99,5 +106,6 @@ def for_campus(config: Any, weather: Callable[[], AmbientProfile] | None = None
     def following(schedule: Any) -> BoolArray:
         ambient = profile if weather is None else weather()
         return for_event(params, ambient, schedule.start_s, schedule.end_s, graph.source,
-                         graph.target, graph.leader)
+                         graph.target, graph.leader,
+                         excluded=None if excluded is None else excluded(schedule))
     return following

@@ -6,6 +6,8 @@
     dr/<campus>/leader/plan            LeaderPlan, the manager's commitment (console → leader)
     dr/<campus>/leader/accepted        queryable of the leader: AcceptedPlan, the plan it follows
     dr/<campus>/meter/campus           CampusMeter, the campus main meter, once per tick
+    dr/<campus>/building/<leader>/participation
+                                       Participation, the leader's exclusions, once per tick
 
 An agent subscribes to the ``state`` key of each of its in-neighbours, one exact key per
 neighbour (never a wildcard), and the leader also to ``leader/plan`` and ``meter/campus``.
@@ -50,6 +52,13 @@ def all_building_power(campus: str) -> str:
 def all_building_state(campus: str) -> str:
     """Wildcard for monitors (console, recorder), never for an agent's observer."""
     return f"{PREFIX}/{_check('campus', campus)}/building/*/state"
+
+
+def participation(campus: str, leader: str) -> str:
+    """The leader's exclusions for every agent: under the leader's own keys, which only it
+    may put (deploy/secure/make_certs.py), and which every agent may subscribe to."""
+    return f"{PREFIX}/{_check('campus', campus)}/building/{_check('building', leader)}/" \
+        "participation"
 
 
 def leader_plan(campus: str) -> str:

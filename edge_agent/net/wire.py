@@ -28,6 +28,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from edge_agent.clock.campus_clock import CAMPUS_TIME_RANGE
 from edge_agent.clock.offset import OffsetEstimator
 from edge_agent.core.consensus import SHARED_COLUMNS
+from edge_agent.core.participation import MAX_EXCLUSIONS, Exclusion
 from edge_agent.core.schedule import CommitmentSchedule
 from edge_agent.net import keys
 
@@ -94,10 +95,13 @@ class BuildingState(Envelope):
 
     v2: ``outdoor_air_c``, the building's own outdoor-air reading when its point list has one
     (the leader's and the console's best weather source: ``edge_agent/core/weather.py``).
+    v3: ``excluded``, the manager left the building out of today's events
+    (edge_agent/core/participation.py): it publishes ``following = 0`` and writes nothing to
+    its BMS.  Sent as v3 only while excluded, so that a v2 reader hears the others as before.
     """
 
-    VERSIONS: ClassVar[tuple[int, ...]] = (1, 2)
-    schema_version: Annotated[int, Field(ge=1, le=2)] = 2
+    VERSIONS: ClassVar[tuple[int, ...]] = (1, 2, 3)
+    schema_version: Annotated[int, Field(ge=1, le=3)] = 2
     kind: Literal["state"] = "state"
     comfort_index: float
     comfort_rate: float
@@ -119,6 +123,7 @@ class BuildingState(Envelope):
     # "override", "timeout", "range", ...); None: healthy
     fault: Annotated[str, Field(pattern=r"^[a-z0-9-]{1,32}$")] | None = None
     outdoor_air_c: float | None = None  # v2: measured by this building, None if it has none
+    excluded: bool = False  # v3: sits out today's events (participation.py)
 
     RANGES: ClassVar[dict[str, tuple[float, float]]] = {
         "comfort_index": (-5.0, 6.0), "measured_comfort_index": (-5.0, 6.0),
@@ -128,6 +133,12 @@ class BuildingState(Envelope):
         "temperature_c": (-50.0, 80.0), "power_kw": (0.0, 1e5),
         "ramp_kw_per_s": (-1e3, 1e3), "plan_version": (-1, MAX_INT),
         "commitment_kw": (-1e5, 1e5)}
+
+    @model_validator(mode="after")
+    def _excluded_needs_v3(self) -> BuildingState:
+        if self.excluded and self.schema_version < 3:
+            raise ValueError("excluded: carried from schema_version 3 on")
+        return self
 
     def _collection_violation(self) -> str | None:
         if len(self.stale_neighbours) > 64:
@@ -192,8 +203,36 @@ class CampusMeter(Envelope):
         return None
 
 
-class LeaderPlan(Envelope):
-    """The manager's commitment; a higher ``plan_version`` replaces a lower one."""
+class _WithExclusions(Envelope):
+    """v2 of a plan message: ``exclusions``, the buildings that sit out which local days
+    (edge_agent/core/participation.py).  A plan without exclusions is sent as v1, exactly as
+    before, so that a leader that reads only v1 still follows it; v1 carries none."""
+
+    VERSIONS: ClassVar[tuple[int, ...]] = (1, 2)
+    schema_version: Annotated[int, Field(ge=1, le=2)] = 1
+    exclusions: tuple[Exclusion, ...] = ()
+
+    @model_validator(mode="after")
+    def _exclusions_need_v2(self) -> _WithExclusions:
+        if self.exclusions and self.schema_version < 2:
+            raise ValueError("exclusions: carried from schema_version 2 on")
+        return self
+
+    def _collection_violation(self) -> str | None:
+        if len(self.exclusions) > MAX_EXCLUSIONS:
+            return f"{len(self.exclusions)} exclusions > {MAX_EXCLUSIONS}"
+        return None
+
+
+def plan_version_for(exclusions: tuple[Exclusion, ...]) -> int:
+    """The schema version a plan message is sent as: 1 unless it carries exclusions."""
+    return 2 if exclusions else 1
+
+
+class LeaderPlan(_WithExclusions):
+    """The manager's commitment; a higher ``plan_version`` replaces a lower one.
+
+    v2: ``exclusions`` (see :class:`_WithExclusions`)."""
 
     kind: Literal["plan"] = "plan"
     plan_version: int = Field(ge=0)
@@ -202,15 +241,16 @@ class LeaderPlan(Envelope):
     RANGES: ClassVar[dict[str, tuple[float, float]]] = {"plan_version": (0, MAX_INT)}
 
     def _collection_violation(self) -> str | None:
-        return schedule_violation(self.schedule)
+        return schedule_violation(self.schedule) or super()._collection_violation()
 
 
-class AcceptedPlan(Envelope):
+class AcceptedPlan(_WithExclusions):
     """The leader's answer to ``dr/<campus>/leader/accepted``: the plan it follows now.
 
     ``plan_version`` −1: no console plan (it follows ``--scenario``/``--schedule``, or no
     event); ``tick``/``campus_time_s``: the leader's last tick.  A console started later adopts
     it when it is newer than its decision log's (``leader_console/decisions/adopt.py``).
+    v2: the plan's ``exclusions``.
     """
 
     kind: Literal["accepted"] = "accepted"
@@ -220,7 +260,25 @@ class AcceptedPlan(Envelope):
     RANGES: ClassVar[dict[str, tuple[float, float]]] = {"plan_version": (-1, MAX_INT)}
 
     def _collection_violation(self) -> str | None:
-        return schedule_violation(self.schedule)
+        return schedule_violation(self.schedule) or super()._collection_violation()
+
+
+class Participation(Envelope):
+    """The leader's exclusions, for every agent (``dr/<campus>/building/<leader>/
+    participation``, once per tick): who sits out which local days under the plan it follows
+    (``plan_version``, −1: no console plan).  An excluded agent neither follows nor writes to
+    its BMS on those days (edge_agent/tick.py)."""
+
+    kind: Literal["participation"] = "participation"
+    plan_version: int = Field(ge=-1)
+    exclusions: tuple[Exclusion, ...] = ()
+
+    RANGES: ClassVar[dict[str, tuple[float, float]]] = {"plan_version": (-1, MAX_INT)}
+
+    def _collection_violation(self) -> str | None:
+        if len(self.exclusions) > MAX_EXCLUSIONS:
+            return f"{len(self.exclusions)} exclusions > {MAX_EXCLUSIONS}"
+        return None
 
 
 def schedule_violation(schedule: CommitmentSchedule) -> str | None:

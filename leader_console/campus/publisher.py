@@ -13,10 +13,11 @@ import time
 import zenoh
 
 from edge_agent.config.digest import campus_digest
+from edge_agent.core.participation import Exclusions
 from edge_agent.core.schedule import CommitmentSchedule
 from edge_agent.net import keys
 from edge_agent.net.plan_channel import declare_plan_publisher
-from edge_agent.net.wire import LeaderPlan
+from edge_agent.net.wire import LeaderPlan, plan_version_for
 from leader_console.campus.link import CampusLink
 
 
@@ -30,20 +31,25 @@ class PlanPublisher:
         # zenoh.ext: cached for leaders that (re)start while it runs (edge_agent.net.plan_channel)
         self._publisher = declare_plan_publisher(session, keys.leader_plan(link.campus.name))
 
-    def publish(self, version: int, schedule: CommitmentSchedule, campus_time_s: float) -> None:
-        message = LeaderPlan(sender="console", seq=self._seq, tick=-1,
-                             campus_time_s=campus_time_s, wall_time_s=time.time(),
-                             plan_version=version, schedule=schedule, campus_digest=self.digest)
+    def publish(self, version: int, schedule: CommitmentSchedule, campus_time_s: float,
+                exclusions: Exclusions = ()) -> None:
+        """``exclusions``: the buildings that sit out which days under this version (sent as
+        a v2 plan; without any, the v1 plan every leader reads)."""
+        message = LeaderPlan(schema_version=plan_version_for(exclusions), sender="console",
+                             seq=self._seq, tick=-1, campus_time_s=campus_time_s,
+                             wall_time_s=time.time(), plan_version=version, schedule=schedule,
+                             exclusions=exclusions, campus_digest=self.digest)
         self._seq += 1
         self._publisher.put(message.encode())
 
     def commit(self, version: int, schedule: CommitmentSchedule, campus_time_s: float,
-               timeout_s: float = 10.0, every_s: float = 0.5) -> bool:
+               timeout_s: float = 10.0, every_s: float = 0.5, exclusions: Exclusions = ()
+               ) -> bool:
         """Publish until the leader's state reports ``version`` (True) or the timeout."""
         view, leader_id = self.link.view, self.link.campus.leader
         deadline = time.time() + timeout_s
         while time.time() < deadline:
-            self.publish(version, schedule, campus_time_s)
+            self.publish(version, schedule, campus_time_s, exclusions)
             resend = time.time() + every_s
             while time.time() < min(resend, deadline):
                 with view.lock:

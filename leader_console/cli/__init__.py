@@ -3,6 +3,7 @@
 Each command group registers its sub-commands with their handler (``set_defaults(run=…)``):
 
     events       plan, start, revise, extend, stop, resend, history   (a running campus)
+    participation  exclude, include                                  (who takes part, by day)
     status       status                                              (the live campus)
     openadr      ven, respond                                        (the utility's signals)
     settlement   baseline, settle                                    (the meter history)
@@ -22,9 +23,9 @@ from edge_agent.cli.args import add_version_argument
 from edge_agent.cli.exit_codes import EXIT_NO_CAMPUS, EXIT_USAGE
 from edge_agent.config.campus import ConfigError
 from edge_agent.net.session import SessionError
-from leader_console.cli import events, openadr, settlement, simulation, status
+from leader_console.cli import events, openadr, participation, settlement, simulation, status
 
-GROUPS = (events, status, openadr, settlement, simulation)
+GROUPS = (events, participation, status, openadr, settlement, simulation)
 
 
 def build_parser() -> argparse.ArgumentParser:

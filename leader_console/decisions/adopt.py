@@ -52,7 +52,8 @@ def reconcile(newest: Decision | None, accepted: AcceptedPlan | None, leader: st
         return Reconciled("no-plan", None)
     if newest is None or accepted.plan_version > newest.plan_version or (
             accepted.plan_version == newest.plan_version
-            and accepted.schedule != newest.schedule):
+            and (accepted.schedule, accepted.exclusions) != (newest.schedule,
+                                                             newest.exclusions)):
         return Reconciled("adopt", f"adopted plan v{accepted.plan_version} from the leader "
                           f"{leader}: {accepted.schedule.describe(calendar)}")
     if newest.plan_version > accepted.plan_version:
@@ -64,11 +65,12 @@ def reconcile(newest: Decision | None, accepted: AcceptedPlan | None, leader: st
 
 def adopted_decision(accepted: AcceptedPlan, campus: str, now_s: float) -> Decision:
     """The log entry of an adopted plan: the leader follows it (acknowledged)."""
-    return Decision(
+    return Decision.versioned(
         campus=campus, operator=operator_name(), action="adopt",
         plan_version=accepted.plan_version, wall_time_s=time.time(), campus_time_s=now_s,
         schedule=accepted.schedule, request=f"adopted from the leader {accepted.sender}'s "
-        "accepted plan", preview={}, acknowledged=True, adopted_from=accepted.sender)
+        "accepted plan", preview={}, acknowledged=True, adopted_from=accepted.sender,
+        exclusions=accepted.exclusions)
 
 
 def ask_leader(session: zenoh.Session, campus: CampusConfig, decoder: Decoder,

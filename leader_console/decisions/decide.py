@@ -1,4 +1,5 @@
-"""The manager's decisions against a running campus: start, revise, extend, stop, resend, history.
+"""The manager's decisions against a running campus: start, revise, extend, stop, exclude,
+include, resend, history.
 
 Every decision follows the same path (``docs/architecture.md``, "The life of one event"):
 
@@ -10,6 +11,10 @@ Every decision follows the same path (``docs/architecture.md``, "The life of one
 3. ask for confirmation unless ``--yes``;
 4. append the decision to the log (fsync) *before* publishing, publish it as the next plan
    version until the leader reports following it, then log the acknowledgment.
+
+Every plan version carries the exclusions not yet over (edge_agent/core/participation.py);
+``exclude``/``include`` change them and republish the active plan (if any) as the next version,
+previewed without the buildings excluded on its days.
 """
 
 from __future__ import annotations
@@ -32,9 +37,11 @@ from edge_agent.cli.exit_codes import (
 )
 from edge_agent.clock.calendar import UTC, CampusCalendar
 from edge_agent.config.campus import CampusConfig
+from edge_agent.core.participation import Exclusions, excluded_during
 from edge_agent.core.schedule import CommitmentSchedule
 from edge_agent.core.thermal import AmbientProfile
 from edge_agent.core.weather import WeatherSource
+from edge_agent.leader import IDLE_SCHEDULE
 from edge_agent.net.session import ZenohOptions
 from leader_console.campus.link import console_session
 from leader_console.campus.publisher import PlanPublisher
@@ -130,6 +137,8 @@ def new_schedule(action: Action, change: ChangeRequest, active: Decision | None,
                  now: float, requested: Request | None,
                  calendar: CampusCalendar = UTC) -> CommitmentSchedule:
     show = calendar.format
+    if action in ("exclude", "include"):  # the same commitment, other participants
+        return IDLE_SCHEDULE if active is None else active.schedule
     if action == "start":
         if active is not None:
             raise DecisionError(f"plan v{active.plan_version} is active until "
@@ -202,22 +211,35 @@ def leader_session(settings: DecisionSettings, config: CampusConfig
 
 
 ChooseAction = Callable[[Decision | None, float], Action]  # by what runs now (OpenADR)
+# the log's current exclusions, campus time now → the exclusions the new version carries
+Participants = Callable[[Exclusions, float], Exclusions]
 
 
 def decide(action: Action | ChooseAction, settings: DecisionSettings, config: CampusConfig,
            change: ChangeRequest = ChangeRequest(), requested: Request | None = None,
-           event_id: str | None = None, request: str | None = None) -> Outcome:
-    """Preview, check, confirm, log and publish one decision (the steps above)."""
+           event_id: str | None = None, request: str | None = None,
+           participants: Participants | None = None) -> Outcome:
+    """Preview, check, confirm, log and publish one decision (the steps above);
+    ``participants``: how the decision changes the exclusions (exclude/include; default: the
+    log's, unchanged)."""
     try:
-        return _decide(action, settings, config, change, requested, event_id, request)
+        return _decide(action, settings, config, change, requested, event_id, request,
+                       participants)
     except DecisionError as exc:
         print(f"leader-console: {exc}", file=sys.stderr)
         return Outcome(exc.code, {"outcome": "refused", "reason": str(exc)})
 
 
+def _excluded_names(exclusions: Exclusions, config: CampusConfig,
+                    schedule: CommitmentSchedule) -> tuple[str, ...]:
+    mask = excluded_during(exclusions, config.ids, schedule.start_s, schedule.end_s,
+                           config.calendar)
+    return tuple(b for b, m in zip(config.ids, mask, strict=True) if m)
+
+
 def _decide(action: Action | ChooseAction, settings: DecisionSettings, config: CampusConfig,
             change: ChangeRequest, requested: Request | None, event_id: str | None,
-            request: str | None) -> Outcome:
+            request: str | None, participants: Participants | None) -> Outcome:
     log = settings.log(config)
     with leader_session(settings, config) as connected:
         if connected is None:
@@ -226,46 +248,71 @@ def _decide(action: Action | ChooseAction, settings: DecisionSettings, config: C
         active = log.active(config.name, now)
         if callable(action):
             action = action(active, now)
-        campus = Campus.from_config(config).under(connected.ambient)
-        # the default rebound cap, fitted to what the campus can draw, is what the leader gets
-        schedule = fitted(campus, new_schedule(action, change, active, now, requested,
-                                               config.calendar))
-        credit = None if settings.credit is None else settings.credit.function()
-        result = preview(campus, schedule, credit=credit)
+        exclusions = log.exclusions(config.name, config.calendar.day_of(now))
+        if participants is not None:
+            exclusions = participants(exclusions, now)
+        requested_schedule = new_schedule(action, change, active, now, requested,
+                                          config.calendar)
+        excluded = _excluded_names(exclusions, config, requested_schedule)
+        campus = Campus.from_config(config).under(connected.ambient).without(excluded)
         shown = sys.stderr if settings.quiet else sys.stdout
         print(f"campus {config.name} at {config.calendar.format(now, seconds=True)} — "
               f"{action}", file=shown)
+        if exclusions:
+            print("excluded   " + "; ".join(e.describe() for e in exclusions), file=shown)
+        if requested_schedule is IDLE_SCHEDULE:  # exclude/include without an active plan
+            return _commit(action, settings, config, log, publisher, now, IDLE_SCHEDULE,
+                           None, exclusions, event_id, request,
+                           {"action": action, "campus_time_s": now, "schedule": None,
+                            "exclusions": [e.describe() for e in exclusions]})
+        # the default rebound cap, fitted to what the campus can draw, is what the leader gets
+        schedule = fitted(campus, requested_schedule)
+        credit = None if settings.credit is None else settings.credit.function()
+        result = preview(campus, schedule, credit=credit)
         print(render(result), file=shown)
-        summary = {"action": action, "campus_time_s": now,
-                   "schedule": schedule.describe(config.calendar),
-                   "preview": result.summary()}
+        summary: dict[str, Any] = {"action": action, "campus_time_s": now,
+                                   "schedule": schedule.describe(config.calendar),
+                                   "preview": result.summary()}
+        if exclusions:
+            summary["exclusions"] = [e.describe() for e in exclusions]
         if not result.feasible:
             if not settings.override_ceiling:
                 print(f"leader-console: refused: {schedule.peak_kw:g} kW {result.reason}; "
                       "--yes does not override this, --override-ceiling does", file=sys.stderr)
                 return Outcome(EXIT_INFEASIBLE, {"outcome": "infeasible", **summary})
             print("WARNING: committing above the ceiling (--override-ceiling)", file=sys.stderr)
-        if not _confirm(settings, f"commit this as plan v{log.next_version(config.name)}?"):
-            return Outcome(EXIT_REFUSED, {"outcome": "not-confirmed", **summary})
-        decision = Decision(
-            campus=config.name, operator=settings.operator or operator_name(), action=action,
-            plan_version=log.next_version(config.name), wall_time_s=time.time(),
-            campus_time_s=now, schedule=schedule, request=request or " ".join(sys.argv[1:]),
-            preview=result.summary(), override_ceiling=settings.override_ceiling,
-            event_id=event_id)
-        log.append(decision)
-        acknowledged = publisher.commit(decision.plan_version, schedule, now,
-                                        settings.ack_timeout_s)
-        log.append(decision.model_copy(update={"acknowledged": acknowledged}))
-        summary |= {"plan_version": decision.plan_version, "accepted": acknowledged}
-        if not acknowledged:
-            print(f"leader-console: plan v{decision.plan_version} published but the leader "
-                  f"did not confirm it within {settings.ack_timeout_s:g} s", file=sys.stderr)
-            return Outcome(EXIT_NO_ACK, {"outcome": "not-acknowledged", **summary})
-        if not settings.quiet:
-            print(f"plan v{decision.plan_version} accepted by {config.leader}: "
-                  f"{schedule.describe(config.calendar)}")
-        return Outcome(EXIT_OK, {"outcome": "accepted", **summary})
+        return _commit(action, settings, config, log, publisher, now, schedule,
+                       result.summary(), exclusions, event_id, request, summary)
+
+
+def _commit(action: Action, settings: DecisionSettings, config: CampusConfig, log: DecisionLog,
+            publisher: PlanPublisher, now: float, schedule: CommitmentSchedule,
+            previewed: dict[str, Any] | None, exclusions: Exclusions, event_id: str | None,
+            request: str | None, summary: dict[str, Any]) -> Outcome:
+    """Steps 3 and 4: confirm, log, publish until the leader follows, log its answer."""
+    if not _confirm(settings, f"commit this as plan v{log.next_version(config.name)}?"):
+        return Outcome(EXIT_REFUSED, {"outcome": "not-confirmed", **summary})
+    decision = Decision.versioned(
+        campus=config.name, operator=settings.operator or operator_name(), action=action,
+        plan_version=log.next_version(config.name), wall_time_s=time.time(),
+        campus_time_s=now, schedule=schedule, request=request or " ".join(sys.argv[1:]),
+        preview=previewed or {}, override_ceiling=settings.override_ceiling,
+        event_id=event_id, exclusions=exclusions)
+    log.append(decision)
+    acknowledged = publisher.commit(decision.plan_version, schedule, now,
+                                    settings.ack_timeout_s, exclusions=exclusions)
+    log.append(decision.model_copy(update={"acknowledged": acknowledged}))
+    summary |= {"plan_version": decision.plan_version, "accepted": acknowledged}
+    if not acknowledged:
+        print(f"leader-console: plan v{decision.plan_version} published but the leader "
+              f"did not confirm it within {settings.ack_timeout_s:g} s", file=sys.stderr)
+        return Outcome(EXIT_NO_ACK, {"outcome": "not-acknowledged", **summary})
+    if not settings.quiet:
+        what = "no active plan" if previewed is None else schedule.describe(config.calendar)
+        print(f"plan v{decision.plan_version} accepted by {config.leader}: {what}"
+              + ("" if not exclusions else "; excluded " + "; ".join(
+                  e.describe() for e in exclusions)))
+    return Outcome(EXIT_OK, {"outcome": "accepted", **summary})
 
 
 def resend(settings: DecisionSettings, config: CampusConfig) -> Outcome:
@@ -283,7 +330,7 @@ def resend(settings: DecisionSettings, config: CampusConfig) -> Outcome:
         result = {"plan_version": active.plan_version,
                   "schedule": active.schedule.describe(config.calendar)}
         if not publisher.commit(active.plan_version, active.schedule, now,
-                                settings.ack_timeout_s):
+                                settings.ack_timeout_s, exclusions=active.exclusions):
             print(f"leader-console: the leader did not confirm plan v{active.plan_version}",
                   file=sys.stderr)
             return Outcome(EXIT_NO_ACK, {"outcome": "not-acknowledged", **result})
@@ -300,8 +347,10 @@ def history_lines(decisions: list[Decision], calendar: CampusCalendar = UTC) -> 
         ack = {None: "sent", True: "accepted", False: "NOT CONFIRMED"}[d.acknowledged]
         who = f"from the leader {d.adopted_from}" if d.action == "adopt" else f"by {d.operator}"
         when = calendar.format(d.wall_time_s, seconds=True)
+        plan = "no plan" if d.schedule == IDLE_SCHEDULE else d.schedule.describe(calendar)
         lines.append(f"{when}  campus {calendar.format(d.campus_time_s, seconds=True)}  "
-                     f"v{d.plan_version:<3} {d.action:<7} {ack:<13} {who}: "
-                     f"{d.schedule.describe(calendar)}"
-                     + ("  [above the ceiling]" if d.override_ceiling else ""))
+                     f"v{d.plan_version:<3} {d.action:<7} {ack:<13} {who}: {plan}"
+                     + ("  [above the ceiling]" if d.override_ceiling else "")
+                     + ("" if not d.exclusions else "  excluded: " + "; ".join(
+                         e.describe() for e in d.exclusions)))
     return lines

@@ -20,17 +20,22 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from edge_agent.clock.calendar import CampusCalendar
 from edge_agent.config.state import state_file
+from edge_agent.core.participation import Exclusion, Exclusions, current
 from edge_agent.core.schedule import CommitmentSchedule
 from leader_console.settlement.baseline import EventWindow
 
-Action = Literal["start", "revise", "extend", "stop"]
+Action = Literal["start", "revise", "extend", "stop", "exclude", "include"]
 # what the log holds: the manager's actions, and a plan adopted from the leader
-Logged = Literal["start", "revise", "extend", "stop", "adopt"]
+Logged = Literal["start", "revise", "extend", "stop", "exclude", "include", "adopt"]
 
 
 class Decision(BaseModel):
+    """One decision; v2: ``exclusions``, the buildings that sit out which local days under
+    this plan version (edge_agent/core/participation.py), written as v2 only when there are
+    any, so that a v1 entry is what it always was."""
+
     model_config = ConfigDict(extra="forbid", frozen=True)
-    schema_version: Literal[1] = 1
+    schema_version: Literal[1, 2] = 1
     campus: str
     operator: str
     action: Logged
@@ -44,6 +49,12 @@ class Decision(BaseModel):
     acknowledged: bool | None = None  # did the leader confirm it follows this version
     event_id: str | None = None  # the OpenADR event this decision answers, if any
     adopted_from: str | None = None  # action "adopt": the leader whose accepted plan this is
+    exclusions: tuple[Exclusion, ...] = ()  # v2
+
+    @classmethod
+    def versioned(cls, **fields: Any) -> Decision:
+        """A decision, as v2 if it carries exclusions, else v1."""
+        return cls(schema_version=2 if fields.get("exclusions") else 1, **fields)
 
 
 class DecisionLog:
@@ -86,6 +97,11 @@ class DecisionLog:
         if last is None or campus_time_s >= last.schedule.end_s:
             return None
         return last
+
+    def exclusions(self, campus: str, today: dt.date) -> Exclusions:
+        """The exclusions of the newest decision not yet over on ``today``."""
+        last = self.latest(campus)
+        return () if last is None else current(last.exclusions, today)
 
     def next_version(self, campus: str) -> int:
         last = self.latest(campus)

@@ -28,6 +28,7 @@ class Feasibility:
     saturated: tuple[str, ...] = ()  # baseline above rated power: cannot follow
     cut_off: tuple[str, ...] = ()  # hear the leader only through saturated buildings
     peak_ambient_c: float = float("nan")  # the warmest ambient of the event
+    excluded: tuple[str, ...] = ()  # left out by the manager (edge_agent/core/participation.py)
 
     def saturation_note(self) -> str:
         """'' or who cannot follow at this ambient and why, in one line."""
@@ -43,7 +44,8 @@ class Feasibility:
 def feasibility(schedule: CommitmentSchedule, model: BuildingParameters, leader: int,
                 ambient: AmbientProfile, step: float = 30.0, ramp_headroom: float = 0.05,
                 tail_s: float = 3600.0,
-                edges: tuple[NDArray[np.intp], NDArray[np.intp]] | None = None) -> Feasibility:
+                edges: tuple[NDArray[np.intp], NDArray[np.intp]] | None = None,
+                excluded: NDArray[np.bool_] | None = None) -> Feasibility:
     """The feasibility ceiling: no building may need negative power, more than its rated power,
     or a ramp beyond (1 − headroom)·ū, anywhere on the consensus trajectory of the schedule.
 
@@ -51,7 +53,8 @@ def feasibility(schedule: CommitmentSchedule, model: BuildingParameters, leader:
     ceiling as the minimum over buildings and time of limit/requirement.  Buildings saturated
     at the event's warmest ambient, and those cut off behind them (``edges`` = the graph's
     source, target arrays), do not follow: the others carry the commitment
-    (edge_agent/core/saturation.py).  The recovery leg is checked by ``rebound.plan_recovery``.
+    (edge_agent/core/saturation.py); so do the buildings ``excluded`` from the event (and
+    those cut off behind them).  The recovery leg is checked by ``rebound.plan_recovery``.
     """
     peak = schedule.peak_kw
     unit = schedule.scaled(1.0 / peak) if peak > 0 else schedule
@@ -59,11 +62,12 @@ def feasibility(schedule: CommitmentSchedule, model: BuildingParameters, leader:
         update={"enabled": False})})
     times = np.arange(schedule.start_s, schedule.end_s + tail_s, step)
     hottest = float(np.max(ambient(times)))
-    if edges is None:  # no graph given: only the saturated themselves drop out
+    out = np.zeros(len(model), dtype=bool) if excluded is None else excluded
+    if edges is None:  # no graph given: only the saturated and excluded themselves drop out
         hot = saturated(model, hottest)
-        following, lost = ~hot, np.zeros(len(model), dtype=bool)
+        following, lost = ~hot & ~out, np.zeros(len(model), dtype=bool)
     else:
-        following, hot, lost = participating(model, hottest, *edges, leader)
+        following, hot, lost = participating(model, hottest, *edges, leader, out)
     comfort, rate = leader_trajectory(unit, model, leader, times, following)
     reduction = model.reduction_for_state(comfort[:, None], rate[:, None])  # (T, n) per unit
     reduction = np.where(following, reduction, 0.0)
@@ -89,7 +93,7 @@ def feasibility(schedule: CommitmentSchedule, model: BuildingParameters, leader:
                        binding_building=model.ids[best_index[1]], binding_limit=best_name,
                        binding_time_s=float(times[best_index[0]]), peak_kw=peak,
                        saturated=_names(model.ids, hot), cut_off=_names(model.ids, lost),
-                       peak_ambient_c=hottest)
+                       peak_ambient_c=hottest, excluded=_names(model.ids, out))
 
 
 def _names(ids: tuple[str, ...], mask: NDArray[np.bool_]) -> tuple[str, ...]:

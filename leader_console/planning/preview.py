@@ -16,7 +16,7 @@ from pydantic import BaseModel, ConfigDict
 
 from edge_agent.core.modes import DEFAULT_MODE
 from edge_agent.core.schedule import CommitmentSchedule
-from leader_console.planning.feasibility import feasibility
+from leader_console.planning.feasibility import Feasibility, feasibility
 from leader_console.settlement.predicted_credit import CreditFunction, CreditPrediction
 from leader_console.simulation.kpi import day_of_baseline
 from leader_console.simulation.rebound import fit_default_cap, plan_recovery, recovery_kpis
@@ -64,6 +64,8 @@ class Preview(_Frozen):
     binding_building: str
     binding_limit: str
     saturation: str = ""  # who cannot follow at the event's ambient (planner.Feasibility)
+    # left out by the manager, and who is cut off behind them (edge_agent/core/participation.py)
+    excluded: str = ""
     weather: str = "daily profile"  # the outdoor air evaluated (edge_agent/core/weather.py)
     stages: list[StagePreview]
     end_of_event: dict[str, BuildingEnd]
@@ -88,6 +90,7 @@ class Preview(_Frozen):
         """What the event log keeps of the preview a decision was based on."""
         return {"feasible": self.feasible, "ceiling_kw": round(self.ceiling_kw, 1),
                 "binding_building": self.binding_building, "weather": self.weather,
+                **({"excluded": self.excluded} if self.excluded else {}),
                 "stages": [(s.start, s.commitment_kw) for s in self.stages],
                 "end_temperatures_c": {k: round(v.temperature_c, 2)
                                        for k, v in self.end_of_event.items()},
@@ -108,7 +111,8 @@ def preview(campus: Campus, schedule: CommitmentSchedule, mode: str = DEFAULT_MO
     started = time.perf_counter()
     schedule = fitted(campus, schedule)
     check = feasibility(schedule, campus.params, campus.leader, campus.ambient,
-                        edges=(campus.graph.source, campus.graph.target))
+                        edges=(campus.graph.source, campus.graph.target),
+                        excluded=campus.excluded_mask if campus.excluded else None)
     result = simulate(campus, schedule, SimulationOptions(mode=mode, sensor_noise=0.0,
                                                           quantization=0.0, lead_s=600.0,
                                                           tail_s=900.0))
@@ -146,11 +150,22 @@ def preview(campus: Campus, schedule: CommitmentSchedule, mode: str = DEFAULT_MO
                    feasible=check.feasible and rebound.feasible,
                    recovery=rebound, within_ceiling=check.feasible,
                    saturation=check.saturation_note(), weather=campus.ambient.source,
+                   excluded=_excluded_note(check),
                    ceiling_kw=check.ceiling_kw, binding_building=check.binding_building,
                    binding_limit=check.binding_limit, stages=stages, end_of_event=end_of_event,
                    predicted_rms_error_kw=float(np.sqrt(np.mean(error[in_event] ** 2))),
                    credit=None if credit is None else credit(campus, schedule, result),
                    computed_in_s=time.perf_counter() - started)
+
+
+def _excluded_note(check: Feasibility) -> str:
+    """'' or who sits the event out, and who is cut off behind them, in one line."""
+    if not check.excluded:
+        return ""
+    behind = [b for b in check.cut_off if b not in check.excluded]
+    return (f"{', '.join(check.excluded)} excluded (baseline kept, no shed)"
+            + (f"; {', '.join(behind)} cut off behind, back to baseline" if behind else "")
+            + "; the others carry the commitment")
 
 
 def _recovery_preview(campus: Campus, schedule: CommitmentSchedule, result: Any,
@@ -175,6 +190,8 @@ def render(p: Preview) -> str:
              f"weather    {p.weather}"]
     if p.saturation:
         lines.append(f"saturated  {p.saturation}")
+    if p.excluded:
+        lines.append(f"excluded   {p.excluded}")
     ids = list(p.end_of_event)
     header = f"{'stage':<10}{'commit kW':>10}{'campus kW':>10}{'base kW':>9}{'ε_ref':>7}  " + \
         "".join(f"{b:>7}" for b in ids)

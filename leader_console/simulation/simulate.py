@@ -50,6 +50,9 @@ class Campus:
     sensor_noise: float = 0.0
     sensor_quantization: float = 0.0
     holidays: HolidayConfig | None = None  # whose public holidays (settlement baselines)
+    # left out of the event by the manager (edge_agent/core/participation.py): they draw
+    # their baseline, shed nothing, and the others carry their share
+    excluded: tuple[str, ...] = ()
 
     @classmethod
     def from_config(cls, config: CampusConfig) -> Campus:
@@ -73,6 +76,18 @@ class Campus:
         """The campus under other weather (a forecast, a live reading: edge_agent/core/
         weather.py), which the preview, the ceiling and the predicted credit then evaluate."""
         return replace(self, ambient=ambient)
+
+    def without(self, buildings: tuple[str, ...]) -> Campus:
+        """The campus with ``buildings`` excluded from the event (unknown ids refused)."""
+        unknown = [b for b in buildings if b not in self.params.ids]
+        if unknown:
+            raise ValueError(f"unknown building(s) {', '.join(unknown)}: the campus has "
+                             f"{', '.join(self.params.ids)}")
+        return replace(self, excluded=tuple(b for b in self.params.ids if b in buildings))
+
+    @property
+    def excluded_mask(self) -> NDArray[np.bool_]:
+        return np.array([b in self.excluded for b in self.params.ids], dtype=bool)
 
 
 @dataclass(frozen=True)
@@ -230,6 +245,7 @@ def simulate(campus: Campus, schedule: CommitmentSchedule,
     core = ConsensusCore(model, graph.in_edges(), mode, control,
                          source_ramp_limit=model.ramp_limit[sources], campus_size=n,
                          sensor_quantization=sensor.quantization)
+    core.excluded = campus.excluded_mask
     following = following_for(campus, schedule)
     schedule = fit_default_cap(schedule, model, campus.leader, campus.ambient, following)
     generator = TrajectoryGenerator(
@@ -285,7 +301,8 @@ def following_for(campus: Campus, schedule: CommitmentSchedule) -> NDArray[np.bo
     """The buildings that can follow through the event (edge_agent/core/saturation.py)."""
     graph = campus.graph
     return saturation.for_event(campus.params, campus.ambient, schedule.start_s,
-                                schedule.end_s, graph.source, graph.target, graph.leader)
+                                schedule.end_s, graph.source, graph.target, graph.leader,
+                                excluded=campus.excluded_mask if campus.excluded else None)
 
 
 def _consensus_over_time(graph: CommunicationGraph, values: FloatArray, plan: FloatArray
