@@ -39,6 +39,7 @@ class BuildingRow:
     other_campus_digest: str | None  # its campus file's digest when it is not ours
     fault: str | None = None  # its reading guard's verdict ("override", "timeout", ...)
     following: bool = True
+    excluded: bool = False  # it says it sits out today's events (edge_agent/core/participation)
 
 
 def _senders(decoder: Decoder | None) -> tuple[dict[str, float], dict[str, str], float]:
@@ -78,6 +79,7 @@ def campus_status(campus: CampusConfig, view: CampusView, model: CampusCounterfa
             stale_neighbours=[] if s is None else list(s.stale_neighbours),
             fault=None if s is None else s.fault,
             following=True if s is None else s.following > 0.5,
+            excluded=False if s is None else s.excluded,
             rejected_by_reason={} if s is None else {r: n for r, n in s.rejected.items() if n},
             clock_offset_s=offsets.get(building),
             clock_flagged=abs(offsets.get(building, 0.0)) > warn_s,
@@ -157,15 +159,20 @@ def _host_notes(row: dict[str, Any], ours: str | None) -> list[str]:
 
 
 def render_status(status: dict[str, Any], active_plan: str | None) -> str:
-    """The status table; ``active_plan``: the active plan's schedule, described."""
+    """The status table; ``active_plan``: the active plan's schedule, described;
+    ``status["exclusions"]`` (if there): the decision log's exclusions not yet over."""
     lines = [f"campus {status['campus']}  {status['campus_time'] or '—'}  "
              f"plan v{status['plan_version']}" + (f"  {active_plan}" if active_plan
                                                   else "  (no active plan)")]
+    if status.get("exclusions"):
+        lines.append("excluded " + "; ".join(status["exclusions"]))
     lines.append(f"{'building':<9}{'alive':>6}{'age s':>7}{'P kW':>9}{'base kW':>9}"
                  f"{'red kW':>8}{'θ °C':>8}{'ε':>8}{'rej':>6}  notes")
     for row in status["buildings"]:
         power, base = row["power_kw"], row["baseline_kw"]
         notes = []
+        if row.get("excluded"):
+            notes.append("EXCLUDED today: baseline, nothing written to its BMS")
         if row["guard"]:
             notes.append("COMFORT GUARD")
         if row["isolated"]:

@@ -15,8 +15,10 @@ without the building), and carried by every later version (beyond the paper).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime as dt
 from collections.abc import Callable
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from edge_agent.cli.args import add_campus_argument, add_json_argument
@@ -33,6 +35,7 @@ from edge_agent.core.participation import (
 from leader_console.cli.args import add_decision_arguments, decision_settings
 from leader_console.cli.events import finish
 from leader_console.decisions.decide import DecisionError, Outcome, decide
+from leader_console.openadr.store import default_store_path
 
 if TYPE_CHECKING:
     Commands = argparse._SubParsersAction[argparse.ArgumentParser]
@@ -64,6 +67,10 @@ def register(commands: Commands) -> None:
         if name == "exclude":
             sub.add_argument("--reason", default="", help="why, for the log and the status "
                                                           "(up to 200 characters)")
+        sub.add_argument("--store", type=Path, default=None, metavar="FILE",
+                         help="the VEN store told the exclusions, which the VEN sends the "
+                              "VTN as EiOpt availability (default: <campus>-ven.sqlite in the "
+                              "state directory, if it exists)")
         add_decision_arguments(sub)
         add_json_argument(sub, "the decision (the preview goes to stderr)")
         sub.set_defaults(run=run_participation, action=name, command_parser=sub)
@@ -142,7 +149,10 @@ def run_participation(args: argparse.Namespace) -> int:
             raise ValueError("--reason: at most 200 characters")
     except ValueError as exc:
         args.command_parser.error(str(exc))
-    outcome: Outcome = decide(args.action, decision_settings(args, config), config,
+    store = args.store or default_store_path(config.name)
+    settings = dataclasses.replace(decision_settings(args, config), ven_store=store
+                                   if args.store is not None or store.exists() else None)
+    outcome: Outcome = decide(args.action, settings, config,
                               participants=participants(args.action, args.building, first,
                                                         last, reason, config.calendar))
     return finish(args, outcome)

@@ -89,6 +89,9 @@ def run_status(args: argparse.Namespace) -> int:
                     "schedule": active.schedule.describe(config.calendar),
                     "operator": active.operator,
                     "acknowledged": active.acknowledged}
+                today = config.calendar.day_of(current["campus_time_s"] or time.time())
+                current["exclusions"] = [e.describe()
+                                         for e in log.exclusions(config.name, today)]
                 current["openadr_events"], openadr = status_section(store)
                 if args.json:
                     print(json.dumps(current, indent=2))

@@ -37,7 +37,13 @@ from edge_agent.cli.exit_codes import (
 )
 from edge_agent.clock.calendar import UTC, CampusCalendar
 from edge_agent.config.campus import CampusConfig
-from edge_agent.core.participation import Exclusions, excluded_during
+from edge_agent.core.participation import (
+    Exclusion,
+    Exclusions,
+    days_between,
+    excluded_during,
+    with_exclusion,
+)
 from edge_agent.core.schedule import CommitmentSchedule
 from edge_agent.core.thermal import AmbientProfile
 from edge_agent.core.weather import WeatherSource
@@ -81,6 +87,12 @@ class DecisionSettings:
     quiet: bool = False  # --json: the preview goes to stderr, the result is one document
     # --weather over the campus file's profile; the buildings' outdoor-air points win over both
     weather: WeatherSource | None = None
+    # left out of every plan this console commits, on the plan's days (the OpenADR policy's
+    # ``exclude``: leader_console/openadr/policy.py)
+    always_excluded: tuple[str, ...] = ()
+    # the VEN store told the exclusions of every accepted decision (EiOpt availability:
+    # leader_console/openadr/availability.py); None: no VEN
+    ven_store: Path | None = None
 
     def log(self, campus: CampusConfig) -> DecisionLog:
         return DecisionLog(self.log_path or default_log_path(campus.name))
@@ -230,7 +242,20 @@ def decide(action: Action | ChooseAction, settings: DecisionSettings, config: Ca
         return Outcome(exc.code, {"outcome": "refused", "reason": str(exc)})
 
 
-def _excluded_names(exclusions: Exclusions, config: CampusConfig,
+def _always_excluded(exclusions: Exclusions, buildings: tuple[str, ...],
+                     schedule: CommitmentSchedule, calendar: CampusCalendar) -> Exclusions:
+    """``exclusions`` with ``buildings`` excluded on every day of ``schedule`` they are not
+    excluded on already."""
+    for day in days_between(schedule.start_s, schedule.end_s, calendar):
+        for building in buildings:
+            if not any(e.building == building and e.covers(day) for e in exclusions):
+                exclusions = with_exclusion(exclusions, Exclusion(
+                    building=building, first_day=day, last_day=day,
+                    reason="OpenADR policy: never in DR"))
+    return exclusions
+
+
+def excluded_names(exclusions: Exclusions, config: CampusConfig,
                     schedule: CommitmentSchedule) -> tuple[str, ...]:
     mask = excluded_during(exclusions, config.ids, schedule.start_s, schedule.end_s,
                            config.calendar)
@@ -253,7 +278,10 @@ def _decide(action: Action | ChooseAction, settings: DecisionSettings, config: C
             exclusions = participants(exclusions, now)
         requested_schedule = new_schedule(action, change, active, now, requested,
                                           config.calendar)
-        excluded = _excluded_names(exclusions, config, requested_schedule)
+        if settings.always_excluded and requested_schedule is not IDLE_SCHEDULE:
+            exclusions = _always_excluded(exclusions, settings.always_excluded,
+                                          requested_schedule, config.calendar)
+        excluded = excluded_names(exclusions, config, requested_schedule)
         campus = Campus.from_config(config).under(connected.ambient).without(excluded)
         shown = sys.stderr if settings.quiet else sys.stdout
         print(f"campus {config.name} at {config.calendar.format(now, seconds=True)} — "
@@ -307,12 +335,28 @@ def _commit(action: Action, settings: DecisionSettings, config: CampusConfig, lo
         print(f"leader-console: plan v{decision.plan_version} published but the leader "
               f"did not confirm it within {settings.ack_timeout_s:g} s", file=sys.stderr)
         return Outcome(EXIT_NO_ACK, {"outcome": "not-acknowledged", **summary})
+    if settings.ven_store is not None:
+        _tell_vtn(settings.ven_store, exclusions, config, now)
     if not settings.quiet:
         what = "no active plan" if previewed is None else schedule.describe(config.calendar)
         print(f"plan v{decision.plan_version} accepted by {config.leader}: {what}"
               + ("" if not exclusions else "; excluded " + "; ".join(
                   e.describe() for e in exclusions)))
     return Outcome(EXIT_OK, {"outcome": "accepted", **summary})
+
+
+def _tell_vtn(store: Path, exclusions: Exclusions, config: CampusConfig, now: float) -> None:
+    """The accepted exclusions to the VEN store, which the VEN tells the VTN (EiOpt)."""
+    from leader_console.openadr.availability import tell_exclusions  # only with a VEN store
+    try:
+        added, withdrawn = tell_exclusions(store, exclusions, config, now)
+    except (OSError, ValueError) as exc:
+        print(f"leader-console: the VEN store {store} was not told the exclusions ({exc})",
+              file=sys.stderr)
+        return
+    if added or withdrawn:
+        print(f"leader-console: VEN store {store}: {added} exclusion(s) added, {withdrawn} "
+              "withdrawn; the VEN tells the VTN (EiOpt)", file=sys.stderr)
 
 
 def resend(settings: DecisionSettings, config: CampusConfig) -> Outcome:

@@ -4,6 +4,10 @@ A building can sit out DR for an interval ("skip B3 today": surgery, an exam, a 
 load). The list of such exclusions is made elsewhere (``leader-console exclude``, issue 22
 item 4); this module is how it reaches the utility:
 
+* :func:`from_participation` turns the console's exclusions (a building, local days:
+  ``edge_agent/core/participation.py``) into intervals [first midnight, the midnight after the
+  last day); :func:`tell_exclusions` makes them the store's after every decision that the
+  leader accepted (``leader_console/decisions/decide.py``), so the VEN's work loop sends them;
 * :func:`set_exclusions` makes a list of :class:`Exclusion` (building, campus interval,
   reason) the exclusions of the VEN store: each new one is stored with a fresh opt id, each
   stored one no longer in the list is withdrawn. Any process may call it (the store is
@@ -22,15 +26,19 @@ time (the one time law), the leader's published clock on an accelerated test cam
 
 from __future__ import annotations
 
+import datetime as dt
 import logging
 import time
 import uuid
 from collections.abc import Callable, Iterable
+from pathlib import Path
 from typing import Protocol
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from edge_agent.clock.calendar import CampusCalendar
 from edge_agent.config.campus import CampusConfig
+from edge_agent.core import participation
 from leader_console.openadr.store import Availability, VenStore
 
 log = logging.getLogger("leader_console.openadr.service")
@@ -65,6 +73,32 @@ def set_exclusions(store: VenStore, exclusions: Iterable[Exclusion],
                              f"{config.name} ({', '.join(config.ids)})")
     return store.set_exclusions([(e.building, e.start_s, e.end_s, e.reason) for e in wanted],
                                 lambda: str(uuid.uuid4()))
+
+
+def from_participation(exclusions: Iterable[participation.Exclusion],
+                       calendar: CampusCalendar) -> list[Exclusion]:
+    """The console's exclusions by local day as campus intervals: from the first day's
+    midnight to the midnight after the last (a 23- or 25-hour day included)."""
+    one = dt.timedelta(days=1)
+    return [Exclusion(building=e.building, start_s=calendar.midnight(e.first_day),
+                      end_s=calendar.midnight(e.last_day + one), reason=e.reason)
+            for e in exclusions]
+
+
+def tell_exclusions(store_path: Path, exclusions: Iterable[participation.Exclusion],
+                    config: CampusConfig, now_s: float) -> tuple[int, int]:
+    """Make the console's ``exclusions`` (those not over at campus instant ``now_s``) the VEN
+    store's at ``store_path``, keeping the stored ones already over (the log forgets them;
+    the VTN is not to be told to cancel the past); (added, withdrawn)."""
+    store = VenStore(store_path)
+    try:
+        past = [Exclusion(building=r.building, start_s=r.start_s, end_s=r.end_s,
+                          reason=r.reason)
+                for r in store.availability() if r.wanted and r.end_s <= now_s]
+        return set_exclusions(store, [*past, *from_participation(exclusions, config.calendar)],
+                              config)
+    finally:
+        store.close()
 
 
 class OptClient(Protocol):

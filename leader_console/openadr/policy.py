@@ -9,6 +9,9 @@ A TOML file, validated strictly (unknown keys and wrong types are errors, with t
                                #     the ceiling less the margin, below the request)
     max_commit_kw = 600.0      # never commit more than this unattended (optional)
     at_deadline = "policy"     # "policy": apply the rules above; "opt-out": always opt out
+    exclude = ["B3"]           # buildings never in an OpenADR event (optional): previews and
+                               #     ceilings without them, every plan the VEN commits
+                               #     excludes them on its days, and the VTN is told (EiOpt)
 
     [signals]
     simple_levels_kw = [0.0, 100.0, 300.0, 500.0]   # SIMPLE levels 0-3 in kW
@@ -38,6 +41,8 @@ class PolicyRules(BaseModel):
     above_ceiling: Literal["opt-out", "commit-ceiling"] = "opt-out"
     max_commit_kw: float | None = Field(default=None, gt=0, allow_inf_nan=False)
     at_deadline: Literal["policy", "opt-out"] = "policy"
+    # left out of every OpenADR plan (edge_agent/core/participation.py; beyond the paper)
+    exclude: tuple[str, ...] = ()
 
 
 class PolicyFile(BaseModel):
@@ -52,6 +57,8 @@ class PolicyError(ValueError):
 
 def load_policy(path: Path) -> PolicyFile:
     data = read_toml(path, "VEN policy file", PolicyError)
+    if isinstance(data.get("policy", {}).get("exclude"), list):
+        data["policy"]["exclude"] = tuple(data["policy"]["exclude"])
     if isinstance(data.get("signals", {}).get("simple_levels_kw"), list):
         data["signals"]["simple_levels_kw"] = tuple(data["signals"]["simple_levels_kw"])
     try:

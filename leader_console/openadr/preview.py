@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from edge_agent.config.campus import CampusConfig
-from leader_console.decisions.decide import DecisionSettings
+from leader_console.decisions.decide import DecisionSettings, excluded_names
 from leader_console.openadr.answer import opted_in_terms
 from leader_console.openadr.plan import CampusTimeMap, Term, combined, merged
 from leader_console.openadr.signals import OadrEvent
@@ -51,6 +51,11 @@ def preview_event(settings: DecisionSettings, ramp_s: float, config: CampusConfi
                               "nothing left to commit")
             return f"event {row.event_id} mod {row.modification_number}: nothing left to commit"
         credit = settings.credit
+        # without the buildings excluded on its days (the decision log's, and the policy's
+        # already in ``campus``), as the plan would run
+        log_excluded = excluded_names(settings.log(config).exclusions(
+            config.name, config.calendar.day_of(now)), config, schedule)
+        campus = campus.without(tuple({*campus.excluded, *log_excluded}))
         result = preview(campus, schedule, credit=None if credit is None else credit.function())
         summary = {**result.summary(), "pieces": term.pieces, "peak_kw": schedule.peak_kw,
                    "event_peak_kw": event.peak_kw,

@@ -117,9 +117,13 @@ class VenWork:
         """``args``: the ``ven`` command's options; ``decisions``: how its answers are committed
         (always ``--yes``, never above the ceiling)."""
         self.args, self.config, self.store = args, config, store
-        self.decisions = dataclasses.replace(decisions, yes=True, override_ceiling=False)
+        # the policy's buildings are left out of every plan the VEN commits, and the VTN is
+        # told of every accepted exclusion (EiOpt availability)
+        excluded = () if rules is None else rules.exclude
+        self.decisions = dataclasses.replace(decisions, yes=True, override_ceiling=False,
+                                             always_excluded=excluded, ven_store=store.path)
         self.rules, self.signals = rules, signals
-        self.campus = Campus.from_config(config)
+        self.campus = Campus.from_config(config).without(excluded)
         # x-loadControlCapacity's capacity: every building's rated power, n·P_rated
         self.capacity_kw = sum(b.max_power_kw for b in config.buildings)
         self.link = link  # the console's one subscription to the campus (states, meter)

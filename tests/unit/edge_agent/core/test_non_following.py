@@ -111,11 +111,12 @@ def test_the_wire_says_who_follows_and_still_reads_v1() -> None:
         sender="B1", seq=0, tick=0, campus_time_s=0.0, wall_time_s=1.0, comfort_index=0.5,
         comfort_rate=0.0, input_effect=0.0, temperature_c=24.0, power_kw=100.0,
         ramp_kw_per_s=0.0, measured_comfort_index=0.5).encode())
-    assert decoder.decode(json.dumps({**state, "schema_version": 3}).encode(), BuildingState,
+    # v3 (``excluded``, edge_agent/core/participation.py) is the newest BuildingState
+    assert decoder.decode(json.dumps({**state, "schema_version": 4}).encode(), BuildingState,
                           "s") is None
     assert decoder.counts()["version"] == 2
-    with pytest.raises(ValueError, match="less than or equal to 2"):
-        BuildingState.model_validate({**state, "schema_version": 3})
+    with pytest.raises(ValueError, match="less than or equal to 3"):
+        BuildingState.model_validate({**state, "schema_version": 4})
     # a v2 reading (before the quality and the leader's plan) is a measured one, without a plan
     v2 = {k: v for k, v in json.loads(reading.encode()).items()
           if k not in ("quality", "plan_version", "commitment_kw")}

@@ -42,7 +42,7 @@ def test_plan_carries_a_schedule() -> None:
     (json.dumps({"sender": "B1"}).encode(), "schema"),
     (json.dumps({**json.loads(make_state().encode()), "extra": 1}).encode(), "schema"),
     (json.dumps({**json.loads(make_state().encode()), "power_kw": "inf"}).encode(), "schema"),
-    (json.dumps({**json.loads(make_state().encode()), "schema_version": 3}).encode(), "version"),
+    (json.dumps({**json.loads(make_state().encode()), "schema_version": 4}).encode(), "version"),
     (make_state(sender="B2").encode(), "sender"),
 ])
 def test_decoder_counts_rejections_and_never_raises(payload: bytes, reason: str) -> None:
