@@ -67,8 +67,14 @@ class Envelope(BaseModel):
                              f"is not one of {self.VERSIONS}")
         return self
 
+    # fields of a newer version left out of the payload while at their default, so that a
+    # message that needs no newer field is byte for byte what an older reader knows
+    OMITTED_AT_DEFAULT: ClassVar[tuple[str, ...]] = ()
+
     def encode(self) -> bytes:
-        return self.model_dump_json().encode()
+        omit = {name for name in self.OMITTED_AT_DEFAULT
+                if getattr(self, name) == type(self).model_fields[name].default}
+        return self.model_dump_json(exclude=omit or None).encode()
 
     def range_violation(self) -> str | None:
         """The first field outside its range (``RANGES`` of the class and its bases)."""
@@ -101,6 +107,7 @@ class BuildingState(Envelope):
     """
 
     VERSIONS: ClassVar[tuple[int, ...]] = (1, 2, 3)
+    OMITTED_AT_DEFAULT: ClassVar[tuple[str, ...]] = ("excluded",)
     schema_version: Annotated[int, Field(ge=1, le=3)] = 2
     kind: Literal["state"] = "state"
     comfort_index: float
@@ -209,6 +216,7 @@ class _WithExclusions(Envelope):
     before, so that a leader that reads only v1 still follows it; v1 carries none."""
 
     VERSIONS: ClassVar[tuple[int, ...]] = (1, 2)
+    OMITTED_AT_DEFAULT: ClassVar[tuple[str, ...]] = ("exclusions",)
     schema_version: Annotated[int, Field(ge=1, le=2)] = 1
     exclusions: tuple[Exclusion, ...] = ()
 

@@ -35,6 +35,7 @@ from edge_agent.core.participation import (
 from leader_console.cli.args import add_decision_arguments, decision_settings
 from leader_console.cli.events import finish
 from leader_console.decisions.decide import DecisionError, Outcome, decide
+from leader_console.openadr.availability import telling
 from leader_console.openadr.store import default_store_path
 
 if TYPE_CHECKING:
@@ -150,8 +151,8 @@ def run_participation(args: argparse.Namespace) -> int:
     except ValueError as exc:
         args.command_parser.error(str(exc))
     store = args.store or default_store_path(config.name)
-    settings = dataclasses.replace(decision_settings(args, config), ven_store=store
-                                   if args.store is not None or store.exists() else None)
+    tell = telling(store, config) if args.store is not None or store.exists() else None
+    settings = dataclasses.replace(decision_settings(args, config), on_exclusions=tell)
     outcome: Outcome = decide(args.action, settings, config,
                               participants=participants(args.action, args.building, first,
                                                         last, reason, config.calendar))

@@ -90,9 +90,9 @@ class DecisionSettings:
     # left out of every plan this console commits, on the plan's days (the OpenADR policy's
     # ``exclude``: leader_console/openadr/policy.py)
     always_excluded: tuple[str, ...] = ()
-    # the VEN store told the exclusions of every accepted decision (EiOpt availability:
-    # leader_console/openadr/availability.py); None: no VEN
-    ven_store: Path | None = None
+    # told the exclusions of every accepted decision (and the campus time): the VEN store,
+    # for EiOpt availability (leader_console/openadr/availability.py); None: no VEN
+    on_exclusions: Callable[[Exclusions, float], None] | None = None
 
     def log(self, campus: CampusConfig) -> DecisionLog:
         return DecisionLog(self.log_path or default_log_path(campus.name))
@@ -335,28 +335,14 @@ def _commit(action: Action, settings: DecisionSettings, config: CampusConfig, lo
         print(f"leader-console: plan v{decision.plan_version} published but the leader "
               f"did not confirm it within {settings.ack_timeout_s:g} s", file=sys.stderr)
         return Outcome(EXIT_NO_ACK, {"outcome": "not-acknowledged", **summary})
-    if settings.ven_store is not None:
-        _tell_vtn(settings.ven_store, exclusions, config, now)
+    if settings.on_exclusions is not None:
+        settings.on_exclusions(exclusions, now)
     if not settings.quiet:
         what = "no active plan" if previewed is None else schedule.describe(config.calendar)
         print(f"plan v{decision.plan_version} accepted by {config.leader}: {what}"
               + ("" if not exclusions else "; excluded " + "; ".join(
                   e.describe() for e in exclusions)))
     return Outcome(EXIT_OK, {"outcome": "accepted", **summary})
-
-
-def _tell_vtn(store: Path, exclusions: Exclusions, config: CampusConfig, now: float) -> None:
-    """The accepted exclusions to the VEN store, which the VEN tells the VTN (EiOpt)."""
-    from leader_console.openadr.availability import tell_exclusions  # only with a VEN store
-    try:
-        added, withdrawn = tell_exclusions(store, exclusions, config, now)
-    except (OSError, ValueError) as exc:
-        print(f"leader-console: the VEN store {store} was not told the exclusions ({exc})",
-              file=sys.stderr)
-        return
-    if added or withdrawn:
-        print(f"leader-console: VEN store {store}: {added} exclusion(s) added, {withdrawn} "
-              "withdrawn; the VEN tells the VTN (EiOpt)", file=sys.stderr)
 
 
 def resend(settings: DecisionSettings, config: CampusConfig) -> Outcome:

@@ -63,7 +63,9 @@ class DecisionLog:
 
     def append(self, decision: Decision) -> None:
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        line = decision.model_dump_json() + "\n"
+        # a v1 entry without the v2 field: what an older console reads
+        line = decision.model_dump_json(exclude=None if decision.exclusions else
+                                        {"exclusions"}) + "\n"
         fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
         try:
             os.write(fd, line.encode())

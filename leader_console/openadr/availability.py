@@ -28,6 +28,8 @@ from __future__ import annotations
 
 import datetime as dt
 import logging
+import sqlite3
+import sys
 import time
 import uuid
 from collections.abc import Callable, Iterable
@@ -83,6 +85,23 @@ def from_participation(exclusions: Iterable[participation.Exclusion],
     return [Exclusion(building=e.building, start_s=calendar.midnight(e.first_day),
                       end_s=calendar.midnight(e.last_day + one), reason=e.reason)
             for e in exclusions]
+
+
+def telling(store_path: Path, config: CampusConfig
+            ) -> Callable[[participation.Exclusions, float], None]:
+    """``DecisionSettings.on_exclusions`` for the VEN store at ``store_path``: every accepted
+    decision's exclusions go to the store (said in one line on stderr), which the VEN sends."""
+    def tell(exclusions: participation.Exclusions, now_s: float) -> None:
+        try:
+            added, withdrawn = tell_exclusions(store_path, exclusions, config, now_s)
+        except (OSError, ValueError, sqlite3.Error) as exc:
+            print(f"leader-console: the VEN store {store_path} was not told the exclusions "
+                  f"({exc})", file=sys.stderr)
+            return
+        if added or withdrawn:
+            print(f"leader-console: VEN store {store_path}: {added} exclusion(s) added, "
+                  f"{withdrawn} withdrawn; the VEN tells the VTN (EiOpt)", file=sys.stderr)
+    return tell
 
 
 def tell_exclusions(store_path: Path, exclusions: Iterable[participation.Exclusion],

@@ -29,6 +29,7 @@ from edge_agent.config.campus import CampusConfig
 from leader_console.campus.link import CampusLink, CampusView
 from leader_console.decisions.decide import DecisionSettings
 from leader_console.openadr.answer import answer, cancel
+from leader_console.openadr.availability import telling
 from leader_console.openadr.dashboard import VenDashboard
 from leader_console.openadr.notify import Notifier, NotifySettings
 from leader_console.openadr.plan import CampusTimeMap
@@ -121,7 +122,8 @@ class VenWork:
         # told of every accepted exclusion (EiOpt availability)
         excluded = () if rules is None else rules.exclude
         self.decisions = dataclasses.replace(decisions, yes=True, override_ceiling=False,
-                                             always_excluded=excluded, ven_store=store.path)
+                                             always_excluded=excluded,
+                                             on_exclusions=telling(store.path, config))
         self.rules, self.signals = rules, signals
         self.campus = Campus.from_config(config).without(excluded)
         # x-loadControlCapacity's capacity: every building's rated power, n·P_rated
