@@ -122,6 +122,7 @@ class LeaderReference:
             self.generator.replace_schedule(plan.schedule)
             self.plan_version = plan.plan_version
             self.log.info("plan v%d from %s: %s%s", plan.plan_version, plan.sender,
+                          "no event" if plan.schedule == IDLE_SCHEDULE else
                           plan.schedule.describe(self.calendar),
                           "" if not plan.exclusions else "; excluded " + ", ".join(
                               e.describe() for e in plan.exclusions))
