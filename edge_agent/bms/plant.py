@@ -170,6 +170,10 @@ class BmsPlant:
         self.write_fault: str | None = None
         self.released_pending = False  # a relinquish that failed, retried on the next release
         self.claimed = False  # our priority is ours on both objects (checked at start)
+        # the commanded objects this run wrote, or tried to: only those are relinquished at
+        # close, so that an agent that never took the slot (excluded all day:
+        # edge_agent/core/participation.py) leaves it untouched even as it exits
+        self.touched: set[str] = set()
         self.closed = False
         try:
             self._start(start_wait_s)
@@ -236,6 +240,7 @@ class BmsPlant:
         assert reads is not None
         self.heartbeat = (self.heartbeat + 1) % HEARTBEAT_WRAP
         heartbeat = self.points.heartbeat
+        self.touched.add(heartbeat.object)
         beat = bac.write(heartbeat.object, self._beat_value(),
                          self.actuator.priority if heartbeat.priority_array else None)
         zones, meters = len(self.points.zone_temperatures), len(self.points.meters)
@@ -316,6 +321,7 @@ class BmsPlant:
             if value is None:
                 self.write_fault = "bad-value"
                 return
+            self.touched.add(self.actuator.object)
             self._call(self._bac().write(self.actuator.object, value, self.actuator.priority))
             self.own.record(self.actuator.object, value)
             self.written = value
@@ -372,9 +378,11 @@ class BmsPlant:
             return
         self.closed = True
         if self.io.bacnet is not None and self.claimed:  # else another writer's: left alone
-            objects = tuple(obj for _, obj in commanded(self.points))
+            objects = tuple(obj for _, obj in commanded(self.points) if obj in self.touched
+                            or self.released_pending)
             try:
-                results = self._call(self.io.relinquish_all(objects, self.actuator.priority))
+                results = self._call(self.io.relinquish_all(objects, self.actuator.priority)) \
+                    if objects else []
             except DeviceError as exc:
                 results = [exc] * len(objects)
             for obj, result in zip(objects, results, strict=True):

@@ -17,6 +17,7 @@ queryable) and reconciles:
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from dataclasses import dataclass
@@ -39,6 +40,8 @@ Outcome = Literal["adopt", "keep", "same", "no-plan", "no-answer"]
 class Reconciled:
     outcome: Outcome
     note: str | None  # one line for the manager, or None when nothing is worth saying
+    # the leader's answer, if any (also a plan of its own, version −1: --scenario/--schedule)
+    accepted: AcceptedPlan | None = None
 
 
 def reconcile(newest: Decision | None, accepted: AcceptedPlan | None, leader: str,
@@ -101,4 +104,4 @@ def adopt_leader_plan(session: zenoh.Session, campus: CampusConfig, decoder: Dec
         log.append(adopted_decision(accepted, campus.name, now_s))
     if result.note is not None:
         print(f"leader-console: {result.note}", file=sys.stderr)
-    return result
+    return dataclasses.replace(result, accepted=accepted)

@@ -201,6 +201,9 @@ class Connected:
     publisher: PlanPublisher
     now_s: float  # the campus time the leader last published
     ambient: AmbientProfile  # the best weather there is now (edge_agent/core/weather.py)
+    # the schedule the leader follows of its own (--scenario/--schedule, no console plan) if
+    # it still runs: what exclude/include keep when the log has no active plan
+    leader_own: CommitmentSchedule | None = None
 
 
 @contextmanager
@@ -217,9 +220,13 @@ def leader_session(settings: DecisionSettings, config: CampusConfig
             yield None
         else:
             now = link.view.leader_time_s or 0.0
-            adopt_leader_plan(link.session, config, link.decoder, settings.log(config), now)
+            answer = adopt_leader_plan(link.session, config, link.decoder,
+                                       settings.log(config), now).accepted
+            own = None if answer is None or answer.plan_version >= 1 or \
+                answer.schedule.end_s <= now else answer.schedule
             weather = settings.weather or WeatherSource(AmbientProfile.of_campus(config))
-            yield Connected(PlanPublisher(link.session, link), now, link.view.weather(weather))
+            yield Connected(PlanPublisher(link.session, link), now, link.view.weather(weather),
+                            own)
 
 
 ChooseAction = Callable[[Decision | None, float], Action]  # by what runs now (OpenADR)
@@ -278,6 +285,8 @@ def _decide(action: Action | ChooseAction, settings: DecisionSettings, config: C
             exclusions = participants(exclusions, now)
         requested_schedule = new_schedule(action, change, active, now, requested,
                                           config.calendar)
+        if requested_schedule is IDLE_SCHEDULE and connected.leader_own is not None:
+            requested_schedule = connected.leader_own  # exclude/include: the leader's own plan
         if settings.always_excluded and requested_schedule is not IDLE_SCHEDULE:
             exclusions = _always_excluded(exclusions, settings.always_excluded,
                                           requested_schedule, config.calendar)

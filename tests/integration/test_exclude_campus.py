@@ -52,8 +52,10 @@ def test_b3_excluded_on_the_event_day_the_others_carry_it(tmp_path: Path) -> Non
     zenoh = ["--zenoh-mode", "client", "--connect", endpoint]
 
     def console(*args: str) -> subprocess.CompletedProcess[str]:
+        # --wait 20: the leader's state on a loaded shared host (5 s, the default, failed)
         return subprocess.run([PY, "-m", "leader_console.cli", *args, "--log", str(log_path),
-                               *zenoh], capture_output=True, text=True, timeout=60.0,
+                               "--wait", "20", *zenoh], capture_output=True, text=True,
+                              timeout=60.0,
                               stdin=subprocess.DEVNULL)
 
     with processes(tmp_path) as procs:
