@@ -357,6 +357,13 @@ def run_ven(args: argparse.Namespace) -> int:
     problem = _check_transport(args)
     try:
         policy = load_policy(args.policy) if args.policy else None
+        unknown = [] if policy is None or policy.policy is None else [
+            b for b in policy.policy.exclude if b not in config.ids]
+        if unknown or (policy is not None and policy.policy is not None
+                       and config.leader in policy.policy.exclude):
+            raise PolicyError(f"{args.policy}: policy.exclude: " + (
+                f"{', '.join(unknown)} not a building of campus {config.name}" if unknown else
+                f"{config.leader} is the leader and cannot be excluded"))
         args.notify_settings = notify_settings(args, config.name)
         secret = read_secret(args.client_secret_file, "--client-secret-file") \
             if problem is None and args.openadr == "3" else ""

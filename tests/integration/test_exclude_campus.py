@@ -8,7 +8,9 @@ its own (``--scenario A``: 300 kW from 16:00 to 17:00).  Before the event the ma
 
 (v1: the leader's plan, previewed without B3; 60 campus minutes, 36 s, for it: on this shared
 host at load 19-30 one console command took up to 31 s of wall time, and two did not fit in
-55 minutes, so the ``start`` path that carries the log's exclusions is left to the unit tests).  Then ``status --json`` mid-event shows B3 excluded (its own state says so), and
+55 minutes, so a ``start`` after ``exclude``, which carries the log's exclusions through the
+same commit, is not run over processes here: DecisionLog.exclusions is unit-tested).  Then
+``status --json`` mid-event shows B3 excluded (its own state says so), and
 over the plateau the other five deliver the 300 kW within 2 % RMS while B3's power is its
 baseline and it never follows.
 """

@@ -82,12 +82,12 @@ def test_an_excluded_state_is_v3_and_others_stay_v2() -> None:
                   comfort_index=0.5, comfort_rate=0.0, input_effect=0.0, following=0.0,
                   temperature_c=25.0, power_kw=100.0, ramp_kw_per_s=0.0,
                   measured_comfort_index=0.5)
-    excluded = BuildingState(schema_version=3, excluded=True, **fields)  # type: ignore[arg-type]
+    excluded = BuildingState(schema_version=3, excluded=True, **fields)
     payload = json.loads(excluded.encode())
     assert payload["schema_version"] == 3 and payload["excluded"] is True
     read = Decoder().decode(excluded.encode(), BuildingState, "s")
     assert read is not None and read.excluded
-    usual = json.loads(BuildingState(**fields).encode())  # type: ignore[arg-type]
+    usual = json.loads(BuildingState(**fields).encode())
     assert usual["schema_version"] == 2 and "excluded" not in usual
     decoder = Decoder()
     assert decoder.decode(json.dumps({**payload, "schema_version": 2}).encode(),
