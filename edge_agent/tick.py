@@ -6,6 +6,11 @@
 3. the leader takes its reference (:mod:`edge_agent.leader`);
 4. ``core.step`` → ramp, shared row; command the ramp; publish the state of tick k.
 
+A building cut off from every live source (isolated: it returns to its baseline) says so in its
+next power reading (``following = false``), so that the campus meter lists it and the leader
+counts it out at once, as an overridden one (beyond the paper; before, the leader still summed
+it: B1 overridden left B3 without a source and its share uncarried).
+
 On a local day the leader's exclusions name this building (edge_agent/core/participation.py)
 it is a declared non-follower: ``following = 0`` in its power reading and state, its core
 holds its baseline, and the plant is released instead of commanded, so a BMS plant writes
@@ -65,6 +70,9 @@ class ControlTick:
         self._following = True
         self.calendar = calendar
         self.excluded = False  # the leader's exclusions name this building today
+        # no live source at the last tick: returning to baseline, so the power reading says
+        # it does not follow and the leader counts it out (issue 20 item 5; non_following.py)
+        self.isolated = False
         self.log = logging.getLogger(f"edge_agent.{building}")
         # wall seconds of the last plant read and command (a BMS's round trips: the metrics)
         self.plant_round_trip_s = {"read": 0.0, "command": 0.0}
@@ -141,7 +149,8 @@ class ControlTick:
         temperature = np.array([reading.temperature_c])
         power = np.array([reading.power_kw])
         following = verdict.following and not self._excluded_at(t)
-        self.link.publish_power(k, t, reading.power_kw, following, verdict.quality,
+        self.link.publish_power(k, t, reading.power_kw, following and not self.isolated,
+                                verdict.quality,
                                 None if self.leader is None else self.leader.followed_at(t))
         measured_comfort = float(self.model.comfort_index(temperature)[0])
 
@@ -167,6 +176,7 @@ class ControlTick:
             ramp = release_ramp(self.model, result, reading, self.core.step_s)
             self.plant.release(ramp, t, self.core.step_s)
         self.plant_round_trip_s["command"] = time.perf_counter() - began
+        self.isolated = bool(result.isolated[0])
         shared = [float(v) for v in result.shared[0]]
         if not following:
             shared[3] = 0.0  # FOLLOWING
