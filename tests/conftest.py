@@ -55,7 +55,7 @@ FILE_S = {
     "test_hosts_secure_default.py": 6, "test_security.py": 35, "test_agent_lifecycle.py": 18,
     "test_openadr_tls.py": 13, "test_launcher.py": 12, "test_bms_agent.py": 11,
     "test_dashboard.py": 10, "test_hosts_sd_notify.py": 10, "test_meter_history.py": 7,
-    "test_console_cli.py": 4,
+    "test_console_cli.py": 4, "test_exclude_campus.py": 90, "test_exclude_bms.py": 75,
 }
 # Light integration tests: one process (or a client and its server) that needs at most one
 # core, asserts no wall-clock timing and starts no campus.  Like the unit tests they run
@@ -113,8 +113,6 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         if test is alone[0]:
             order += units
         beside += seconds(test)
-    if not alone:  # only unit tests (and light ones) collected: they run all the same
-        order += units
     while fillers and beside > 0:  # beside the last exclusive test too
         beside -= seconds(fillers[0])
         order.append(fillers.pop(0))

@@ -138,6 +138,10 @@ class ConsensusCore:
         self.held_ambient = LastFinite(model.setpoint.copy())  # with P = 0: settled
         # baseline above rated power: cannot follow (edge_agent/core/saturation.py)
         self.saturation = Hysteresis(model)
+        # left out of today's events by the manager (edge_agent/core/participation.py): a
+        # declared non-follower, back to its baseline like a saturated building (beyond the
+        # paper; all False unless something is excluded)
+        self.excluded = np.zeros(n, dtype=bool)
         self._live_cache: dict[bytes, tuple[InEdges, NDArray[np.bool_]]] = {}
 
     def checkpoint(self) -> ObserverCheckpoint:
@@ -205,7 +209,7 @@ class ConsensusCore:
             estimate = self._output_estimate(edges, comfort, power, neighbours, plan)
             ramp = self._feedback(edges, neighbours, plan)
 
-        not_following = self.saturation.update(ambient) | isolated
+        not_following = self.saturation.update(ambient) | isolated | self.excluded
         if np.any(not_following):
             back = saturate((self._baseline_estimate(power, ambient) - power) / h,
                             self.model.ramp_limit)

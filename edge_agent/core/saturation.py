@@ -76,24 +76,36 @@ class Hysteresis:
 
 class Participation:
     """Who follows the leader at each tick: not saturated (:class:`Hysteresis`, every building
-    at the ambient the leader reads, as the buildings at theirs) and not cut off behind a
-    saturated building (:func:`cut_off`, at the same tick)."""
+    at the ambient the leader reads, as the buildings at theirs), not excluded from the plan by
+    the manager, and not cut off behind either (:func:`cut_off`, at the same tick)."""
 
     def __init__(self, model: BuildingParameters, source: NDArray[np.intp],
-                 target: NDArray[np.intp], leader: int) -> None:
+                 target: NDArray[np.intp], leader: int, excluded: BoolArray | None = None,
+                 excluded_for: Callable[[Any], BoolArray | None] | None = None) -> None:
+        """``excluded``: left out by the manager; ``excluded_for``: ``schedule ↦`` who is,
+        asked by :meth:`plan` for each new plan (edge_agent/core/participation.py)."""
         self.hysteresis = Hysteresis(model)
         self.source, self.target, self.leader = source, target, leader
         n = len(model)
+        self.excluded_for = excluded_for
         self.saturated: BoolArray = np.zeros(n, dtype=bool)
-        self.cut_off: BoolArray = np.zeros(n, dtype=bool)
-        self.following: BoolArray = np.ones(n, dtype=bool)
+        self.excluded: BoolArray = np.zeros(n, dtype=bool) if excluded is None \
+            else np.asarray(excluded, dtype=bool).copy()
+        self._recount()
 
     @classmethod
-    def of_campus(cls, config: Any) -> Participation:
+    def of_campus(cls, config: Any,
+                  excluded_for: Callable[[Any], BoolArray | None] | None = None
+                  ) -> Participation:
         """For a campus file (a ``CampusConfig``): what the leader's generator tracks."""
         graph = CommunicationGraph.from_config(config)
         return cls(BuildingParameters.from_config(config.buildings), graph.source,
-                   graph.target, graph.leader)
+                   graph.target, graph.leader, excluded_for=excluded_for)
+
+    def _recount(self) -> None:
+        dropped = self.saturated | self.excluded
+        self.cut_off: BoolArray = cut_off(dropped, self.source, self.target, self.leader)
+        self.following: BoolArray = np.asarray(~dropped & ~self.cut_off, dtype=bool)
 
     def update(self, ambient: float) -> bool:
         """One ambient reading [°C]; whether who follows changed."""
@@ -101,8 +113,20 @@ class Participation:
         if np.array_equal(hot, self.saturated):
             return False
         self.saturated = hot.copy()
-        self.cut_off = cut_off(hot, self.source, self.target, self.leader)
-        self.following = np.asarray(~hot & ~self.cut_off, dtype=bool)
+        self._recount()
+        return True
+
+    def plan(self, schedule: Any) -> bool:
+        """A new plan: who it excludes (``excluded_for``); whether who follows changed."""
+        if self.excluded_for is None:
+            return False
+        named = self.excluded_for(schedule)
+        excluded = np.zeros(len(self.saturated), dtype=bool) if named is None \
+            else np.asarray(named, dtype=bool)
+        if np.array_equal(excluded, self.excluded):
+            return False
+        self.excluded = excluded.copy()
+        self._recount()
         return True
 
 
@@ -127,27 +151,34 @@ def cut_off(excluded: BoolArray, source: NDArray[np.intp], target: NDArray[np.in
 
 
 def participating(model: BuildingParameters, peak_ambient: float, source: NDArray[np.intp],
-                  target: NDArray[np.intp], leader: int) -> tuple[BoolArray, BoolArray, BoolArray]:
-    """(following, saturated, cut off) at the warmest ambient of an event."""
+                  target: NDArray[np.intp], leader: int, excluded: BoolArray | None = None
+                  ) -> tuple[BoolArray, BoolArray, BoolArray]:
+    """(following, saturated, cut off) at the warmest ambient of an event; ``excluded``: the
+    buildings the manager left out of it (edge_agent/core/participation.py), which do not
+    follow either, and cut off those behind them in the same way."""
     hot = saturated(model, peak_ambient)
-    lost = cut_off(hot, source, target, leader)
-    return np.asarray(~hot & ~lost, dtype=bool), hot, lost
+    out = hot if excluded is None else np.asarray(hot | excluded, dtype=bool)
+    lost = cut_off(out, source, target, leader)
+    return np.asarray(~out & ~lost, dtype=bool), hot, lost
 
 
 def for_event(model: BuildingParameters, ambient: AmbientProfile, start_s: float, end_s: float,
               source: NDArray[np.intp], target: NDArray[np.intp], leader: int,
-              step_s: float = 60.0) -> BoolArray:
-    """Who follows the leader through an event: not saturated at its warmest ambient, not cut
-    off behind a saturated building."""
+              step_s: float = 60.0, excluded: BoolArray | None = None) -> BoolArray:
+    """Who follows the leader through an event: not saturated at its warmest ambient, not
+    excluded, not cut off behind a saturated or excluded building."""
     times = np.arange(start_s, max(end_s, start_s) + step_s, step_s)
-    return participating(model, float(np.max(ambient(times))), source, target, leader)[0]
+    return participating(model, float(np.max(ambient(times))), source, target, leader,
+                         excluded)[0]
 
 
-def for_campus(config: Any, weather: Callable[[], AmbientProfile] | None = None
+def for_campus(config: Any, weather: Callable[[], AmbientProfile] | None = None,
+               excluded: Callable[[Any], BoolArray | None] | None = None
                ) -> Callable[[Any], BoolArray]:
     """``schedule ↦ who follows through it`` for a campus file (a ``CampusConfig``), at the
     best ambient there is when the plan arrives (``weather``, default the campus file's
-    profile): what the leader's trajectory generator asks of each new plan."""
+    profile) and without the buildings ``excluded(schedule)`` names: what the leader's
+    trajectory generator asks of each new plan."""
     params = BuildingParameters.from_config(config.buildings)
     graph = CommunicationGraph.from_config(config)
     profile = AmbientProfile.of_campus(config)
@@ -155,5 +186,6 @@ def for_campus(config: Any, weather: Callable[[], AmbientProfile] | None = None
     def following(schedule: Any) -> BoolArray:
         ambient = profile if weather is None else weather()
         return for_event(params, ambient, schedule.start_s, schedule.end_s, graph.source,
-                         graph.target, graph.leader)
+                         graph.target, graph.leader,
+                         excluded=None if excluded is None else excluded(schedule))
     return following

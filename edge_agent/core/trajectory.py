@@ -90,6 +90,7 @@ class TrajectoryGenerator:
         self._model, self._leader, self._following_for = model, leader, following_for
         self.participation = participation
         if participation is not None:
+            participation.plan(schedule)
             following = participation.following if participation.following.any() else None
         elif following is None and following_for is not None:
             following = following_for(schedule)
@@ -120,6 +121,9 @@ class TrajectoryGenerator:
         self.schedule = schedule
         following = None if self._following_for is None or self.participation is not None \
             else self._following_for(schedule)
+        if self.participation is not None and self.participation.plan(schedule) \
+                and self.participation.following.any():
+            following = self.participation.following
         if following is not None:
             self.outside.base = following
             self._sum_followers()

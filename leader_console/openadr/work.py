@@ -29,6 +29,7 @@ from edge_agent.config.campus import CampusConfig
 from leader_console.campus.link import CampusLink, CampusView
 from leader_console.decisions.decide import DecisionSettings
 from leader_console.openadr.answer import answer, cancel
+from leader_console.openadr.availability import telling
 from leader_console.openadr.dashboard import VenDashboard
 from leader_console.openadr.notify import Notifier, NotifySettings
 from leader_console.openadr.plan import CampusTimeMap
@@ -117,9 +118,14 @@ class VenWork:
         """``args``: the ``ven`` command's options; ``decisions``: how its answers are committed
         (always ``--yes``, never above the ceiling)."""
         self.args, self.config, self.store = args, config, store
-        self.decisions = dataclasses.replace(decisions, yes=True, override_ceiling=False)
+        # the policy's buildings are left out of every plan the VEN commits, and the VTN is
+        # told of every accepted exclusion (EiOpt availability)
+        excluded = () if rules is None else rules.exclude
+        self.decisions = dataclasses.replace(decisions, yes=True, override_ceiling=False,
+                                             always_excluded=excluded,
+                                             on_exclusions=telling(store.path, config))
         self.rules, self.signals = rules, signals
-        self.campus = Campus.from_config(config)
+        self.campus = Campus.from_config(config).without(excluded)
         # x-loadControlCapacity's capacity: every building's rated power, n·P_rated
         self.capacity_kw = sum(b.max_power_kw for b in config.buildings)
         self.link = link  # the console's one subscription to the campus (states, meter)

@@ -30,6 +30,7 @@ class Feasibility:
     saturated: tuple[str, ...] = ()  # baseline above rated power: cannot follow
     cut_off: tuple[str, ...] = ()  # hear the leader only through saturated buildings
     peak_ambient_c: float = float("nan")  # the warmest ambient evaluated
+    excluded: tuple[str, ...] = ()  # left out by the manager (edge_agent/core/participation.py)
 
     def saturation_note(self) -> str:
         """'' or who cannot follow at this ambient and why, in one line."""
@@ -46,7 +47,8 @@ def feasibility(schedule: CommitmentSchedule, model: BuildingParameters, leader:
                 ambient: AmbientProfile, step: float = 30.0, ramp_headroom: float = 0.05,
                 tail_s: float = 3600.0,
                 edges: tuple[NDArray[np.intp], NDArray[np.intp]] | None = None,
-                history_s: float = 3600.0) -> Feasibility:
+                history_s: float = 3600.0, excluded: NDArray[np.bool_] | None = None
+                ) -> Feasibility:
     """The feasibility ceiling: no building may need negative power, more than its rated power,
     or a ramp beyond (1 − headroom)·ū, anywhere on the consensus trajectory of the schedule,
     over the event and the ``tail_s`` after it (the plan still moves every building's share
@@ -56,11 +58,11 @@ def feasibility(schedule: CommitmentSchedule, model: BuildingParameters, leader:
     ceiling as the minimum over buildings and time of limit/requirement.  Who follows changes
     in time as the leader's does (edge_agent/core/saturation.py ``Participation``, stepped on
     the forecast from ``history_s`` before the event for its hysteresis): a building counts
-    while it is neither saturated nor cut off behind a saturated one (``edges`` = the graph's
-    source, target arrays; without them every building is taken to hear the leader), and the
-    others carry the commitment.  At the tick who follows changes, the followers' shares step:
-    they take the step up at their ramp limit within a tick or two, a transient the ramp
-    check leaves out (it would bind any schedule at 1/step).
+    while it is neither saturated nor ``excluded`` by the manager nor cut off behind those
+    (``edges`` = the graph's source, target arrays; without them every building is taken to
+    hear the leader), and the others carry the commitment.  At the tick who follows changes,
+    the followers' shares step: they take the step up at their ramp limit within a tick or
+    two, a transient the ramp check leaves out (it would bind any schedule at 1/step).
     """
     peak = schedule.peak_kw
     unit = schedule.scaled(1.0 / peak) if peak > 0 else schedule
@@ -68,15 +70,17 @@ def feasibility(schedule: CommitmentSchedule, model: BuildingParameters, leader:
         update={"enabled": False})})
     times = np.arange(schedule.start_s, schedule.end_s + tail_s, step)
     air = ambient(times)
+    out = np.zeros(len(model), dtype=bool) if excluded is None else excluded
     source, target = edges if edges is not None else (
         np.full(len(model) - 1, leader, dtype=np.intp),
         np.array([i for i in range(len(model)) if i != leader], dtype=np.intp))
     since = schedule.start_s - history_s
+
+    def warmed() -> Participation:
+        return _warmed(model, source, target, leader, ambient, since, times[0], step, out)
     comfort, rate, following = participating_trajectory(
-        unit, model, leader, times, ambient=air,
-        participation=_warmed(model, source, target, leader, ambient, since, times[0], step))
-    hot, lost = _dropping_out(
-        _warmed(model, source, target, leader, ambient, since, times[0], step), air)
+        unit, model, leader, times, ambient=air, participation=warmed())
+    hot, lost = _dropping_out(warmed(), air)
     reduction = model.reduction_for_state(comfort[:, None], rate[:, None])  # (T, n) per unit
     reduction_rate = np.gradient(reduction, step, axis=0)
     switched = np.zeros(len(times), dtype=bool)
@@ -107,14 +111,14 @@ def feasibility(schedule: CommitmentSchedule, model: BuildingParameters, leader:
                        binding_building=model.ids[best_index[1]], binding_limit=best_name,
                        binding_time_s=float(times[best_index[0]]), peak_kw=peak,
                        saturated=_names(model.ids, hot), cut_off=_names(model.ids, lost),
-                       peak_ambient_c=float(np.max(air)))
+                       peak_ambient_c=float(np.max(air)), excluded=_names(model.ids, out))
 
 
 def _warmed(model: BuildingParameters, source: NDArray[np.intp], target: NDArray[np.intp],
-            leader: int, ambient: AmbientProfile, from_s: float, to_s: float, step: float
-            ) -> Participation:
+            leader: int, ambient: AmbientProfile, from_s: float, to_s: float, step: float,
+            excluded: NDArray[np.bool_]) -> Participation:
     """The leader's ``Participation`` stepped on the ambient from ``from_s`` to ``to_s``."""
-    who = Participation(model, source, target, leader)
+    who = Participation(model, source, target, leader, excluded=excluded)
     for before in ambient(np.arange(from_s, to_s, step)):
         who.update(float(before))
     return who

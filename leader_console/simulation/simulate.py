@@ -54,6 +54,9 @@ class Campus:
     sensor_noise: float = 0.0
     sensor_quantization: float = 0.0
     holidays: HolidayConfig | None = None  # whose public holidays (settlement baselines)
+    # left out of the event by the manager (edge_agent/core/participation.py): they draw
+    # their baseline, shed nothing, and the others carry their share
+    excluded: tuple[str, ...] = ()
 
     @classmethod
     def from_config(cls, config: CampusConfig) -> Campus:
@@ -77,6 +80,18 @@ class Campus:
         """The campus under other weather (a forecast, a live reading: edge_agent/core/
         weather.py), which the preview, the ceiling and the predicted credit then evaluate."""
         return replace(self, ambient=ambient)
+
+    def without(self, buildings: tuple[str, ...]) -> Campus:
+        """The campus with ``buildings`` excluded from the event (unknown ids refused)."""
+        unknown = [b for b in buildings if b not in self.params.ids]
+        if unknown:
+            raise ValueError(f"unknown building(s) {', '.join(unknown)}: the campus has "
+                             f"{', '.join(self.params.ids)}")
+        return replace(self, excluded=tuple(b for b in self.params.ids if b in buildings))
+
+    @property
+    def excluded_mask(self) -> NDArray[np.bool_]:
+        return np.array([b in self.excluded for b in self.params.ids], dtype=bool)
 
 
 @dataclass(frozen=True)
@@ -343,12 +358,14 @@ def _step_all(campus: Campus, run: _Run, sink: _Trace | KpiStream,
     core = ConsensusCore(run.model, graph.in_edges(), run.mode, control,
                          source_ramp_limit=run.model.ramp_limit[sources], campus_size=n,
                          sensor_quantization=sensor.quantization)
+    core.excluded = campus.excluded_mask
     generator = TrajectoryGenerator(
         run.schedule, run.model, campus.leader, h, campus_loop=run.mode.campus_loop,
         loop_time_constant=control.campus_loop_time_constant,
         loop_authority=control.campus_loop_authority,
         following=run.following if run.mode.from_paper else None,
-        participation=None if run.mode.from_paper else leader_participation(run.model, graph))
+        participation=None if run.mode.from_paper else leader_participation(
+            run.model, graph, campus.excluded_mask if campus.excluded else None))
     plant = ThermalPlant.at_setpoint(truth, float(ambient[0]))
     outages = _Outages(graph, sources, options.outages)
 
@@ -375,16 +392,19 @@ def _step_all(campus: Campus, run: _Run, sink: _Trace | KpiStream,
     if progress is not None:
         progress(1.0)
 
-def leader_participation(model: BuildingParameters, graph: CommunicationGraph
-                         ) -> saturation.Participation:
+def leader_participation(model: BuildingParameters, graph: CommunicationGraph,
+                         excluded: NDArray[np.bool_] | None = None) -> saturation.Participation:
     """Who the leader's sums count, tick by tick as the buildings saturate (the same
-    hysteresis on the same ambient).  The paper's mode keeps its behaviour: who follows at
-    the event's warmest ambient (``following_for``), fixed over the plan."""
-    return saturation.Participation(model, graph.source, graph.target, graph.leader)
+    hysteresis on the same ambient), without the ``excluded`` and those cut off behind them.
+    The paper's mode keeps its behaviour: who follows at the event's warmest ambient
+    (``following_for``), fixed over the plan."""
+    return saturation.Participation(model, graph.source, graph.target, graph.leader,
+                                    excluded=excluded)
 
 
 def following_for(campus: Campus, schedule: CommitmentSchedule) -> NDArray[np.bool_]:
     """The buildings that can follow through the event (edge_agent/core/saturation.py)."""
     graph = campus.graph
     return saturation.for_event(campus.params, campus.ambient, schedule.start_s,
-                                schedule.end_s, graph.source, graph.target, graph.leader)
+                                schedule.end_s, graph.source, graph.target, graph.leader,
+                                excluded=campus.excluded_mask if campus.excluded else None)
