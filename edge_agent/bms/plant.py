@@ -34,6 +34,7 @@ from edge_agent.bms.points import (
 from edge_agent.bms.reads import TickReads, point_value
 from edge_agent.bms.setpoint_base import OffsetSetpoint, SetpointBase, base_without
 from edge_agent.config.campus import BuildingConfig
+from edge_agent.core.base_load import BaseLoad
 from edge_agent.core.thermal import AmbientProfile
 from edge_agent.plant.base import Measurement
 
@@ -149,6 +150,8 @@ class BmsPlant:
         our priority at start is another writer's."""
         self.points = points
         self.ambient = ambient
+        # the meter sees lights, plugs and fans too; eq. (1)'s P is the meter minus them
+        self.base_load = BaseLoad.of_building(building, ambient.calendar)
         self.log = logger or logging.getLogger(f"edge_agent.bms.{points.building}")
         self.actuator = points.actuator
         self.weights = points.weights()
@@ -261,9 +264,10 @@ class BmsPlant:
 
     def read(self, campus_time_s: float) -> Measurement:
         """One bounded round, all requests at once: the heartbeat write, the zones (weighted
-        mean, °C), the meter (kW), the actuator (which properties: :mod:`edge_agent.bms.reads`)
-        and the status flags (fault → ``sensor-fault``; out of service or overridden →
-        ``stale``); any failure, non-finite value or override is ``Measurement.fault``."""
+        mean, °C), the meter (kW, less the campus file's base load: eq. (1)'s P), the actuator
+        (which properties: :mod:`edge_agent.bms.reads`) and the status flags (fault →
+        ``sensor-fault``; out of service or overridden → ``stale``); any failure, non-finite
+        value or override is ``Measurement.fault``."""
         ambient = float(self.ambient(campus_time_s))
         try:
             zones, meters, outdoor, override, others = self._call(self._read_all())
@@ -278,9 +282,11 @@ class BmsPlant:
             temperature = sum(w * to_si(z, p.units) for w, z, p in
                               zip(self.weights, zones, self.points.zone_temperatures,
                                   strict=True))
+        outdoor_c = ambient if measured is None else measured
         power_kw = math.nan if any(isinstance(m, BaseException) for m in meters) else \
             sum(p.sign * to_si(m, p.units) for m, p in zip(meters, self.points.meters,
-                                                           strict=True))
+                                                           strict=True)) \
+            - self.base_load(campus_time_s, outdoor_c)
         if not (math.isfinite(temperature) and math.isfinite(power_kw)) and not faults:
             faults.append("bad-value")
         if math.isfinite(power_kw):
@@ -289,8 +295,8 @@ class BmsPlant:
             faults.append("override")
         if self.write_fault is not None:
             faults.append(self.write_fault)
-        return Measurement(temperature, power_kw, ambient if measured is None else measured,
-                           fault=first_fault(faults), ambient_measured=measured is not None)
+        return Measurement(temperature, power_kw, outdoor_c, fault=first_fault(faults),
+                           ambient_measured=measured is not None)
 
     def command_ramp(self, ramp_kw_per_s: float, campus_time_s: float, step_s: float,
                      accepted_kw: float | None = None, held: bool = False) -> None:

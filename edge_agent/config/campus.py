@@ -32,6 +32,7 @@ from edge_agent.config.units import (
     ClockTime,
     Duration,
     Power,
+    PowerPerTemperature,
     RampRate,
     Resistance,
     Temperature,
@@ -54,6 +55,25 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
+HOURS_PER_DAY = 24
+
+
+class BaseLoadProfile(_Strict):
+    """The part of the facility meter that eq. (1) does not describe, by local hour (beyond
+    the paper): B = ``weekday[h]`` (Monday–Friday) or ``weekend[h]`` (Saturday, Sunday) at local
+    hour h of the campus's time zone (0 = 00:00–01:00), plus ``outdoor_air``·(θamb − θset).
+
+    ``leader-console commission`` fits it from a trend log (docs/commissioning.md).  Levels may
+    be negative: with the outdoor-air term they carry the difference between eq. (1)'s single
+    node, fitted on the DR time scale, and the building's slower envelope."""
+
+    note: str = ""
+    weekday: list[Power] = Field(min_length=HOURS_PER_DAY, max_length=HOURS_PER_DAY)
+    weekend: list[Power] = Field(min_length=HOURS_PER_DAY, max_length=HOURS_PER_DAY)
+    outdoor_air: PowerPerTemperature = Field(
+        default=0.0, description="kW per °C of outdoor air above the setpoint")
+
+
 class BuildingConfig(_Strict):
     """One row of the paper's Table 1, plus the ramp limit of its TCL fleet."""
 
@@ -72,6 +92,12 @@ class BuildingConfig(_Strict):
     comfort_guard: Annotated[TemperatureDelta, Field(gt=0)] = Field(
         default=1.0, description="hard limit beyond the band edge: past it, protecting the "
                                  "occupants overrides DR (beyond the paper)")
+    # beyond the paper: eq. (1) has no term for lights, plugs and fans, which the facility
+    # meter also sees; the BMS plant subtracts this from the meter reading, so what the
+    # controller sees is eq. (1)'s P.  0 (the paper's mode): the meter is the HVAC power.
+    base_load: Annotated[Power, Field(ge=0)] | BaseLoadProfile = Field(
+        default=0.0, description="non-HVAC load on the meter: '120 kW', or a table "
+                                 "{ weekday = [24 powers], weekend = [24 powers] } by local hour")
 
     @property
     def max_power_kw(self) -> float:

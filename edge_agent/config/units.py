@@ -40,6 +40,7 @@ _DIMENSIONS: dict[str, dict[str, float]] = {
     "temperature difference": {"degC": 1.0, "°C": 1.0, "K": 1.0},
     "ramp rate": {"kW/s": 1.0, "kW/min": 1.0 / 60.0, "kW/h": 1.0 / 3600.0, "MW/min": 1e3 / 60.0},
     "duration": {"s": 1.0, "min": 60.0, "h": 3600.0},
+    "power per temperature": {"kW/degC": 1.0, "kW/°C": 1.0, "kW/K": 1.0, "W/K": 1e-3},
 }
 
 
@@ -75,6 +76,7 @@ Temperature = Annotated[float, _quantity("temperature")]
 TemperatureDelta = Annotated[float, _quantity("temperature difference")]
 RampRate = Annotated[float, _quantity("ramp rate")]
 Duration = Annotated[float, _quantity("duration")]
+PowerPerTemperature = Annotated[float, _quantity("power per temperature")]
 
 
 def parse_clock(value: object) -> float:

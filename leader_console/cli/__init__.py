@@ -7,6 +7,7 @@ Each command group registers its sub-commands with their handler (``set_defaults
     openadr      ven, respond                                        (the utility's signals)
     settlement   baseline, settle                                    (the meter history)
     simulation   simulate, certify, merge                            (offline)
+    commission   commission                            (a building's row from its trend log)
 
 Exit codes follow one table (``edge_agent/cli/exit_codes.py``, README "Exit codes").
 """
@@ -22,9 +23,9 @@ from edge_agent.cli.args import add_version_argument
 from edge_agent.cli.exit_codes import EXIT_NO_CAMPUS, EXIT_USAGE
 from edge_agent.config.campus import ConfigError
 from edge_agent.net.session import SessionError
-from leader_console.cli import events, openadr, settlement, simulation, status
+from leader_console.cli import commission, events, openadr, settlement, simulation, status
 
-GROUPS = (events, status, openadr, settlement, simulation)
+GROUPS = (events, status, openadr, settlement, simulation, commission)
 
 
 def build_parser() -> argparse.ArgumentParser:

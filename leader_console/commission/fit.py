@@ -1,0 +1,228 @@
+"""Fit a building's eq. (1) and its base load to a trend log (docs/commissioning.md).
+
+Two stages, because the two halves of the meter are seen on different time scales:
+
+1. The dynamics (τ = R·C and g = η·R/n) by ``scipy.optimize.least_squares`` on the discretised
+   eq. (1) under the BMS's thermostat (:mod:`leader_console.commission.model`), on the
+   response windows: each setpoint step and the RESPONSE_S after it.  In each, the meter's change
+   from the minute before the step is compared with the model's change from its own trajectory
+   with the step left out (ambient drift cancels), and the zone temperature with the model's,
+   started from the measured one.  With a bump test in the data only its windows are fitted;
+   without one, the schedule's own steps, a weak and biased second best: they coincide with
+   steps of the lighting and fan schedules and with the HVAC's start and stop, which eq. (1)
+   does not have.  This is the DR time scale, the one the controller acts on.
+2. The base load by linear least squares on every other valid minute: what the meter draws
+   beyond the model's HVAC power, an hourly weekday/weekend profile plus an outdoor-air term
+   β·(θamb − θset).  β is usually negative: eq. (1)'s single node sees the outdoor air directly,
+   so the conductance that sets the response within the hour also sets its ambient
+   sensitivity, which a real building's envelope makes much smaller.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from edge_agent.clock.calendar import CampusCalendar
+from edge_agent.core.arrays import FloatArray
+from leader_console.commission.bump import Bump, find_bumps
+from leader_console.commission.model import Dynamics, thermostat_response
+from leader_console.commission.trends import STEP_S, Trends
+
+RESPONSE_S = 1800.0  # the window after a step (and after a bump's end)
+STEP_MIN_C = 0.3  # a setpoint change at least this large is a step
+POWER_SCALE_KW = 5.0  # residual scales: 5 kW of meter, 0.1 °C of zone temperature
+TEMPERATURE_SCALE_C = 0.3
+DESIGN_MARGIN_C = 5.0
+TAU_BOUNDS_S = (60.0, 48 * 3600.0)
+GAIN_BOUNDS = (1e-4, 10.0)  # °C/kW
+STARTS = [(tau, g) for tau in (300.0, 3600.0, 36000.0) for g in (0.01, 0.1, 1.0)]
+
+
+class FitError(ValueError):
+    """Not enough data to fit: one line saying what is missing."""
+
+
+@dataclass(frozen=True)
+class Window:
+    start: int  # first minute of the new setpoint
+    end: int  # one past the last minute compared
+    weight: float
+    bump: Bump | None
+
+
+@dataclass(frozen=True)
+class BaseLoadFit:
+    table: FloatArray  # (2, 24): weekday, weekend by local hour [kW]; NaN where not seen
+    outdoor_kw_per_c: float  # β
+    setpoint_c: float
+
+    def at(self, day_type: FloatArray, hour: FloatArray, outdoor: FloatArray) -> FloatArray:
+        return np.asarray(self.table[day_type.astype(np.intp), hour.astype(np.intp)]
+                          + self.outdoor_kw_per_c * (outdoor - self.setpoint_c))
+
+
+@dataclass(frozen=True)
+class Fit:
+    dynamics: Dynamics
+    base: BaseLoadFit
+    windows: list[Window]
+    bumps: list[Bump]
+    rows_fitted: int
+    cost: float
+
+
+def local_hours(trends: Trends, calendar: CampusCalendar) -> tuple[FloatArray, FloatArray]:
+    """(day type 0/1, local hour) of every minute."""
+    hour = calendar.seconds_of_day(trends.time) // 3600.0
+    offsets = calendar.utc_offsets(trends.time)
+    weekday = np.floor((trends.time + offsets) / 86400.0 + 3.0) % 7.0  # 1970-01-01 a Thursday
+    return (weekday >= 5.0).astype(np.float64), hour
+
+
+def response_windows(trends: Trends, bumps: list[Bump]) -> list[Window]:
+    """Each setpoint step with the RESPONSE_S after it, inside one run of valid minutes."""
+    valid = trends.valid
+    span = int(RESPONSE_S / STEP_S)
+    windows = [Window(b.start, b.end + span, 1.0, b) for b in bumps]
+    if not windows:  # no bump test: the schedule's steps, a weaker and biased second best
+        steps = np.flatnonzero(np.abs(np.diff(trends.setpoint)) >= STEP_MIN_C) + 1
+        for k in steps:
+            following = steps[steps > k]
+            end = min(k + span, int(following[0]) if len(following) else k + span)
+            windows.append(Window(int(k), end, 1.0, None))
+    return sorted((w for w in windows if w.start >= 1 and w.end <= len(valid)
+                   and bool(np.all(valid[w.start - 1:w.end]))), key=lambda w: w.start)
+
+
+def window_residuals(trends: Trends, window: Window, dynamics: Dynamics) -> FloatArray:
+    k0, k1 = window.start, window.end
+    setpoint = trends.setpoint[k0:k1]
+    outdoor = trends.outdoor[k0:k1]
+    theta0 = float(trends.temperature[k0 - 1])
+    stepped = thermostat_response(dynamics, setpoint, outdoor, theta0)
+    held = thermostat_response(dynamics, np.full(k1 - k0, trends.setpoint[k0 - 1]), outdoor,
+                               theta0)
+    observed = trends.power[k0:k1] - trends.power[k0 - 1]
+    modelled = stepped.hvac_power - held.hvac_power
+    return np.concatenate([
+        window.weight * (modelled - observed) / POWER_SCALE_KW,
+        window.weight * (stepped.temperature - trends.temperature[k0:k1]) / TEMPERATURE_SCALE_C])
+
+
+def fit_dynamics(trends: Trends, windows: list[Window], max_power_kw: float,
+                 progress: Callable[[float], None] | None = None) -> tuple[Dynamics, float]:
+    if not windows:
+        raise FitError(f"{trends.source}: no setpoint step or bump test in the fitted span: "
+                       "the dynamics (R·C, η·R/n) cannot be identified; add a bump test "
+                       "(setpoint +1 °C for 30 min)")
+
+    def residuals(x: FloatArray) -> FloatArray:
+        dynamics = Dynamics(math.exp(x[0]), math.exp(x[1]), max_power_kw)
+        return np.concatenate([window_residuals(trends, w, dynamics) for w in windows])
+
+    bounds = ([math.log(TAU_BOUNDS_S[0]), math.log(GAIN_BOUNDS[0])],
+              [math.log(TAU_BOUNDS_S[1]), math.log(GAIN_BOUNDS[1])])
+    best = None
+    for i, (tau, gain) in enumerate(STARTS):  # the cost has local minima: a few starts
+        result = least_squares(residuals, [math.log(tau), math.log(gain)], bounds=bounds,
+                               diff_step=1e-3, x_scale=1.0)
+        if best is None or result.cost < best.cost:
+            best = result
+        if progress is not None:
+            progress((i + 1) / len(STARTS))
+    assert best is not None
+    return Dynamics(math.exp(best.x[0]), math.exp(best.x[1]), max_power_kw), float(best.cost)
+
+
+def simulate_runs(trends: Trends, dynamics: Dynamics) -> FloatArray:
+    """The model's HVAC power over every run of valid minutes, each started from the measured
+    zone temperature at its start (NaN outside the runs)."""
+    power = np.full(len(trends.time), np.nan)
+    for a, b in valid_runs(trends.valid):
+        if a == 0:
+            a = 1
+        if b <= a:
+            continue
+        response = thermostat_response(dynamics, trends.setpoint[a:b], trends.outdoor[a:b],
+                                       float(trends.temperature[a - 1]))
+        power[a:b] = response.hvac_power
+    return power
+
+
+def valid_runs(valid: np.ndarray) -> list[tuple[int, int]]:
+    edges = np.diff(np.concatenate([[0], valid.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist(),
+                    strict=True))
+
+
+def fit_base_load(trends: Trends, hvac_power: FloatArray, calendar: CampusCalendar,
+                  setpoint_c: float, excluded: np.ndarray) -> BaseLoadFit:
+    """Linear least squares: meter − model HVAC = B[day type, hour] + β·(θamb − θset)."""
+    day_type, hour = local_hours(trends, calendar)
+    use = np.isfinite(hvac_power) & trends.valid & ~excluded
+    if int(np.sum(use)) < 120:
+        raise FitError(f"{trends.source}: fewer than 2 h of valid minutes to fit the base load")
+    column = (day_type * 24 + hour).astype(np.intp)[use]
+    seen = np.unique(column)
+    design = np.zeros((len(column), len(seen) + 1))
+    design[np.arange(len(column)), np.searchsorted(seen, column)] = 1.0
+    design[:, -1] = trends.outdoor[use] - setpoint_c
+    target = trends.power[use] - hvac_power[use]
+    # β is identified only if the outdoor air varies within the hours: else it is 0
+    spread = np.ptp(design[:, -1]) if len(design) else 0.0
+    if spread < 1.0:
+        design = design[:, :-1]
+    coefficients = np.linalg.lstsq(design, target, rcond=None)[0]
+    table = np.full(48, np.nan)
+    table[seen] = coefficients[:len(seen)]
+    beta = float(coefficients[-1]) if spread >= 1.0 else 0.0
+    return BaseLoadFit(table.reshape(2, 24), beta, setpoint_c)
+
+
+def rated_power(trends: Trends, hvac_power: FloatArray, dynamics: Dynamics,
+                setpoint_c: float) -> float:
+    """P̄ = n·rated: the larger of the peak HVAC power seen (meter less base load) and what
+    eq. (1) draws to hold the setpoint at the hottest outdoor air in the log plus
+    DESIGN_MARGIN_C (a convention: a hotter day than the log's must not saturate the model)."""
+    seen = float(np.nanmax(np.where(trends.valid, hvac_power, np.nan)))
+    hottest = float(np.nanmax(trends.outdoor[trends.valid])) + DESIGN_MARGIN_C
+    return max(seen, (hottest - setpoint_c) / dynamics.gain, 1e-3)
+
+
+def usual_setpoint(trends: Trends) -> float:
+    """The occupied setpoint: the lowest setpoint the building holds for a whole hour a day,
+    taken as the most frequent value (to 0.1 °C) among the minutes at or near it."""
+    values = np.round(trends.setpoint[trends.valid], 1)
+    levels, counts = np.unique(values, return_counts=True)
+    held = levels[counts >= 60]
+    occupied = float(held.min()) if len(held) else float(levels[np.argmax(counts)])
+    near = values[np.abs(values - occupied) <= 0.5]
+    levels, counts = np.unique(near, return_counts=True)
+    return float(levels[np.argmax(counts)])
+
+
+def fit_building(trends: Trends, calendar: CampusCalendar,
+                 progress: Callable[[float], None] | None = None) -> Fit:
+    bumps = find_bumps(trends.setpoint)
+    windows = response_windows(trends, bumps)
+    setpoint = usual_setpoint(trends)
+    excluded = np.zeros(len(trends.time), dtype=bool)
+    for b in bumps:
+        excluded[b.start:b.end + int(RESPONSE_S / STEP_S)] = True
+    # P̄ is what eq. (1)'s HVAC can draw: the meter's peak less the base load under it.  The
+    # base load needs the dynamics, so first with no upper limit (10× the meter's peak), then
+    # once more with P̄
+    meter_peak = float(np.nanmax(trends.power[trends.valid]))
+    dynamics, _ = fit_dynamics(trends, windows, 10.0 * meter_peak)
+    base = fit_base_load(trends, simulate_runs(trends, dynamics), calendar, setpoint, excluded)
+    day_type, hour = local_hours(trends, calendar)
+    hvac = trends.power - base.at(day_type, hour, trends.outdoor)
+    max_power = rated_power(trends, hvac, dynamics, setpoint)
+    dynamics, cost = fit_dynamics(trends, windows, max_power, progress)
+    base = fit_base_load(trends, simulate_runs(trends, dynamics), calendar, setpoint, excluded)
+    return Fit(dynamics, base, windows, bumps, int(np.sum(trends.valid)), cost)
