@@ -156,6 +156,10 @@ def print_report(building: str, fit: object, report: HoldoutReport) -> None:
     print(f"#   zone temperature  RMS {report.temperature.rms:.3f} degC, "
           f"max {report.temperature.max:.3f} degC")
     print(f"#   facility power    RMS {report.power.rms:.2f} kW, max {report.power.max:.2f} kW")
+    print(f"#   of which the {report.occupied_minutes} minutes at the occupied setpoint: "
+          f"zone temperature RMS {report.occupied_temperature.rms:.3f} degC, "
+          f"max {report.occupied_temperature.max:.3f} degC; facility power RMS "
+          f"{report.occupied_power.rms:.2f} kW, max {report.occupied_power.max:.2f} kW")
     for r in report.bumps:
         print(f"#   bump +{r.bump.size_c:.2g} degC for {r.bump.duration_s() / 60:g} min: "
               f"energy not drawn, predicted vs observed: over the bump "

@@ -4,10 +4,10 @@ Two stages, because the two halves of the meter are seen on different time scale
 
 1. The dynamics (τ = R·C and g = η·R/n) by ``scipy.optimize.least_squares`` on the discretised
    eq. (1) under the BMS's thermostat (:mod:`leader_console.commission.model`), on the
-   response windows: each setpoint step and the RESPONSE_S after it.  In each, the meter's change
-   from the minute before the step is compared with the model's change from its own trajectory
-   with the step left out (ambient drift cancels), and the zone temperature with the model's,
-   started from the measured one.  With a bump test in the data only its windows are fitted;
+   response windows: each setpoint step and the RESPONSE_S after it.  In each, the meter less
+   its own trend over the LEAD_MINUTES before the step is compared with the model's power less
+   its own trajectory with the step left out (ambient drift cancels on both sides), and the
+   zone temperature with the model's, started from the measured one.  With a bump test in the data only its windows are fitted;
    without one, the schedule's own steps, a weak and biased second best: they coincide with
    steps of the lighting and fan schedules and with the HVAC's start and stop, which eq. (1)
    does not have.  This is the DR time scale, the one the controller acts on.
@@ -25,7 +25,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from edge_agent.clock.calendar import CampusCalendar
 from edge_agent.core.arrays import FloatArray
@@ -34,13 +33,14 @@ from leader_console.commission.model import Dynamics, thermostat_response
 from leader_console.commission.trends import STEP_S, Trends
 
 RESPONSE_S = 1800.0  # the window after a step (and after a bump's end)
+LEAD_MINUTES = 30  # the minutes before a step whose trend is the meter's reference
 STEP_MIN_C = 0.3  # a setpoint change at least this large is a step
 POWER_SCALE_KW = 5.0  # residual scales: 5 kW of meter, 0.1 °C of zone temperature
 TEMPERATURE_SCALE_C = 0.3
 DESIGN_MARGIN_C = 5.0
 TAU_BOUNDS_S = (60.0, 48 * 3600.0)
 GAIN_BOUNDS = (1e-4, 10.0)  # °C/kW
-STARTS = [(tau, g) for tau in (300.0, 3600.0, 36000.0) for g in (0.01, 0.1, 1.0)]
+STARTS = [(tau, g) for tau in (300.0, 7200.0) for g in (0.01, 0.1, 1.0)]  # τ [s], g [°C/kW]
 
 
 class FitError(ValueError):
@@ -95,8 +95,9 @@ def response_windows(trends: Trends, bumps: list[Bump]) -> list[Window]:
             following = steps[steps > k]
             end = min(k + span, int(following[0]) if len(following) else k + span)
             windows.append(Window(int(k), end, 1.0, None))
-    return sorted((w for w in windows if w.start >= 1 and w.end <= len(valid)
-                   and bool(np.all(valid[w.start - 1:w.end]))), key=lambda w: w.start)
+    return sorted((w for w in windows if w.start >= LEAD_MINUTES and w.end <= len(valid)
+                   and bool(np.all(valid[w.start - LEAD_MINUTES:w.end]))),
+                  key=lambda w: w.start)
 
 
 def window_residuals(trends: Trends, window: Window, dynamics: Dynamics) -> FloatArray:
@@ -107,7 +108,10 @@ def window_residuals(trends: Trends, window: Window, dynamics: Dynamics) -> Floa
     stepped = thermostat_response(dynamics, setpoint, outdoor, theta0)
     held = thermostat_response(dynamics, np.full(k1 - k0, trends.setpoint[k0 - 1]), outdoor,
                                theta0)
-    observed = trends.power[k0:k1] - trends.power[k0 - 1]
+    # the meter's own drift (occupancy, sun) over the window: the line through the LEAD_S before
+    lead = np.arange(k0 - LEAD_MINUTES, k0)
+    slope, level = np.polyfit(lead - k0, trends.power[lead], 1)
+    observed = trends.power[k0:k1] - (level + slope * np.arange(k1 - k0))
     modelled = stepped.hvac_power - held.hvac_power
     return np.concatenate([
         window.weight * (modelled - observed) / POWER_SCALE_KW,
@@ -116,6 +120,9 @@ def window_residuals(trends: Trends, window: Window, dynamics: Dynamics) -> Floa
 
 def fit_dynamics(trends: Trends, windows: list[Window], max_power_kw: float,
                  progress: Callable[[float], None] | None = None) -> tuple[Dynamics, float]:
+    # scipy costs ~0.3 s to import: only the command that fits pays it
+    from scipy.optimize import least_squares
+
     if not windows:
         raise FitError(f"{trends.source}: no setpoint step or bump test in the fitted span: "
                        "the dynamics (R·C, η·R/n) cannot be identified; add a bump test "
@@ -130,7 +137,7 @@ def fit_dynamics(trends: Trends, windows: list[Window], max_power_kw: float,
     best = None
     for i, (tau, gain) in enumerate(STARTS):  # the cost has local minima: a few starts
         result = least_squares(residuals, [math.log(tau), math.log(gain)], bounds=bounds,
-                               diff_step=1e-3, x_scale=1.0)
+                               diff_step=1e-3, loss="soft_l1")
         if best is None or result.cost < best.cost:
             best = result
         if progress is not None:
@@ -173,8 +180,13 @@ def fit_base_load(trends: Trends, hvac_power: FloatArray, calendar: CampusCalend
     design[np.arange(len(column)), np.searchsorted(seen, column)] = 1.0
     design[:, -1] = trends.outdoor[use] - setpoint_c
     target = trends.power[use] - hvac_power[use]
-    # β is identified only if the outdoor air varies within the hours: else it is 0
-    spread = np.ptp(design[:, -1]) if len(design) else 0.0
+    # β is told apart from the hourly levels only by the outdoor air differing between days
+    # at the same hour: with fewer than two days, or days alike, it is 0
+    days = np.floor((trends.time[use] + calendar.utc_offsets(trends.time[use])) / 86400.0)
+    spread = 0.0
+    if len(np.unique(days)) >= 2:
+        means = [float(np.mean(design[days == d, -1])) for d in np.unique(days)]
+        spread = max(means) - min(means)
     if spread < 1.0:
         design = design[:, :-1]
     coefficients = np.linalg.lstsq(design, target, rcond=None)[0]

@@ -11,12 +11,11 @@ import numpy as np
 from edge_agent.clock.calendar import CampusCalendar
 from edge_agent.core.arrays import FloatArray
 from leader_console.commission.bump import Bump, find_bumps
-from leader_console.commission.fit import Fit, local_hours
+from leader_console.commission.fit import LEAD_MINUTES, Fit, local_hours
 from leader_console.commission.model import thermostat_response
 from leader_console.commission.trends import STEP_S, Trends
 
 HOUR_MINUTES = 60
-LEAD_MINUTES = 60  # the observed response's reference: the residual over the hour before
 
 
 @dataclass(frozen=True)
@@ -53,6 +52,9 @@ class HoldoutReport:
     temperature: Errors
     power: Errors
     bumps: list[BumpResponse]
+    occupied_minutes: int  # minutes at the fitted (occupied) setpoint, and their errors
+    occupied_temperature: Errors
+    occupied_power: Errors
 
 
 def last_whole_day(trends: Trends, calendar: CampusCalendar) -> dt.date:
@@ -106,8 +108,12 @@ def holdout_report(fit: Fit, trends: Trends, calendar: CampusCalendar, day: dt.d
     p_err = meter[ok] - held.power[ok]
     responses = [_bump_response(fit, held, calendar, b, theta0, hvac, meter, reference)
                  for b in find_bumps(held.setpoint)]
+    occupied = (np.abs(held.setpoint - fit.base.setpoint_c) < 0.05)[ok]
+    if not np.any(occupied):
+        occupied = np.ones(len(t_err), dtype=bool)
     return HoldoutReport(day, int(np.sum(ok)), _errors(t_err), _errors(p_err),
-                         [r for r in responses if r is not None])
+                         [r for r in responses if r is not None], int(np.sum(occupied)),
+                         _errors(t_err[occupied]), _errors(p_err[occupied]))
 
 
 def _errors(error: FloatArray) -> Errors:
@@ -130,7 +136,7 @@ def _bump_response(fit: Fit, held: Trends, calendar: CampusCalendar, bump: Bump,
                    reference: Trends | None) -> BumpResponse | None:
     hour_end = min(bump.start + HOUR_MINUTES, len(held.time))
     hour_end = max(hour_end, bump.end)
-    _, meter_held, hvac_held = predict_meter(fit, held, calendar,
+    _, _, hvac_held = predict_meter(fit, held, calendar,
                                              without_bump(held.setpoint, bump), theta0)
     predicted = hvac_held - hvac  # the base load cancels
     if reference is not None:
@@ -140,12 +146,13 @@ def _bump_response(fit: Fit, held: Trends, calendar: CampusCalendar, bump: Bump,
                              "minute like the trend log")
         observed = ref.power - held.power
         label = f"the reference run {reference.source}"
-    else:
-        lead = slice(max(bump.start - LEAD_MINUTES, 0), bump.start)
-        bias = np.nanmean(held.power[lead] - meter_held[lead])
-        observed = meter_held + bias - held.power
-        label = "the fitted row's prediction without the bump, less its residual of the hour " \
-                "before"
+    else:  # the meter's own trend over the LEAD_MINUTES before, as the fit measures it
+        lead = np.arange(bump.start - LEAD_MINUTES, bump.start)
+        if lead[0] < 0 or not np.all(np.isfinite(held.power[lead])):
+            return None
+        slope, level = np.polyfit(lead - bump.start, held.power[lead], 1)
+        observed = level + slope * (np.arange(len(held.time)) - bump.start) - held.power
+        label = f"the meter's trend over the {LEAD_MINUTES} min before, extrapolated"
     span_bump, span_hour = slice(bump.start, bump.end), slice(bump.start, hour_end)
     if not (np.all(np.isfinite(observed[span_hour]))):
         return None

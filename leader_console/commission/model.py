@@ -43,16 +43,16 @@ def thermostat_response(dynamics: Dynamics, setpoint: FloatArray, outdoor: Float
     to that minute's setpoint if it can, else it is clipped at 0 or P̄."""
     decay = math.exp(-STEP_S / dynamics.time_constant_s)
     gain, top = dynamics.gain, dynamics.max_power_kw
-    n = len(setpoint)
-    temperature = np.empty(n)
-    power = np.empty(n)
+    temperature: list[float] = []
+    power: list[float] = []
     theta = start_temperature
-    for k in range(n):
+    # plain floats: the fit calls this thousands of times, numpy scalars cost 5× more
+    for sp, ambient in zip(setpoint.tolist(), outdoor.tolist(), strict=True):
         # the steady state that lands θ exactly on the setpoint, and the power it takes
-        target = (setpoint[k] - decay * theta) / (1.0 - decay)
-        p = min(max((outdoor[k] - target) / gain, 0.0), top)
-        steady = outdoor[k] - gain * p
+        target = (sp - decay * theta) / (1.0 - decay)
+        p = min(max((ambient - target) / gain, 0.0), top)
+        steady = ambient - gain * p
         theta = steady + (theta - steady) * decay
-        temperature[k] = theta
-        power[k] = p
-    return Response(temperature, power)
+        temperature.append(theta)
+        power.append(p)
+    return Response(np.array(temperature), np.array(power))

@@ -1,12 +1,16 @@
 """The BMS trend log that ``leader-console commission`` reads (docs/commissioning.md).
 
-A CSV file, one row a minute, with exactly these columns (any order):
+A CSV file, one row a minute, with exactly these columns (any order), as the EnergyPlus trend
+generator writes them (docs/energyplus.md, "The trend log") and a BMS trend export can:
 
     time_utc             ISO 8601 instant in UTC with Z, e.g. 2026-07-13T07:00:00Z
-    zone_temperature_c   floor-area-weighted mean zone temperature [°C]
-    cooling_setpoint_c   effective (floor-area-weighted) cooling setpoint [°C]
-    facility_power_kw    the main meter, mean over the minute [kW]
-    outdoor_air_c        outdoor dry-bulb [°C]
+    zone_temperature_c   floor-area-weighted mean zone temperature at time_utc [°C]
+    cooling_setpoint_c   effective cooling setpoint for the minute from time_utc [°C]
+    facility_power_kw    the main meter, mean over the minute before time_utc [kW]
+    outdoor_air_c        outdoor dry-bulb at time_utc [°C]
+
+Internally minute k runs from ``time[k]``: its setpoint and outdoor air are row k's, the zone
+temperature at its end and its mean power are row k+1's.
 
 Strict: a missing or unknown column, a time that is not an ISO 8601 UTC instant, times that do
 not increase in whole minutes, or a value that is not a number is an error naming the row and
@@ -145,7 +149,8 @@ def _rows(path: Path, reader: object, index: list[int]) -> Trends:
                 reason = reason or f"{name} = {cell} outside {low:g} … {high:g}"
                 value = math.nan
             numbers.append(value)
-        if reason is not None:
+        if reason is not None:  # the whole row: a faulty reading taints its neighbours
+            numbers = [math.nan] * len(numbers)
             skipped += 1
             if skipped <= 5:
                 notes.append(f"{path}:{line}: skipped ({reason})")
@@ -169,5 +174,8 @@ def _gridded(source: str, times: FloatArray, values: FloatArray, notes: list[str
                      f"{start:%Y-%m-%dT%H:%MZ}")
     if len(jumps) > 5:
         notes.append(f"{source}: {len(jumps)} gaps in all")
-    return Trends(source, times[0] + STEP_S * np.arange(len(grid)), grid[:, 0], grid[:, 1],
-                  grid[:, 2], grid[:, 3], len(times), notes)
+    # minute k: θ at its end and its mean power are on the next row (module docstring)
+    end_temperature = np.append(grid[1:, 0], np.nan)
+    mean_power = np.append(grid[1:, 2], np.nan)
+    return Trends(source, times[0] + STEP_S * np.arange(len(grid)), end_temperature,
+                  grid[:, 1], mean_power, grid[:, 3], len(times), notes)

@@ -19,7 +19,7 @@ from edge_agent.bms.own_writes import OwnWrites
 from edge_agent.bms.plant import BmsPlant
 from edge_agent.bms.points import PointsError, load_points
 from edge_agent.bms.setpoint_base import SetpointBase
-from edge_agent.config.campus import CampusConfig
+from edge_agent.config.campus import BaseLoadProfile, CampusConfig
 from edge_agent.core.thermal import AmbientProfile
 from edge_agent.reading_guard import ReadingGuard
 
@@ -68,6 +68,35 @@ def test_reads_weighted_zones_and_converts_units(tmp_path: Path,
             assert plant.true_temperature() is None
         finally:
             plant.close()
+
+
+def test_the_campus_files_base_load_is_taken_off_the_meter(devices: Devices,
+                                                            campus_config: CampusConfig) -> None:
+    """Eq. (1)'s P is the meter less the base load of B3's row (docs/commissioning.md)."""
+    plant = make_plant(devices, campus_config)
+    try:
+        raw = plant.read(T0)
+    finally:
+        plant.close()
+    hour = campus_config.calendar.local(T0).hour
+    weekday = [f"{10.0 + h} kW" for h in range(24)]
+    b3 = campus_config.building("B3").model_copy(update={"base_load": BaseLoadProfile(
+        weekday=weekday, weekend=["1 kW"] * 24, outdoor_air="-2 kW/degC")})
+    campus = campus_config.model_copy(update={"buildings": [
+        b3 if b.id == "B3" else b for b in campus_config.buildings]})
+    plant = make_plant(devices, campus)
+    try:
+        reading = plant.read(T0)
+    finally:
+        plant.close()
+    assert calendar_is_weekday(campus, T0)
+    base = 10.0 + hour - 2.0 * (reading.ambient_c - b3.setpoint)
+    assert reading.fault is None and raw.fault is None
+    assert_allclose(reading.power_kw, raw.power_kw - base, rtol=1e-9)
+
+
+def calendar_is_weekday(campus: CampusConfig, t: float) -> bool:
+    return campus.calendar.local(t).weekday() < 5
 
 
 @pytest.mark.parametrize(("word_order", "byte_order"),

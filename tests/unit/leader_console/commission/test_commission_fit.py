@@ -1,0 +1,116 @@
+"""The commissioning fit recovers what eq. (1) identifies from trends made by the project's own
+ThermalPlant (a proportional thermostat on it), a known base load and sensor noise."""
+
+from __future__ import annotations
+
+import datetime as dt
+import functools
+import math
+
+import numpy as np
+from numpy.testing import assert_allclose
+
+from edge_agent.clock.calendar import CampusCalendar
+from edge_agent.core.thermal import BuildingParameters, ThermalPlant
+from leader_console.commission.fit import Fit, fit_building, usual_setpoint
+from leader_console.commission.holdout import holdout_report
+from leader_console.commission.row import Conventions, build_row
+from leader_console.commission.trends import Trends
+
+CALENDAR = CampusCalendar("Etc/GMT+7")
+START = CALENDAR.midnight(dt.date(2026, 7, 13))  # a Monday
+R, C_KWH, N, COP, RATED = 2.0, 0.25, 70, 2.5, 5.0  # τ = R·C = 30 min, g = ηR/n
+TAU, GAIN = R * C_KWH * 3600.0, COP * R / N
+SETPOINT = 24.0
+BASE_WEEKDAY = np.array([20.0] * 7 + [60.0] * 11 + [35.0] * 6)  # lights, plugs: by local hour
+def synthetic(days: int, bumps: list[tuple[int, int]], seed: int = 1) -> Trends:
+    """``bumps``: (day, local minute) of +1 °C for 30 min.  1-min trend rows from ThermalPlant at 10-s steps, a thermostat of 400 kW/°C around
+    eq. (1)'s steady power, the base load and noise (0.02 °C, 0.5 kW)."""
+    rng = np.random.default_rng(seed)
+    params = BuildingParameters(
+        ids=("B3",), cop=np.array([COP]), tolerance=np.array([1.0]),
+        setpoint=np.array([SETPOINT]), resistance=np.array([R]),
+        capacitance=np.array([C_KWH * 3600.0]), tcl_count=np.array([float(N)]),
+        max_power=np.array([N * RATED]), ramp_limit=np.array([N * RATED / 60.0]))
+    minutes = days * 1440
+    minute = np.arange(minutes)
+    # a warm day, the second 2 °C warmer: the outdoor-air term has something to fit
+    outdoor = 27.0 + 5.0 * np.sin(2 * np.pi * ((minute % 1440) / 1440 - 0.375)) \
+        + 2.0 * (minute >= 1440)
+    setpoint = np.full(minutes, SETPOINT)
+    for day, at in bumps:
+        setpoint[day * 1440 + at:day * 1440 + at + 30] += 1.0
+    plant = ThermalPlant.at_setpoint(params, float(outdoor[0]))
+    step, sub = 20.0, 3
+    temperature, power = np.empty(minutes), np.empty(minutes)
+    for k in range(minutes):
+        energy = 0.0
+        for _ in range(sub):
+            steady = (outdoor[k] - setpoint[k]) / GAIN
+            target = float(np.clip(steady + 400.0 * (plant.temperature[0] - setpoint[k]),
+                                   0.0, N * RATED))
+            before = plant.power[0]
+            plant.step(np.array([(target - before) / step]), float(outdoor[k]), step)
+            energy += 0.5 * (before + plant.power[0]) * step
+        temperature[k], power[k] = plant.temperature[0], energy / 60.0
+    hour = (minute % 1440) // 60
+    meter = power + BASE_WEEKDAY[hour] + 0.5 * rng.standard_normal(minutes)
+    measured = temperature + 0.02 * rng.standard_normal(minutes)
+    return Trends("synthetic", START + 60.0 * minute, measured, setpoint, meter, outdoor,
+                  minutes)
+
+
+HELD_OUT = dt.date(2026, 7, 15)
+
+
+@functools.cache
+def three_days() -> Trends:
+    """Bumps on days 2 and 3; the fit holds day 3 out."""
+    return synthetic(days=3, bumps=[(1, 14 * 60), (2, 14 * 60)])
+
+
+@functools.cache
+def fitted() -> tuple[Trends, Fit]:
+    start = CALENDAR.midnight(HELD_OUT)
+    training = three_days().without(start, start + 86400.0)
+    return training, fit_building(training, CALENDAR)
+
+
+def test_fit_recovers_tau_gain_and_base_load() -> None:
+    _, fit = fitted()
+    assert len(fit.bumps) == 1
+    # stated tolerances (docs/commissioning.md): τ and g within 10 %, base load within 3 kW
+    assert_allclose(fit.dynamics.time_constant_s, TAU, rtol=0.10)
+    assert_allclose(fit.dynamics.gain, GAIN, rtol=0.10)
+    assert_allclose(fit.base.table[0], BASE_WEEKDAY, atol=3.0)
+    assert abs(fit.base.outdoor_kw_per_c) < 1.0
+    assert np.all(np.isnan(fit.base.table[1]))  # no weekend in the log
+
+
+def test_row_follows_the_conventions() -> None:
+    trends, fit = fitted()
+    hour = CALENDAR.seconds_of_day(trends.time) // 3600.0
+    row = build_row("B3", fit, trends, hour, Conventions(cop=COP, unit_kw=RATED))
+    # only g = ηR/n and τ = RC are identified: with the true η, R·C and R/n come back
+    assert_allclose(row.resistance / row.tcl_count, R / N, rtol=0.10)
+    assert_allclose(row.resistance * row.capacitance, TAU, rtol=0.10)
+    assert row.setpoint_c == SETPOINT == usual_setpoint(trends)
+    assert row.weekend_assumed
+    assert_allclose(row.base_table[1], row.base_table[0])
+    assert math.isfinite(row.ramp_kw_per_s) and row.ramp_kw_per_s > 0
+
+
+def test_holdout_predicts_the_bump_response() -> None:
+    _, fit = fitted()
+    twin = synthetic(days=3, bumps=[(1, 14 * 60)])  # the same noise, no bump on day 3
+    report = holdout_report(fit, three_days(), CALENDAR, HELD_OUT, twin)
+    assert report.minutes == 1440
+    assert report.temperature.rms < 0.1
+    assert report.power.rms < 5.0
+    (bump,) = report.bumps
+    assert bump.observed_bump_kwh > 5.0
+    assert abs(bump.bump_error) < 0.10, bump
+    assert abs(bump.hour_error) < 0.10, bump
+    # without the twin, the meter's own trend before the bump is the reference: rougher
+    (rough,) = holdout_report(fit, three_days(), CALENDAR, HELD_OUT).bumps
+    assert abs(rough.bump_error) < 0.25, rough
