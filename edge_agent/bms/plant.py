@@ -139,6 +139,15 @@ def first_fault(faults: list[str]) -> str | None:
                else len(FAULT_ORDER))
 
 
+def hvac_power_kw(meters: list[Any], points: PointList, base_load_kw: float) -> float:
+    """Eq. (1)'s P: the meters' signed sum less the campus file's base load, which eq. (1) has
+    no term for (docs/commissioning.md); NaN if a meter failed."""
+    if any(isinstance(m, BaseException) for m in meters):
+        return math.nan
+    return sum(p.sign * to_si(m, p.units) for m, p in zip(meters, points.meters, strict=True)) \
+        - base_load_kw
+
+
 class BmsPlant:
     """The building of ``points`` through its BACnet/IP device and Modbus TCP meter."""
 
@@ -150,8 +159,7 @@ class BmsPlant:
         our priority at start is another writer's."""
         self.points = points
         self.ambient = ambient
-        # the meter sees lights, plugs and fans too; eq. (1)'s P is the meter minus them
-        self.base_load = BaseLoad.of_building(building, ambient.calendar)
+        self.base_load = BaseLoad.of_building(building, ambient.calendar)  # lights, plugs, fans
         self.log = logger or logging.getLogger(f"edge_agent.bms.{points.building}")
         self.actuator = points.actuator
         self.weights = points.weights()
@@ -264,10 +272,9 @@ class BmsPlant:
 
     def read(self, campus_time_s: float) -> Measurement:
         """One bounded round, all requests at once: the heartbeat write, the zones (weighted
-        mean, °C), the meter (kW, less the campus file's base load: eq. (1)'s P), the actuator
-        (which properties: :mod:`edge_agent.bms.reads`) and the status flags (fault →
-        ``sensor-fault``; out of service or overridden → ``stale``); any failure, non-finite
-        value or override is ``Measurement.fault``."""
+        mean, °C), the meter (less the base load, kW), the actuator (:mod:`~.reads`) and the
+        status flags (fault → ``sensor-fault``; out of service or overridden → ``stale``);
+        any failure, non-finite value or override is ``Measurement.fault``."""
         ambient = float(self.ambient(campus_time_s))
         try:
             zones, meters, outdoor, override, others = self._call(self._read_all())
@@ -283,10 +290,7 @@ class BmsPlant:
                               zip(self.weights, zones, self.points.zone_temperatures,
                                   strict=True))
         outdoor_c = ambient if measured is None else measured
-        power_kw = math.nan if any(isinstance(m, BaseException) for m in meters) else \
-            sum(p.sign * to_si(m, p.units) for m, p in zip(meters, self.points.meters,
-                                                           strict=True)) \
-            - self.base_load(campus_time_s, outdoor_c)
+        power_kw = hvac_power_kw(meters, self.points, self.base_load(campus_time_s, outdoor_c))
         if not (math.isfinite(temperature) and math.isfinite(power_kw)) and not faults:
             faults.append("bad-value")
         if math.isfinite(power_kw):

@@ -9,16 +9,16 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import tomllib
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from edge_agent.cli.args import add_campus_argument, typed
 from edge_agent.cli.exit_codes import EXIT_OK, EXIT_USAGE
 from edge_agent.config.campus import ConfigError, load_campus, parse_campus
-from edge_agent.config.toml_file import read_toml
 from edge_agent.config.units import parse_quantity
 from leader_console.cli.args import parse_date, positive
-from leader_console.commission.fit import FitError, fit_building, local_hours
+from leader_console.commission.fit import Fit, FitError, fit_building, local_hours
 from leader_console.commission.holdout import (
     HoldoutReport,
     day_span,
@@ -133,19 +133,14 @@ def run_commission(args: argparse.Namespace) -> int:
 
 
 def _loads(text: str) -> dict[str, object]:
-    import tempfile
-    with tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False) as handle:
-        handle.write(text)
-    path = Path(handle.name)
     try:
-        return read_toml(path, "campus file", ConfigError)
-    finally:
-        path.unlink()
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"the campus file with the fitted row is not valid TOML: {exc}"
+                          ) from None
 
 
-def print_report(building: str, fit: object, report: HoldoutReport) -> None:
-    from leader_console.commission.fit import Fit
-    assert isinstance(fit, Fit)
+def print_report(building: str, fit: Fit, report: HoldoutReport) -> None:
     d = fit.dynamics
     print(f"# {building}: tau = R*C = {d.time_constant_s / 60:.3g} min, g = cop*R/n = "
           f"{d.gain:.4g} degC/kW (1/g = {1 / d.gain:.4g} kW/degC), capacity "

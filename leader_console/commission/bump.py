@@ -46,5 +46,5 @@ def find_bumps(setpoint: FloatArray) -> list[Bump]:
         held = setpoint[k + 1:end]
         if (end - k - 1) * STEP_S < BUMP_MIN_S or np.ptp(held) > SETTLE_C:
             continue
-        bumps.append(Bump(int(k + 1), end, float(raised - before)))
+        bumps.append(Bump(int(k + 1), int(end), float(raised - before)))
     return bumps

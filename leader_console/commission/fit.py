@@ -7,10 +7,11 @@ Two stages, because the two halves of the meter are seen on different time scale
    response windows: each setpoint step and the RESPONSE_S after it.  In each, the meter less
    its own trend over the LEAD_MINUTES before the step is compared with the model's power less
    its own trajectory with the step left out (ambient drift cancels on both sides), and the
-   zone temperature with the model's, started from the measured one.  With a bump test in the data only its windows are fitted;
-   without one, the schedule's own steps, a weak and biased second best: they coincide with
-   steps of the lighting and fan schedules and with the HVAC's start and stop, which eq. (1)
-   does not have.  This is the DR time scale, the one the controller acts on.
+   zone temperature with the model's, started from the measured one.  With a bump test in the
+   data only its windows are fitted; without one, the schedule's own steps, a weak and biased
+   second best: they coincide with steps of the lighting and fan schedules and with the HVAC's
+   start and stop, which eq. (1) does not have.  This is the DR time scale, the one the
+   controller acts on.
 2. The base load by linear least squares on every other valid minute: what the meter draws
    beyond the model's HVAC power, an hourly weekday/weekend profile plus an outdoor-air term
    β·(θamb − θset).  β is usually negative: eq. (1)'s single node sees the outdoor air directly,
@@ -94,7 +95,7 @@ def response_windows(trends: Trends, bumps: list[Bump]) -> list[Window]:
         for k in steps:
             following = steps[steps > k]
             end = min(k + span, int(following[0]) if len(following) else k + span)
-            windows.append(Window(int(k), end, 1.0, None))
+            windows.append(Window(int(k), int(end), 1.0, None))
     return sorted((w for w in windows if w.start >= LEAD_MINUTES and w.end <= len(valid)
                    and bool(np.all(valid[w.start - LEAD_MINUTES:w.end]))),
                   key=lambda w: w.start)
@@ -120,7 +121,7 @@ def window_residuals(trends: Trends, window: Window, dynamics: Dynamics) -> Floa
 
 def fit_dynamics(trends: Trends, windows: list[Window], max_power_kw: float,
                  progress: Callable[[float], None] | None = None) -> tuple[Dynamics, float]:
-    # scipy costs ~0.3 s to import: only the command that fits pays it
+    # measured lazy import: scipy costs ~0.3 s, paid only by the command that fits
     from scipy.optimize import least_squares
 
     if not windows:

@@ -96,6 +96,10 @@ def _span(trends: Trends) -> str:
     return f"{first:%Y-%m-%dT%H:%MZ} … {last:%Y-%m-%dT%H:%MZ}"
 
 
+def _hours(values: FloatArray) -> str:
+    return ", ".join(f'"{v:.1f} kW"' for v in values)
+
+
 def _g(value: float, digits: int = 4) -> str:
     return f"{value:.{digits}g}"
 
@@ -108,7 +112,6 @@ def row_toml(row: Row, fit: Fit, trends: Trends) -> str:
         "none (the schedule's setpoint steps: weakly identified, see docs/commissioning.md)"
     source = f"{trends.source}, {_span(trends)}, {fit.rows_fitted} valid 1-min rows"
     tau, gain = fit.dynamics.time_constant_s, fit.dynamics.gain
-    hours = lambda values: ", ".join(f'"{v:.1f} kW"' for v in values)  # noqa: E731
     weekend_note = "ASSUMED: no weekend in the log, the weekday profile" if row.weekend_assumed \
         else "FITTED"
     return f"""\
@@ -131,8 +134,8 @@ ramp_limit = "{_g(row.ramp_kw_per_s * 60.0, 4)} kW/min"  # FITTED: max |dP/dt| w
 
 [buildings.base_load]  # FITTED: meter - eq. (1)'s HVAC power, least squares on the log
 note = "by local hour of the campus time zone, plus outdoor_air * (outdoor air - setpoint)"
-weekday = [{hours(row.base_table[0])}]
-weekend = [{hours(row.base_table[1])}]  # {weekend_note}
+weekday = [{_hours(row.base_table[0])}]
+weekend = [{_hours(row.base_table[1])}]  # {weekend_note}
 outdoor_air = "{row.base_outdoor:.3f} kW/degC"
 """
 

@@ -34,6 +34,7 @@ EDGE_AGENT = {  # lowest first
 EVERY_EDGE_AGENT_UNIT = (*EDGE_AGENT, "cli")
 LEADER_CONSOLE = {  # lowest first; every row may also import everything of edge_agent
     "simulation": (),
+    "commission": (),
     "settlement": ("simulation",),
     "planning": ("simulation", "settlement"),
     "campus": ("planning",),
@@ -63,6 +64,7 @@ LIBRARIES = {
     "matplotlib": {f"{L}.simulation"},
     "prometheus_client": {f"{E}.net"},
     "holidays": {f"{L}.settlement"},
+    "scipy": {f"{L}.commission"},  # the commissioning fit (least_squares)
 }
 PURE = {f"{E}.clock": {"numpy"}, f"{E}.config": {"pydantic"},
         f"{E}.core": {"numpy", "pydantic"}}
@@ -181,9 +183,9 @@ def test_no_function_over_80_lines_and_no_class_over_250() -> None:
 def test_the_check_sees_a_planted_zenoh_import_into_the_core() -> None:
     tree = ast.parse("import numpy as np\nimport zenoh\nfrom edge_agent.config.units import x\n")
     assert wrong_imports(f"{E}.core", tree) == ["zenoh (library)"]
-    tree = ast.parse("import scipy.optimize\n")
+    tree = ast.parse("import sklearn.linear_model\n")
     assert wrong_imports(f"{E}.core", tree) == [
-        "scipy.optimize (not standard library, numpy or pydantic)"]
+        "sklearn.linear_model (not standard library, numpy or pydantic)"]
 
 
 def test_the_check_sees_a_planted_upward_import() -> None:

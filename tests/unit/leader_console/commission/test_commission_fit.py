@@ -11,6 +11,7 @@ import numpy as np
 from numpy.testing import assert_allclose
 
 from edge_agent.clock.calendar import CampusCalendar
+from edge_agent.core.arrays import FloatArray
 from edge_agent.core.thermal import BuildingParameters, ThermalPlant
 from leader_console.commission.fit import Fit, fit_building, usual_setpoint
 from leader_console.commission.holdout import holdout_report
@@ -24,8 +25,9 @@ TAU, GAIN = R * C_KWH * 3600.0, COP * R / N
 SETPOINT = 24.0
 BASE_WEEKDAY = np.array([20.0] * 7 + [60.0] * 11 + [35.0] * 6)  # lights, plugs: by local hour
 def synthetic(days: int, bumps: list[tuple[int, int]], seed: int = 1) -> Trends:
-    """``bumps``: (day, local minute) of +1 °C for 30 min.  1-min trend rows from ThermalPlant at 10-s steps, a thermostat of 400 kW/°C around
-    eq. (1)'s steady power, the base load and noise (0.02 °C, 0.5 kW)."""
+    """1-min trend rows from ThermalPlant at 20-s steps under a thermostat of 400 kW/°C around
+    eq. (1)'s steady power, plus the base load and noise (0.02 °C, 0.5 kW).  ``bumps``: (day,
+    local minute) of +1 °C for 30 min."""
     rng = np.random.default_rng(seed)
     params = BuildingParameters(
         ids=("B3",), cop=np.array([COP]), tolerance=np.array([1.0]),
@@ -35,7 +37,7 @@ def synthetic(days: int, bumps: list[tuple[int, int]], seed: int = 1) -> Trends:
     minutes = days * 1440
     minute = np.arange(minutes)
     # a warm day, the second 2 °C warmer: the outdoor-air term has something to fit
-    outdoor = 27.0 + 5.0 * np.sin(2 * np.pi * ((minute % 1440) / 1440 - 0.375)) \
+    outdoor: FloatArray = 27.0 + 5.0 * np.sin(2 * np.pi * ((minute % 1440) / 1440 - 0.375)) \
         + 2.0 * (minute >= 1440)
     setpoint = np.full(minutes, SETPOINT)
     for day, at in bumps:
@@ -56,8 +58,8 @@ def synthetic(days: int, bumps: list[tuple[int, int]], seed: int = 1) -> Trends:
     hour = (minute % 1440) // 60
     meter = power + BASE_WEEKDAY[hour] + 0.5 * rng.standard_normal(minutes)
     measured = temperature + 0.02 * rng.standard_normal(minutes)
-    return Trends("synthetic", START + 60.0 * minute, measured, setpoint, meter, outdoor,
-                  minutes)
+    return Trends("synthetic", START + 60.0 * minute.astype(np.float64), measured, setpoint,
+                  meter, outdoor, minutes)
 
 
 HELD_OUT = dt.date(2026, 7, 15)
