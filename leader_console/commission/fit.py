@@ -58,9 +58,10 @@ class Window:
 
 @dataclass(frozen=True)
 class BaseLoadFit:
-    table: FloatArray  # (2, 24): weekday, weekend by local hour [kW]; NaN where not seen
+    table: FloatArray  # (2, 24): weekday, weekend by local hour [kW] (filled where not seen)
     outdoor_kw_per_c: float  # β
     setpoint_c: float
+    weekend_assumed: bool  # no weekend in the log: the weekday profile
 
     def at(self, day_type: FloatArray, hour: FloatArray, outdoor: FloatArray) -> FloatArray:
         return np.asarray(self.table[day_type.astype(np.intp), hour.astype(np.intp)]
@@ -194,7 +195,25 @@ def fit_base_load(trends: Trends, hvac_power: FloatArray, calendar: CampusCalend
     table = np.full(48, np.nan)
     table[seen] = coefficients[:len(seen)]
     beta = float(coefficients[-1]) if spread >= 1.0 else 0.0
-    return BaseLoadFit(table.reshape(2, 24), beta, setpoint_c)
+    full, assumed = filled(table.reshape(2, 24))
+    return BaseLoadFit(full, beta, setpoint_c, assumed)
+
+
+def filled(table: FloatArray) -> tuple[FloatArray, bool]:
+    """Hours never seen (or only inside a bump) take the nearest seen hour of the same day
+    type; a day type never seen (a log without a weekend) takes the other's profile, ASSUMED."""
+    out = table.copy()
+    for row in out:
+        seen = np.flatnonzero(np.isfinite(row))
+        if len(seen) and len(seen) < len(row):
+            hours = np.arange(len(row))
+            row[:] = row[seen[np.argmin(np.abs(hours[:, None] - seen[None, :]), axis=1)]]
+    assumed = False
+    for a, b in ((1, 0), (0, 1)):
+        if not np.any(np.isfinite(out[a])):
+            out[a] = out[b]
+            assumed = True
+    return out, assumed
 
 
 def rated_power(trends: Trends, hvac_power: FloatArray, dynamics: Dynamics,

@@ -17,7 +17,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from edge_agent.config.campus import HOURS_PER_DAY
 from edge_agent.core.arrays import FloatArray
 from leader_console.commission.fit import Fit
 from leader_console.commission.trends import STEP_S, Trends
@@ -59,30 +58,12 @@ def ramp_limit(trends: Trends, hour: FloatArray) -> float:
     return float(np.max(steps)) / STEP_S if len(steps) else 0.0
 
 
-def filled(table: FloatArray) -> tuple[FloatArray, bool]:
-    """Hours never seen take the nearest seen hour of the same day type; a day type never seen
-    (a log without a weekend) takes the other's profile, marked ASSUMED."""
-    out = table.copy()
-    for row in out:
-        seen = np.flatnonzero(np.isfinite(row))
-        if len(seen) and len(seen) < HOURS_PER_DAY:
-            hours = np.arange(HOURS_PER_DAY)
-            nearest = seen[np.argmin(np.abs(hours[:, None] - seen[None, :]), axis=1)]
-            row[:] = row[nearest]
-    assumed = False
-    for a, b in ((1, 0), (0, 1)):
-        if not np.any(np.isfinite(out[a])):
-            out[a] = out[b]
-            assumed = True
-    return out, assumed
-
-
 def build_row(building: str, fit: Fit, trends: Trends, hour: FloatArray,
               conventions: Conventions) -> Row:
     dynamics = fit.dynamics
     n = max(1, round(dynamics.max_power_kw / conventions.unit_kw))
     resistance = dynamics.gain * n / conventions.cop
-    table, assumed = filled(fit.base.table)
+    table, assumed = fit.base.table, fit.base.weekend_assumed
     return Row(building, conventions.cop, conventions.tolerance_c, fit.base.setpoint_c,
                resistance, dynamics.time_constant_s / resistance, n, dynamics.max_power_kw / n,
                max(ramp_limit(trends, hour), 1e-6), table, fit.base.outdoor_kw_per_c, assumed,

@@ -86,7 +86,8 @@ def test_fit_recovers_tau_gain_and_base_load() -> None:
     assert_allclose(fit.dynamics.gain, GAIN, rtol=0.10)
     assert_allclose(fit.base.table[0], BASE_WEEKDAY, atol=3.0)
     assert abs(fit.base.outdoor_kw_per_c) < 1.0
-    assert np.all(np.isnan(fit.base.table[1]))  # no weekend in the log
+    assert fit.base.weekend_assumed  # no weekend in the log: the weekday profile
+    assert_allclose(fit.base.table[1], fit.base.table[0])
 
 
 def test_row_follows_the_conventions() -> None:
