@@ -121,14 +121,15 @@ def window_residuals(trends: Trends, window: Window, dynamics: Dynamics) -> Floa
 
 
 def fit_dynamics(trends: Trends, windows: list[Window], max_power_kw: float,
-                 progress: Callable[[float], None] | None = None) -> tuple[Dynamics, float]:
-    # measured lazy import: scipy costs ~0.3 s, paid only by the command that fits
-    from scipy.optimize import least_squares
-
+                 progress: Callable[[float], None] | None = None,
+                 starts: list[tuple[float, float]] | None = None) -> tuple[Dynamics, float]:
+    """(τ, g) from ``starts`` (default STARTS), the best of their least-squares fits."""
     if not windows:
         raise FitError(f"{trends.source}: no setpoint step or bump test in the fitted span: "
                        "the dynamics (R·C, η·R/n) cannot be identified; add a bump test "
                        "(setpoint +1 °C for 30 min)")
+    # measured lazy import: scipy costs ~0.3 s, paid only by the command that fits
+    from scipy.optimize import least_squares
 
     def residuals(x: FloatArray) -> FloatArray:
         dynamics = Dynamics(math.exp(x[0]), math.exp(x[1]), max_power_kw)
@@ -137,13 +138,14 @@ def fit_dynamics(trends: Trends, windows: list[Window], max_power_kw: float,
     bounds = ([math.log(TAU_BOUNDS_S[0]), math.log(GAIN_BOUNDS[0])],
               [math.log(TAU_BOUNDS_S[1]), math.log(GAIN_BOUNDS[1])])
     best = None
-    for i, (tau, gain) in enumerate(STARTS):  # the cost has local minima: a few starts
+    starts = STARTS if starts is None else starts
+    for i, (tau, gain) in enumerate(starts):  # the cost has local minima: a few starts
         result = least_squares(residuals, [math.log(tau), math.log(gain)], bounds=bounds,
                                diff_step=1e-3, loss="soft_l1")
         if best is None or result.cost < best.cost:
             best = result
         if progress is not None:
-            progress((i + 1) / len(STARTS))
+            progress((i + 1) / len(starts))
     assert best is not None
     return Dynamics(math.exp(best.x[0]), math.exp(best.x[1]), max_power_kw), float(best.cost)
 
@@ -250,11 +252,13 @@ def fit_building(trends: Trends, calendar: CampusCalendar,
     # base load needs the dynamics, so first with no upper limit (10× the meter's peak), then
     # once more with P̄
     meter_peak = float(np.nanmax(trends.power[trends.valid]))
-    dynamics, _ = fit_dynamics(trends, windows, 10.0 * meter_peak)
+    dynamics, _ = fit_dynamics(trends, windows, 10.0 * meter_peak, progress)
     base = fit_base_load(trends, simulate_runs(trends, dynamics), calendar, setpoint, excluded)
     day_type, hour = local_hours(trends, calendar)
     hvac = trends.power - base.at(day_type, hour, trends.outdoor)
     max_power = rated_power(trends, hvac, dynamics, setpoint)
-    dynamics, cost = fit_dynamics(trends, windows, max_power, progress)
+    # P̄ moves the optimum a little: once more from the first fit's
+    dynamics, cost = fit_dynamics(trends, windows, max_power,
+                                  starts=[(dynamics.time_constant_s, dynamics.gain)])
     base = fit_base_load(trends, simulate_runs(trends, dynamics), calendar, setpoint, excluded)
     return Fit(dynamics, base, windows, bumps, int(np.sum(trends.valid)), cost)
