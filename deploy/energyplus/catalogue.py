@@ -98,8 +98,9 @@ WEATHER: dict[str, Weather] = {w.name: w for w in (
 
 
 def data_dir() -> Path:
-    """``pyenergyplus/data`` of the installed package (imported lazily: only EnergyPlus
-    users need it)."""
+    """``pyenergyplus/data`` of the installed package."""
+    # lazy import: the EnergyPlus package is an optional extra; the catalogue's names and
+    # the IDF helpers work without it
     import pyenergyplus
 
     return Path(pyenergyplus.__file__).resolve().parent / "data"

@@ -60,6 +60,7 @@ def energyplus_api() -> Any:
     global _API
     with _API_LOCK:
         if _API is None:
+            # lazy import: loading the EnergyPlus library takes a while and needs the extra
             from pyenergyplus.api import EnergyPlusAPI
 
             _API = EnergyPlusAPI()

@@ -3,8 +3,12 @@
     virtual-bms --building B3 --bacnet-address 127.0.0.1/32:47813 --device-instance 3003 \\
         --modbus-port 15023 --time-scale 60 --epoch 1760000000 --start 15:45
 
-The building is eq. (1) of its campus-file row under its own thermostat, on the campus clock of
-the run: its power follows the effective zone setpoint, never a power command.  A heartbeat
+The building (``--physics``) runs on the campus clock of the run under its own thermostat: its
+power follows the effective zone setpoint, never a power command.  ``eq1`` (the default) is
+eq. (1) of the building's campus-file row, i.e. *the agent's own model*: a controller meets
+exactly the plant it assumes.  ``energyplus`` is an ASHRAE 90.1 prototype run by EnergyPlus
+(``--model``, ``--weather``, ``--date``; docs/energyplus.md), a building the agent does not
+model; the campus file is then not read.  A heartbeat
 watchdog releases the DR priority when the agent falls silent.  Prints READY once both servers
 listen; SIGTERM/SIGINT stop it.  Objects, physics, watchdog: docs/integrator.md, "The virtual BMS".
 """
@@ -13,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import datetime as dt
 import logging
 import signal
 import struct
@@ -20,7 +25,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from bacpypes3.app import Application
 from bacpypes3.basetypes import EngineeringUnits, PriorityValue
@@ -57,11 +62,90 @@ def float32_registers(value: float, word_order: str) -> list[int]:
     return [high, low] if word_order == "big" else [low, high]
 
 
+class BuildingPhysics(Protocol):
+    """What a scan reads from and drives in the building behind the objects."""
+
+    clock: CampusClock
+
+    @property
+    def own_setpoint_c(self) -> float: ...  # the building's own (scheduled) setpoint
+    @property
+    def temperature_c(self) -> float: ...
+    @property
+    def power_kw(self) -> float: ...
+    @property
+    def outdoor_air_c(self) -> float: ...
+
+    def advance(self, wall: float, effective_c: float, commanded: bool) -> None:
+        """To the campus time of ``wall`` under ``effective_c``; ``commanded``: a priority
+        slot of the setpoint is written (else the effective value is the relinquish
+        default, the building's own)."""
+
+    def describe(self) -> str: ...
+
+    def close(self) -> None: ...
+
+
+class Eq1Physics:
+    """``--physics eq1``: eq. (1) of the building's campus-file row under a PI thermostat
+    (physics.py) -- the agent's own model of it."""
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        campus = load_campus(args.campus)
+        rows = [b for b in campus.buildings if b.id == args.building]
+        if not rows:
+            raise ConfigError(f"{args.campus}: no building {args.building!r} "
+                              f"(buildings: {', '.join(campus.ids)})")
+        self.clock = CampusClock.from_args(args.epoch, args.start, args.time_scale,
+                                           campus.calendar)
+        self.building = ThermostatBuilding(BuildingParameters.from_config(rows),
+                                           AmbientProfile.of_campus(campus),
+                                           self.clock.origin_s)
+
+    @property
+    def own_setpoint_c(self) -> float:
+        return self.building.own_setpoint_c
+
+    @property
+    def temperature_c(self) -> float:
+        return self.building.temperature_c
+
+    @property
+    def power_kw(self) -> float:
+        return self.building.power_kw
+
+    @property
+    def outdoor_air_c(self) -> float:
+        return float(self.building.ambient(self.building.time_s))
+
+    def advance(self, wall: float, effective_c: float, commanded: bool) -> None:
+        now = self.clock.campus_time(wall)
+        if now > self.building.time_s:
+            self.building.advance(now, effective_c)
+
+    def describe(self) -> str:
+        return (f"eq. (1) of the campus file; thermostat K_p "
+                f"{self.building.thermostat.gain_kw_per_c:.1f} kW/degC, "
+                f"T_i {self.building.thermostat.integral_time_s:.0f} s")
+
+    def close(self) -> None:
+        pass
+
+
+def make_physics(args: argparse.Namespace) -> BuildingPhysics:
+    if args.physics == "energyplus":
+        # lazy import: EnergyPlus is an optional extra, and its library loads slowly
+        from deploy.energyplus.bms_physics import physics_of_args
+
+        return physics_of_args(args)
+    return Eq1Physics(args)
+
+
 class BacnetObjects:
     """The device's objects, and what the physics reads from and writes to them."""
 
     def __init__(self, args: argparse.Namespace, own_setpoint_c: float, temperature_c: float,
-                 power_kw: float) -> None:
+                 power_kw: float, outdoor_air_c: float) -> None:
         self.fahrenheit = bool(args.fahrenheit)
         units = EngineeringUnits("degreesFahrenheit" if self.fahrenheit else "degreesCelsius")
         own = to_unit(own_setpoint_c, self.fahrenheit)
@@ -76,13 +160,17 @@ class BacnetObjects:
         self.setpoint = AnalogValueObjectCmd(objectIdentifier=("analog-value", 1),
                                              objectName=f"{name}-zone-setpoint", units=units,
                                              presentValue=own, relinquishDefault=own)
+        self.outdoor = AnalogInputObject(objectIdentifier=("analog-input", 3),
+                                         objectName=f"{name}-outdoor-air", units=units,
+                                         presentValue=to_unit(outdoor_air_c, self.fahrenheit))
         self.heartbeat = heartbeat_object(args.heartbeat, f"{name}-dr-heartbeat")
         self.power = AnalogInputObject(objectIdentifier=("analog-input", 10),
                                        objectName=f"{name}-building-power",
                                        units=EngineeringUnits("kilowatts"), presentValue=power_kw)
 
     def objects(self) -> list[Any]:
-        return [self.device, self.port, self.zone, self.setpoint, self.heartbeat, self.power]
+        return [self.device, self.port, self.zone, self.setpoint, self.outdoor, self.heartbeat,
+                self.power]
 
     def effective_setpoint_c(self) -> float:
         return from_unit(float(self.setpoint.presentValue), self.fahrenheit)
@@ -90,14 +178,26 @@ class BacnetObjects:
     def slot_occupied(self, priority: int) -> bool:
         return self.setpoint.priorityArray[priority - 1].null is None
 
+    def any_slot_occupied(self) -> bool:
+        return any(slot.null is None for slot in self.setpoint.priorityArray)
+
+    def set_own_setpoint(self, celsius: float) -> None:
+        """The relinquish default follows the building's own schedule (the present value
+        with it, when no slot is written)."""
+        own = to_unit(celsius, self.fahrenheit)
+        if float(self.setpoint.relinquishDefault) != own:
+            self.setpoint.relinquishDefault = own
+            self.setpoint.recalculating()
+
     def relinquish(self, priority: int) -> None:
         for obj in (self.setpoint, self.heartbeat):
             if getattr(obj, "priorityArray", None) is not None:  # a plain heartbeat has none
                 obj.priorityArray[priority - 1] = PriorityValue(null=())
 
-    def publish(self, temperature_c: float, power_kw: float) -> None:
-        self.zone.presentValue = to_unit(temperature_c, self.fahrenheit)
-        self.power.presentValue = power_kw
+    def publish(self, physics: BuildingPhysics) -> None:
+        self.zone.presentValue = to_unit(physics.temperature_c, self.fahrenheit)
+        self.outdoor.presentValue = to_unit(physics.outdoor_air_c, self.fahrenheit)
+        self.power.presentValue = physics.power_kw
 
 
 def heartbeat_object(kind: str, name: str) -> Any:
@@ -117,31 +217,24 @@ def heartbeat_object(kind: str, name: str) -> Any:
 class VirtualBms:
     """Physics, BACnet objects, Modbus registers and the watchdog of one building."""
 
-    def __init__(self, args: argparse.Namespace) -> None:
-        campus = load_campus(args.campus)
-        rows = [b for b in campus.buildings if b.id == args.building]
-        if not rows:
-            raise ConfigError(f"{args.campus}: no building {args.building!r} "
-                              f"(buildings: {', '.join(campus.ids)})")
-        self.clock = CampusClock.from_args(args.epoch, args.start, args.time_scale,
-                                           campus.calendar)
-        self.building = ThermostatBuilding(BuildingParameters.from_config(rows),
-                                           AmbientProfile.of_campus(campus),
-                                           self.clock.origin_s)
+    def __init__(self, args: argparse.Namespace, physics: BuildingPhysics) -> None:
+        self.name = str(args.building)
+        self.physics = physics
+        self.clock = physics.clock
         self.priority = int(args.dr_priority)
         self.word_order = str(args.word_order)
-        self.bacnet = BacnetObjects(args, self.building.own_setpoint_c,
-                                    self.building.temperature_c, self.building.power_kw)
+        self.bacnet = BacnetObjects(args, physics.own_setpoint_c, physics.temperature_c,
+                                    physics.power_kw, physics.outdoor_air_c)
         self.watchdog = HeartbeatWatchdog(args.heartbeat_timeout)
-        self.registers = float32_registers(self.building.power_kw, self.word_order)
+        self.registers = float32_registers(physics.power_kw, self.word_order)
         self.modbus_port = int(args.modbus_port)
         self.bacnet_address = str(args.bacnet_address)
 
     def scan(self, wall: float) -> None:
         """Advance the building to the campus time of ``wall``; run the watchdog; publish."""
-        now = self.clock.campus_time(wall)
-        if now > self.building.time_s:
-            self.building.advance(now, self.bacnet.effective_setpoint_c())
+        self.physics.advance(wall, self.bacnet.effective_setpoint_c(),
+                             self.bacnet.any_slot_occupied())
+        self.bacnet.set_own_setpoint(self.physics.own_setpoint_c)
         occupied = self.bacnet.slot_occupied(self.priority)
         if self.watchdog.observe(float(self.bacnet.heartbeat.presentValue), occupied, wall):
             self.bacnet.relinquish(self.priority)
@@ -149,8 +242,8 @@ class VirtualBms:
                         "of the setpoint (now %.2f), back on the building's own schedule",
                         self.watchdog.timeout_s, self.priority,
                         self.bacnet.effective_setpoint_c())
-        self.bacnet.publish(self.building.temperature_c, self.building.power_kw)
-        self.registers[:] = float32_registers(self.building.power_kw, self.word_order)
+        self.bacnet.publish(self.physics)
+        self.registers[:] = float32_registers(self.physics.power_kw, self.word_order)
 
     async def read_power(self, function_code: int, start_address: int, address: int, count: int,
                          current_registers: list[int],
@@ -174,11 +267,9 @@ async def serve(bms: VirtualBms, stop: asyncio.Event) -> None:
     modbus = ModbusTcpServer(bms.modbus_device(), address=("127.0.0.1", bms.modbus_port))
     await modbus.serve_forever(background=True)
     try:
-        log.info("%s: BACnet device %s at %s, Modbus TCP 127.0.0.1:%d; thermostat K_p %.1f "
-                 "kW/degC, T_i %.0f s; watchdog %.1f s at priority %d",
-                 bms.building.params.ids[0], bms.bacnet.device.objectIdentifier,
-                 bms.bacnet_address, bms.modbus_port,
-                 bms.building.thermostat.gain_kw_per_c, bms.building.thermostat.integral_time_s,
+        log.info("%s: BACnet device %s at %s, Modbus TCP 127.0.0.1:%d; %s; watchdog %.1f s "
+                 "at priority %d", bms.name, bms.bacnet.device.objectIdentifier,
+                 bms.bacnet_address, bms.modbus_port, bms.physics.describe(),
                  bms.watchdog.timeout_s, bms.priority)
         print("READY", flush=True)
         while not stop.is_set():  # a plain sleep: no task and timer per scan
@@ -187,8 +278,8 @@ async def serve(bms: VirtualBms, stop: asyncio.Event) -> None:
     finally:
         await modbus.shutdown()  # type: ignore[no-untyped-call]
         app.close()
-        log.info("stopped at %.2f degC, %.1f kW", bms.building.temperature_c,
-                 bms.building.power_kw)
+        log.info("stopped at %.2f degC, %.1f kW", bms.physics.temperature_c,
+                 bms.physics.power_kw)
 
 
 async def run(args: argparse.Namespace) -> None:
@@ -196,14 +287,28 @@ async def run(args: argparse.Namespace) -> None:
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGTERM, signal.SIGINT):
         loop.add_signal_handler(sig, stop.set)
-    await serve(VirtualBms(args), stop)
+    physics = make_physics(args)
+    try:
+        prepare = getattr(physics, "prepare", None)  # EnergyPlus: start, catch up the clock
+        if prepare is not None:
+            waiting = asyncio.ensure_future(asyncio.to_thread(prepare))
+            stopping = asyncio.ensure_future(stop.wait())
+            await asyncio.wait({waiting, stopping}, return_when=asyncio.FIRST_COMPLETED)
+            if stop.is_set():
+                return
+            stopping.cancel()
+            waiting.result()
+        await serve(VirtualBms(args, physics), stop)
+    finally:
+        physics.close()
 
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="virtual-bms", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     add_version_argument(p)
-    p.add_argument("--campus", type=Path, default=DEFAULT_CAMPUS, metavar="FILE")
+    p.add_argument("--campus", type=Path, default=DEFAULT_CAMPUS, metavar="FILE",
+                   help="the campus file (--physics eq1 only: its building row and ambient)")
     p.add_argument("--building", required=True, metavar="ID")
     p.add_argument("--bacnet-address", required=True, metavar="ADDR",
                    help="bacpypes3 address of the device, e.g. 127.0.0.1/32:47813")
@@ -222,12 +327,46 @@ def parser() -> argparse.ArgumentParser:
                    default="commandable",
                    help="the DR heartbeat: a commandable analog value AV 2 (default), a plain "
                         "AV 2 without a priority array, or a commandable binary value BV 2")
+    physics = p.add_argument_group("the building (--physics)")
+    physics.add_argument("--physics", choices=["eq1", "energyplus"], default="eq1",
+                         help="eq1 (default): eq. (1) of the campus file's row under a PI "
+                              "thermostat -- the agent's own model, so the agent meets the "
+                              "plant it assumes; energyplus: an ASHRAE 90.1 prototype run by "
+                              "EnergyPlus on TMY3 weather, a building the agent does not model "
+                              "(docs/energyplus.md)")
+    physics.add_argument("--model", default="office_medium", metavar="NAME",
+                         help="energyplus: the prototype (deploy/energyplus/catalogue.py; "
+                              "default office_medium)")
+    physics.add_argument("--weather", default="denver", metavar="NAME",
+                         help="energyplus: the TMY3 weather site (default denver)")
+    physics.add_argument("--date", type=_date, default=None, metavar="YYYY-MM-DD",
+                         help="energyplus: the first simulated local day (default: the "
+                              "campus clock's day at the epoch)")
+    physics.add_argument("--days", type=int, default=1, metavar="N",
+                         help="energyplus: simulated days from --date (default 1); the BMS "
+                              "stops with an error when the campus clock passes their end")
+    physics.add_argument("--time-zone", metavar="IANA",
+                         help="energyplus: the campus time zone (default: the weather "
+                              "site's)")
+    physics.add_argument("--run-dir", type=Path, metavar="DIR",
+                         help="energyplus: EnergyPlus's files (default: a temporary "
+                              "directory)")
+    physics.add_argument("--ready-timeout", type=float, default=180.0, metavar="S",
+                         help="energyplus: wall seconds for EnergyPlus to size the building "
+                              "and catch up with the campus clock (default 180)")
     clock = p.add_argument_group("campus clock")
     clock.add_argument("--time-scale", type=float, default=1.0, metavar="K")
     clock.add_argument("--epoch", type=float, metavar="UNIX_S", help="default: now")
     clock.add_argument("--start", metavar="HH:MM", help="campus time at the epoch")
     p.add_argument("--log-level", default="info")
     return p
+
+
+def _date(text: str) -> dt.date:
+    try:
+        return dt.date.fromisoformat(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a date YYYY-MM-DD") from None
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -240,6 +379,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ConfigError, ValueError, OSError) as exc:
         print(f"virtual-bms: {exc}", file=sys.stderr)
         return 2
+    except RuntimeError as exc:  # the building failed (EnergyPlus), after a clean stop
+        print(f"virtual-bms: {exc}", file=sys.stderr)
+        return 1
     return 0
 
 

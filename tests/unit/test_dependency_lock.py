@@ -22,7 +22,8 @@ PROJECT = "campus-dr"
 
 def pyproject_requirements() -> list[Requirement]:
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
-    lines = [*project["dependencies"], *project["optional-dependencies"]["dev"]]
+    lines = [*project["dependencies"],
+             *(r for extra in project["optional-dependencies"].values() for r in extra)]
     return [Requirement(line) for line in lines]
 
 
