@@ -20,7 +20,10 @@ What is changed (everything else of the prototype stays byte-identical, ``idf.ed
 - output that costs time and nothing here reads is removed: ``Output:Variable``,
   ``Output:Meter*``, ``Output:Table:*``, ``OutputControl:Table:Style``, ``Output:SQLite``,
   ``Output:JSON``, ``Output:EnergyManagementSystem``; the runner reads its values through the
-  runtime API instead.  The ``.eio`` (with the design capacities) and ``eplusout.err`` stay.
+  runtime API instead.  ``OutputControl:Files`` turns off the files nobody reads (at one-minute
+  steps the zone-sizing CSV alone is ~14 MB for a school): CSV, MTR, ESO, tabular, SQLite,
+  JSON, audit, the sizing CSVs, DXF, BND, RDD, MDD, MTD.  The ``.eio`` (with the design
+  capacities), ``eplusout.err`` and ``eplusout.end`` stay.
 """
 
 from __future__ import annotations
@@ -43,7 +46,15 @@ REMOVED_OUTPUTS = (
     "OutputControl:Table:Style", "Output:SQLite", "Output:JSON",
     "Output:EnergyManagementSystem", "Output:VariableDictionary",
 )
-REPLACED = ("RunPeriod", "RunPeriodControl:DaylightSavingTime", "Timestep", "SimulationControl")
+REPLACED = ("RunPeriod", "RunPeriodControl:DaylightSavingTime", "Timestep", "SimulationControl",
+            "OutputControl:Files")
+# OutputControl:Files, in its IDD order (EnergyPlus 25.2); the fields after MTD stay default
+OUTPUT_FILES = (("No", "Output CSV"), ("No", "Output MTR"), ("No", "Output ESO"),
+                ("Yes", "Output EIO"), ("No", "Output Tabular"), ("No", "Output SQLite"),
+                ("No", "Output JSON"), ("No", "Output AUDIT"), ("No", "Output Space Sizing"),
+                ("No", "Output Zone Sizing"), ("No", "Output System Sizing"),
+                ("No", "Output DXF"), ("No", "Output BND"), ("No", "Output RDD"),
+                ("No", "Output MDD"), ("No", "Output MTD"))
 
 
 @dataclass(frozen=True)
@@ -94,6 +105,7 @@ def run_objects(days: RunDays, time_zone: str) -> list[str]:
             ("No", "Do HVAC Sizing Simulation for Sizing Periods"),
             ("1", "Maximum Number of HVAC Sizing Simulation Passes")]),
         idf.render("Timestep", [(str(TIMESTEPS_PER_HOUR), "Number of Timesteps per Hour")]),
+        idf.render("OutputControl:Files", OUTPUT_FILES),
         idf.render("RunPeriod", [
             (RUN_PERIOD_NAME, "Name"), (str(days.first.month), "Begin Month"),
             (str(days.first.day), "Begin Day of Month"), ("", "Begin Year"),
