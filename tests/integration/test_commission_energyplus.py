@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 from support import ROOT
 
+from deploy.energyplus.sizing import design_cooling_kw
 from edge_agent.config.campus import DEFAULT_CAMPUS, load_campus
 from leader_console.commission.fit import fit_building
 from leader_console.commission.holdout import day_span, holdout_report
@@ -33,7 +34,8 @@ BUMPS = ["2026-07-14T14:00/30min/+1", "2026-07-15T14:00/1h/+1"]
 
 def generate(out: Path, bumps: list[str]) -> subprocess.Popen[str]:
     command = [sys.executable, "-m", "deploy.energyplus.trends", "--model", "office_medium",
-               "--weather", "denver", "--start", "2026-07-13", "--days", "3", "--out", str(out)]
+               "--weather", "denver", "--start", "2026-07-13", "--days", "3", "--out", str(out),
+               "--run-dir", str(out.with_suffix(""))]
     for bump in bumps:
         command += ["--bump", bump]
     return subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -74,8 +76,12 @@ def test_commissioned_row_predicts_the_step_and_certifies(tmp_path: Path) -> Non
     assert len(fit.bumps) == 1  # day 2's; day 3 is held out
     (step,) = holdout_report(fit, trends, calendar, DAY3, twin).bumps
     assert step.bump.duration_s() == 3600.0
+    design = design_cooling_kw(tmp_path / "twin" / "eplusout.eio")
     print(f"EnergyPlus {simulated:.0f} s; step response over the hour: predicted "
-          f"{step.predicted_bump_kwh:.2f} kWh, EnergyPlus {step.observed_bump_kwh:.2f} kWh")
+          f"{step.predicted_bump_kwh:.2f} kWh, EnergyPlus {step.observed_bump_kwh:.2f} kWh; "
+          f"tau {fit.dynamics.time_constant_s / 60:.3g} min, 1/g {1 / fit.dynamics.gain:.3g} "
+          f"kW/degC, capacity {fit.dynamics.max_power_kw:.0f} kW (EnergyPlus design cooling "
+          f"{design} kW thermal)")
     assert step.observed_bump_kwh > 5.0  # EnergyPlus did respond
     assert abs(step.bump_error) <= 0.20, step
 
