@@ -106,7 +106,7 @@ def holdout_report(fit: Fit, trends: Trends, calendar: CampusCalendar, day: dt.d
     ok = held.valid
     t_err = theta[ok] - held.temperature[ok]
     p_err = meter[ok] - held.power[ok]
-    responses = [_bump_response(fit, held, calendar, b, theta0, hvac, meter, reference)
+    responses = [_bump_response(fit, held, calendar, b, theta0, hvac, reference)
                  for b in find_bumps(held.setpoint)]
     occupied = (np.abs(held.setpoint - fit.base.setpoint_c) < 0.05)[ok]
     if not np.any(occupied):
@@ -132,12 +132,12 @@ def _inputs_held(trends: Trends) -> Trends:
 
 
 def _bump_response(fit: Fit, held: Trends, calendar: CampusCalendar, bump: Bump,
-                   theta0: float, hvac: FloatArray, meter: FloatArray,
-                   reference: Trends | None) -> BumpResponse | None:
+                   theta0: float, hvac: FloatArray, reference: Trends | None
+                   ) -> BumpResponse | None:
     hour_end = min(bump.start + HOUR_MINUTES, len(held.time))
     hour_end = max(hour_end, bump.end)
-    _, _, hvac_held = predict_meter(fit, held, calendar,
-                                             without_bump(held.setpoint, bump), theta0)
+    _, _, hvac_held = predict_meter(fit, held, calendar, without_bump(held.setpoint, bump),
+                                    theta0)
     predicted = hvac_held - hvac  # the base load cancels
     if reference is not None:
         ref = reference.window(float(held.time[0]), float(held.time[-1]) + STEP_S)
