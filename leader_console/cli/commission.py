@@ -113,7 +113,7 @@ def run_commission(args: argparse.Namespace) -> int:
     _, hour = local_hours(training, calendar)
     row = build_row(args.building, fit, training,
                     hour, Conventions(args.cop, args.unit_size, args.tolerance))
-    text = row_toml(row, fit, training)
+    text = row_toml(row, fit, training, f"local day {day}")
     print_report(args.building, fit, report)
     merged = campus_with_row(Path(args.campus).read_text(), args.building, text)
     try:  # the row must load in its campus, or it is of no use

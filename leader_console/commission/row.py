@@ -85,13 +85,14 @@ def _g(value: float, digits: int = 4) -> str:
     return f"{value:.{digits}g}"
 
 
-def row_toml(row: Row, fit: Fit, trends: Trends) -> str:
+def row_toml(row: Row, fit: Fit, trends: Trends, held_out: str = "") -> str:
     """The ``[[buildings]]`` table, each value's provenance in a comment."""
     bumps = ", ".join(
         f"{dt.datetime.fromtimestamp(float(trends.time[b.start]), dt.UTC):%Y-%m-%dT%H:%MZ} "
         f"+{b.size_c:.2g} °C for {b.duration_s() / 60:g} min" for b in fit.bumps) or \
         "none (the schedule's setpoint steps: weakly identified, see docs/commissioning.md)"
-    source = f"{trends.source}, {_span(trends)}, {fit.rows_fitted} valid 1-min rows"
+    source = f"{trends.source},\n# {_span(trends)}, {fit.rows_fitted} valid 1-min rows" + \
+        (f"; held out, not fitted: {held_out}" if held_out else "")
     tau, gain = fit.dynamics.time_constant_s, fit.dynamics.gain
     weekend_note = "ASSUMED: no weekend in the log, the weekday profile" if row.weekend_assumed \
         else "FITTED"
