@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from bacpypes3.app import Application
-from bacpypes3.basetypes import EngineeringUnits, PriorityValue
+from bacpypes3.basetypes import EngineeringUnits, IPMode, PriorityValue
 from bacpypes3.local.analog import AnalogInputObject, AnalogValueObject, AnalogValueObjectCmd
 from bacpypes3.local.binary import BinaryValueObjectCmd
 from bacpypes3.local.device import DeviceObject
@@ -70,6 +70,11 @@ class BacnetObjects:
                                    objectName=f"virtual-bms-{name}", vendorIdentifier=999)
         self.port = NetworkPortObject(args.bacnet_address, objectIdentifier=("network-port", 1),
                                       objectName="NetworkPort-1")
+        if args.bbmd:  # the device is its subnet's BBMD too, as BMS controllers often are
+            self.port.bacnetIPMode = IPMode.bbmd
+            self.port.bbmdAcceptFDRegistrations = True
+            self.port.bbmdForeignDeviceTable = []
+            self.port.bbmdBroadcastDistributionTable = []
         self.zone = AnalogInputObject(objectIdentifier=("analog-input", 1),
                                       objectName=f"{name}-zone-temperature", units=units,
                                       presentValue=to_unit(temperature_c, self.fahrenheit))
@@ -226,6 +231,9 @@ def parser() -> argparse.ArgumentParser:
     clock.add_argument("--time-scale", type=float, default=1.0, metavar="K")
     clock.add_argument("--epoch", type=float, metavar="UNIX_S", help="default: now")
     clock.add_argument("--start", metavar="HH:MM", help="campus time at the epoch")
+    p.add_argument("--bbmd", action="store_true",
+                   help="the device is also a BBMD that accepts foreign-device registrations "
+                        "(an agent on another IP subnet)")
     p.add_argument("--log-level", default="info")
     return p
 

@@ -18,7 +18,7 @@ from typing import Any
 
 from bacpypes3.apdu import ErrorRejectAbortNack
 from bacpypes3.app import Application
-from bacpypes3.basetypes import BinaryPV, ErrorType, PropertyIdentifier
+from bacpypes3.basetypes import BinaryPV, ErrorType, HostNPort, IPMode, PropertyIdentifier
 from bacpypes3.local.device import DeviceObject
 from bacpypes3.local.networkport import NetworkPortObject
 from bacpypes3.pdu import Address
@@ -31,7 +31,7 @@ PRIORITY_SLOTS = 16
 VENDOR_ID = 999  # "unregistered": the agent claims no vendor's identity
 
 
-def _address(text: str) -> str:
+def peer_address(text: str) -> str:
     """bacpypes3 wants the peer without the /prefix of a BACnet/IP binding."""
     host, _, rest = text.partition("/")
     port = rest.partition(":")[2]
@@ -39,6 +39,40 @@ def _address(text: str) -> str:
 
 
 _MISSING = object()
+REGISTERED = 0  # BIPForeign.bbmdRegistrationStatus: -2 unregistered, -1 pending, >0 a NAK
+
+
+def local_application(local_address: str, instance: int, bbmd: str | None = None,
+                      ttl_s: float = 900.0) -> Application:
+    """The agent's own BACnet/IP application (a device object and one network port) bound to
+    ``local_address``; with ``bbmd`` a foreign device (ASHRAE 135 Annex J.5) that registers
+    with that BBMD and renews its registration every ``ttl_s`` (bacpypes3 does the renewal;
+    the BBMD keeps an entry ttl + 30 s), so broadcasts (Who-Is, I-Am) cross IP subnets."""
+    device = DeviceObject(objectIdentifier=("device", instance),
+                          objectName=f"edge-agent-{instance}", vendorIdentifier=VENDOR_ID)
+    port = NetworkPortObject(local_address, objectIdentifier=("network-port", 1),
+                             objectName="NetworkPort-1")
+    if bbmd is not None:
+        port.bacnetIPMode = IPMode.foreign
+        port.fdBBMDAddress = HostNPort(bbmd)
+        port.fdSubscriptionLifetime = round(ttl_s)
+    try:
+        return Application.from_object_list([device, port])
+    except OSError as exc:
+        raise DeviceError("unreachable", f"cannot bind {local_address}: {exc}") from None
+
+
+async def registered(app: Application, bbmd: str, timeout_s: float) -> None:
+    """Wait until the BBMD has accepted our foreign-device registration; DeviceError
+    ("unreachable") naming the BBMD if it has not within ``timeout_s`` or refused it."""
+    link = next(iter(app.link_layers.values()))
+    try:
+        await asyncio.wait_for(link._registration_event.wait(), timeout_s)
+    except TimeoutError:
+        status = getattr(link, "bbmdRegistrationStatus", None)
+        why = "no answer" if status in (-2, -1) else f"result code {status}"
+        raise DeviceError("unreachable", f"BBMD {bbmd}: foreign-device registration not "
+                                         f"accepted within {timeout_s:g} s ({why})") from None
 
 
 def as_float(obj: str, prop: str, value: Any) -> float:
@@ -70,7 +104,7 @@ class BacnetClient:
 
     def __init__(self, device: BacnetDevice, local_instance: int | None = None) -> None:
         self.device = device
-        self.peer = Address(_address(device.address))
+        self.peer = Address(peer_address(device.address))
         self.timeout_s = device.timeout
         # the agent's own device instance: unique beside the building's device
         self.local_instance = local_instance if local_instance is not None else \
@@ -92,16 +126,17 @@ class BacnetClient:
         return self._props[prop]
 
     async def open(self) -> None:
-        local = DeviceObject(objectIdentifier=("device", self.local_instance),
-                             objectName=f"edge-agent-{self.local_instance}",
-                             vendorIdentifier=VENDOR_ID)
-        port = NetworkPortObject(self.device.local_address, objectIdentifier=("network-port", 1),
-                                 objectName="NetworkPort-1")
-        try:
-            self._app = Application.from_object_list([local, port])
-        except OSError as exc:
-            raise DeviceError("unreachable", f"cannot bind {self.device.local_address}: "
-                                             f"{exc}") from None
+        """Bind the agent's port; with a BBMD, register as a foreign device first (a BBMD
+        that does not accept us is the device being unreachable)."""
+        app = local_application(self.device.local_address, self.local_instance,
+                                self.device.bbmd, self.device.ttl)
+        if self.device.bbmd is not None:
+            try:
+                await registered(app, self.device.bbmd, self.timeout_s)
+            except DeviceError:
+                app.close()
+                raise
+        self._app = app
 
     def close(self) -> None:
         if self._app is not None:

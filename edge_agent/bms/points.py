@@ -104,11 +104,21 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+HostPort = Annotated[str, Field(pattern=r"^[0-9A-Za-z.-]+:\d{1,5}$",
+                                 description="a BBMD's host:port, e.g. 10.0.0.1:47808")]
+# a foreign device's registration lifetime (BACnet's Unsigned16 seconds)
+RegistrationLifetime = Annotated[Duration, Field(ge=30, le=65535)]
+
+
 class BacnetDevice(_Strict):
     address: BacnetAddress
     device_instance: int = Field(ge=0, le=4194302)
     local_address: BacnetAddress
     timeout: Timeout = 1.0
+    # BACnet/IP across IP subnets (ASHRAE 135 Annex J): the agent registers as a foreign
+    # device with this BBMD, renewed every ``ttl`` (the BBMD keeps it ttl + 30 s)
+    bbmd: HostPort | None = None
+    ttl: RegistrationLifetime = 900.0
 
 
 class ModbusDevice(_Strict):

@@ -248,8 +248,12 @@ def run_agent(args: argparse.Namespace, campus: CampusConfig, plant: Plant,
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    arguments = list(sys.argv[1:] if argv is None else argv)
+    if arguments[:1] == ["points"]:  # `edge-agent points discover|probe` (no agent runs)
+        from edge_agent.cli.points import main as points_main
+        return points_main(arguments[1:])
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(arguments)
     log = setup_logging(args.building, args.log_level)
     apply_injected_offset()  # tests only: a host whose clock is off (edge_agent.clock.offset)
     try:
