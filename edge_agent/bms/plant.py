@@ -199,6 +199,10 @@ class BmsPlant:
                     raise RuntimeError(f"{self.points.building}: the BMS does not answer "
                                        f"({exc})") from None
                 time.sleep(0.2)
+        bacnet = self.points.bacnet
+        if bacnet is not None and bacnet.bbmd is not None:
+            self.log.info("registered as a foreign device with BBMD %s (renewed every %g s)",
+                          bacnet.bbmd, bacnet.ttl)
         self.flagged = [o for o in bacnet_inputs(self.points)
                         if has_flags(partial(self._call, self._bac().read(o, "status-flags")))]
         # the outdoor air is read with the inputs; its flags are not the building's faults

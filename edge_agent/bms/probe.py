@@ -136,7 +136,7 @@ async def _probe_actuator(points: PointList, bac: BacnetClient, report: ProbeRep
         row.slot += f" (priority {higher[0]} overrides)"
     if a.kind == "demand-limit":
         row.writes = f"a limit in {a.min_limit:g}–{a.max_limit:g} % at priority {a.priority}, " \
-                     f"from the fleet's draw, ±{a.max_rate * 60:g} %/min"
+                     f"from the fleet's draw, ±{(a.max_rate or 0.0) * 60:g} %/min"
         return
     base = base_without(slots, a.priority, default)
     problem = implausible_setpoint(to_si(base.value, a.units))
@@ -214,12 +214,15 @@ def plausible_power_order(registers: list[int], data_type: str = "float32"
     count = REGISTER_COUNT[data_type]
     if len(registers) < count:
         return None, None
-    found = []
-    for word in ("big", "little"):
-        value = decode_registers(registers[:count], data_type, word, "big")  # type: ignore[arg-type]
+    found: list[tuple[str, float]] = []
+    words: tuple[Literal["big", "little"], ...] = ("big", "little")
+    for word in words:
+        value = decode_registers(registers[:count], data_type, word, "big")
         if math.isfinite(value) and 1e-2 <= abs(value) <= 1e6:
             found.append((word, value))
-    return found[0] if len(found) == 1 else (None, None)
+    if len(found) != 1:
+        return None, None
+    return found[0]
 
 
 def orders_table(registers: list[int]) -> str:

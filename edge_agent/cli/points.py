@@ -197,7 +197,7 @@ async def discover(args: argparse.Namespace) -> int:
 async def _registers(host: str, port: int, unit: int, register: int, kind: str, count: int,
                      timeout_s: float) -> list[int]:
     client = ModbusClient(ModbusDevice(host=host, port=port, unit_id=unit,
-                                       timeout=f"{timeout_s} s"))  # type: ignore[arg-type]
+                                       timeout=f"{timeout_s} s"))
     point = Point(name="probe", protocol="modbus", register=register,
                   register_kind=kind)  # type: ignore[call-arg]
     try:

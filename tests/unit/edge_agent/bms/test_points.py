@@ -85,6 +85,8 @@ def test_valid_point_list_in_internal_units(tmp_path: Path) -> None:
     ("actuator.resolution", "1 %", r"actuator: resolution: unit '%' is not a unit of "
                                    r"temperature difference"),
     ("actuator.resolution", "-0.5 degF", r"actuator\.resolution"),
+    ("bacnet.bbmd", "10.0.0.1", r"bacnet\.bbmd: String should match pattern"),
+    ("bacnet.ttl", "10 s", r"bacnet\.ttl: Input should be greater than or equal to 30"),
 ])
 def test_errors_name_the_field(path: str, value: Any, message: str) -> None:
     with pytest.raises(PointsError, match=message) as raised:
@@ -164,3 +166,12 @@ def test_an_outdoor_air_point() -> None:
         parse_points({**VALID, "outdoor_air": {**outdoor, "units": "kW"}})
     with pytest.raises(PointsError, match="duplicate point name zone-1"):
         parse_points({**VALID, "outdoor_air": {**outdoor, "name": "zone-1"}})
+
+
+def test_a_bbmd_for_foreign_device_registration() -> None:
+    points = parse_points(with_change("bacnet.bbmd", "10.0.0.1:47808"), "b3.toml")
+    assert points.bacnet is not None
+    assert (points.bacnet.bbmd, points.bacnet.ttl) == ("10.0.0.1:47808", 900.0)
+    points = parse_points({**VALID, "bacnet": {**VALID["bacnet"], "bbmd": "bbmd.site:47808",
+                                               "ttl": "5 min"}}, "b3.toml")
+    assert points.bacnet is not None and points.bacnet.ttl == 300.0
