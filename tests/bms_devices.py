@@ -20,7 +20,7 @@ from typing import Any, Literal
 
 from bacpypes3.app import Application
 from bacpypes3.basetypes import EngineeringUnits
-from bacpypes3.local.analog import AnalogInputObject, AnalogValueObject, AnalogValueObjectCmd
+from bacpypes3.local.analog import AnalogInputObject, AnalogValueObject
 from bacpypes3.local.binary import BinaryValueObjectCmd
 from bacpypes3.local.device import DeviceObject
 from bacpypes3.local.networkport import NetworkPortObject
@@ -28,6 +28,7 @@ from bacpypes3.primitivedata import Null, Real
 from pymodbus.server import ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
+from deploy.virtual_bms.device import limited_setpoint
 from edge_agent.bms.device_io import DeviceLoop
 from edge_agent.bms.modbus_client import encode_value
 from edge_agent.net.session import free_port
@@ -58,6 +59,8 @@ class BacnetObjects:
     # commandable binary value
     heartbeat: Literal["commandable", "plain", "binary"] = "commandable"
     outdoor_air: float | None = None  # an outdoor-air AI 20 (in zone_units), if given
+    # the setpoint's own limits: the BMS clamps every write to them (in setpoint_units)
+    setpoint_limits: tuple[float, float] | None = None
 
 
 class BacnetDevice:
@@ -98,9 +101,10 @@ class BacnetDevice:
                                                  objectName=name, presentValue="inactive",
                                                  relinquishDefault="inactive"))
                 continue
-            objs.append(AnalogValueObjectCmd(objectIdentifier=("analog-value", k),
-                                             objectName=name, presentValue=default,
-                                             relinquishDefault=default, units=UNITS[units]))
+            objs.append(limited_setpoint(spec.setpoint_limits if k == 1 else None,
+                                         objectIdentifier=("analog-value", k),
+                                         objectName=name, presentValue=default,
+                                         relinquishDefault=default, units=UNITS[units]))
         for obj in objs:
             self.objects[f"{obj.objectIdentifier[0]},{obj.objectIdentifier[1]}"] = obj
         device = DeviceObject(objectIdentifier=("device", self.instance),

@@ -28,6 +28,7 @@ from bacpypes3.local.analog import AnalogInputObject, AnalogValueObject, AnalogV
 from bacpypes3.local.binary import BinaryValueObjectCmd
 from bacpypes3.local.device import DeviceObject
 from bacpypes3.local.networkport import NetworkPortObject
+from bacpypes3.primitivedata import Null, Real
 from pymodbus.server import ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
@@ -78,9 +79,10 @@ class BacnetObjects:
         self.zone = AnalogInputObject(objectIdentifier=("analog-input", 1),
                                       objectName=f"{name}-zone-temperature", units=units,
                                       presentValue=to_unit(temperature_c, self.fahrenheit))
-        self.setpoint = AnalogValueObjectCmd(objectIdentifier=("analog-value", 1),
-                                             objectName=f"{name}-zone-setpoint", units=units,
-                                             presentValue=own, relinquishDefault=own)
+        self.setpoint = limited_setpoint(args.setpoint_limits,
+                                         objectIdentifier=("analog-value", 1),
+                                         objectName=f"{name}-zone-setpoint", units=units,
+                                         presentValue=own, relinquishDefault=own)
         self.heartbeat = heartbeat_object(args.heartbeat, f"{name}-dr-heartbeat")
         self.power = AnalogInputObject(objectIdentifier=("analog-input", 10),
                                        objectName=f"{name}-building-power",
@@ -103,6 +105,35 @@ class BacnetObjects:
     def publish(self, temperature_c: float, power_kw: float) -> None:
         self.zone.presentValue = to_unit(temperature_c, self.fahrenheit)
         self.power.presentValue = power_kw
+
+
+def limited_setpoint(limits: tuple[float, float] | None, **properties: Any) -> Any:
+    """The zone setpoint AV 1; with ``limits`` (in its units) a BMS that clamps every write to
+    its own range, as many do (a setpoint high limit): 26.0 written at any priority is stored
+    and run as 25.5 under a high limit of 25.5."""
+    if limits is None:
+        return AnalogValueObjectCmd(**properties)
+    low, high = limits
+
+    class LimitedSetpoint(AnalogValueObjectCmd):  # type: ignore[misc]
+        async def write_property(self, attr: Any, value: Any, index: Any = None,
+                                 priority: Any = None) -> None:
+            name = self._property_identifier_class(attr).attr if isinstance(attr, int) \
+                else attr
+            if name in ("presentValue", "present-value") and not isinstance(value, Null):
+                value = Real(min(max(float(value), low), high))
+            await super().write_property(attr, value, index, priority)
+    return LimitedSetpoint(**properties)
+
+
+def limits_argument(text: str) -> tuple[float, float]:
+    try:
+        low, high = (float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LO,HI, got {text!r}") from None
+    if not low < high:
+        raise argparse.ArgumentTypeError(f"expected LO < HI, got {text!r}")
+    return low, high
 
 
 def heartbeat_object(kind: str, name: str) -> Any:
@@ -231,6 +262,8 @@ def parser() -> argparse.ArgumentParser:
     clock.add_argument("--time-scale", type=float, default=1.0, metavar="K")
     clock.add_argument("--epoch", type=float, metavar="UNIX_S", help="default: now")
     clock.add_argument("--start", metavar="HH:MM", help="campus time at the epoch")
+    p.add_argument("--setpoint-limits", type=limits_argument, metavar="LO,HI",
+                   help="the BMS clamps every write of the setpoint to LO..HI (its units)")
     p.add_argument("--bbmd", action="store_true",
                    help="the device is also a BBMD that accepts foreign-device registrations "
                         "(an agent on another IP subnet)")

@@ -110,10 +110,29 @@ class LocalLoop:
         self.reference = PowerReference(max_power_kw)
         self.pi = setpoint_offset_loop(actuator, sensitivity_kw_per_c) \
             if actuator.kind == "setpoint-offset" else demand_limit_loop(actuator, max_power_kw)
+        self.limits = (self.pi.low, self.pi.high)  # the actuator's own (a clamp narrows them)
 
     @property
     def engaged(self) -> bool:
         return self.reference.value_kw is not None
+
+    def saturate_at(self, output: float, above: bool) -> None:
+        """The BMS clamped our output to ``output`` (its own limit): that is the output now,
+        and the loop's bound on the side it was cut (``above``: we asked for more), so the
+        integral holds there as at the actuator's own limits (anti-windup)."""
+        if above:
+            self.pi.high = max(min(self.limits[1], output), self.pi.low)
+        else:
+            self.pi.low = min(max(self.limits[0], output), self.pi.high)
+        self.pi.output = _clip(output, self.pi.low, self.pi.high)
+
+    def unsaturate(self) -> None:
+        """The actuator's own limits again (a clamp is re-learnt if the BMS still clamps)."""
+        self.pi.low, self.pi.high = self.limits
+
+    @property
+    def saturated(self) -> bool:
+        return (self.pi.low, self.pi.high) != self.limits
 
     def _feedforward(self, reference_kw: float) -> float:
         return 100.0 * reference_kw / self.max_power_kw if self.kind == "demand-limit" else 0.0
@@ -123,6 +142,7 @@ class LocalLoop:
         the limit at which the fleet draws what it draws now (``current_limit`` if known, else
         the feedforward 100·P/rated)."""
         reference = self.reference.seed(meter_kw)
+        self.unsaturate()
         if self.kind == "demand-limit":
             start = current_limit if current_limit is not None else self._feedforward(reference)
             self.pi.reset(start, self._feedforward(reference))

@@ -14,6 +14,7 @@ import logging
 import math
 import time
 from collections.abc import Callable, Coroutine
+from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 from typing import Any, TypeVar
@@ -31,7 +32,7 @@ from edge_agent.bms.points import (
     PointsError,
     to_si,
 )
-from edge_agent.bms.reads import TickReads, point_value
+from edge_agent.bms.reads import TickReads, clamp_or_override, point_value
 from edge_agent.bms.setpoint_base import OffsetSetpoint, SetpointBase, base_without
 from edge_agent.config.campus import BuildingConfig
 from edge_agent.core.thermal import AmbientProfile
@@ -70,8 +71,20 @@ def check_units(points: PointList, read_units: Callable[[str], str]) -> None:
 
 
 PLAUSIBLE_OUTDOOR_C = (-60.0, 60.0)
-# a tick's values: zones, meters, outdoor air, the override (or its error), heartbeat and flags
-TickValues = tuple[list[Any], list[Any], list[Any], bool | BaseException, list[Any]]
+CLAMP_RETEST_S = 60.0  # campus seconds a clamp bounds the local loop before it is re-tested
+
+
+@dataclass(frozen=True)
+class Clamped:
+    """The BMS holds ``present`` where we wrote more (or less); ``ours``: our slot's value."""
+
+    present: float
+    ours: float | None
+
+
+# a tick's values: zones, meters, outdoor air, the override (or its error, or a clamp),
+# heartbeat and flags
+TickValues = tuple[list[Any], list[Any], list[Any], bool | BaseException | Clamped, list[Any]]
 
 
 def outdoor_air_c(values: list[Any], points: list[OutdoorAir]) -> float | None:
@@ -164,6 +177,8 @@ class BmsPlant:
         self.flagged: list[str] = []  # BACnet inputs whose status flags are read every tick
         self.reads: TickReads | None = None  # a tick's BACnet reads (bms_reads.py)
         self.written: float | None = None  # our value in the actuator's slot, as written
+        self.clamp: float | None = None  # the value the BMS clamps our write to, if it does
+        self.clamped_at: float | None = None  # campus time the clamp was last seen
         self.setpoint = OffsetSetpoint(points.actuator, self.log) \
             if points.actuator.kind == "setpoint-offset" else None
         self.last_power_kw: float | None = None
@@ -255,13 +270,38 @@ class BmsPlant:
         values = iter(answers[:len(modbus)])
         read = [next(values) if p.protocol == "modbus" else
                 point_value(bacnet[(p.object or "", "present-value")], p) for p in inputs]
-        slots = reads.slots(bacnet)
-        override: bool | BaseException = slots if isinstance(slots, BaseException) else \
-            reads.masked(bacnet, self.written) if slots is None else \
-            overridden(slots, self.actuator.priority)
         flags = [bacnet[(o, "status-flags")] for o in self.flagged]
-        return read[:zones], read[zones:zones + meters], read[zones + meters:], override, \
-            [answers[-1], *flags]
+        return read[:zones], read[zones:zones + meters], read[zones + meters:], \
+            await self._override(bacnet), [answers[-1], *flags]
+
+    async def _override(self, bacnet: dict[tuple[str, str], Any]
+                        ) -> bool | BaseException | Clamped:
+        """Whether an operator holds the actuator: a higher slot in the priority array (read
+        this tick), or our write masked.  A masked write is told apart from the BMS clamping
+        it (:func:`~edge_agent.bms.reads.clamp_or_override`) on the priority array, read now
+        if this tick did not (one request more, only on a masked tick)."""
+        reads, priority = self.reads, self.actuator.priority
+        assert reads is not None
+        slots = reads.slots(bacnet)
+        if isinstance(slots, BaseException):
+            return slots
+        masked = reads.masked(bacnet, self.written)
+        present = reads.present(bacnet)
+        if slots is None and masked:
+            try:
+                slots = await self._bac().read_priority_array(self.actuator.object)
+            except DeviceError as exc:
+                return exc
+        if slots is None:
+            return False
+        if overridden(slots, priority):
+            return True
+        if not masked or present is None or self.written is None:
+            return False
+        if clamp_or_override(slots, priority, self.written, present,
+                             reads.tolerance()) == "override":
+            return True
+        return Clamped(present, slots[priority - 1])
 
     def read(self, campus_time_s: float) -> Measurement:
         """One bounded round, all requests at once: the heartbeat write, the zones (weighted
@@ -289,12 +329,41 @@ class BmsPlant:
             faults.append("bad-value")
         if math.isfinite(power_kw):
             self.last_power_kw = power_kw
-        if override is True:
+        if isinstance(override, Clamped):
+            self._clamped(override, campus_time_s)
+        elif override is True:
             faults.append("override")
         if self.write_fault is not None:
             faults.append(self.write_fault)
         return Measurement(temperature, power_kw, ambient if measured is None else measured,
                            fault=first_fault(faults), ambient_measured=measured is not None)
+
+    def _clamped(self, clamp: Clamped, campus_time_s: float) -> None:
+        """The BMS limits our write to its own range: not an override (the building stays
+        ours and follows), said once per clamped value.  The clamped value is our command from
+        now on (the next write is slewed from it, and it is recorded as our write, as our slot
+        may hold it) and the local loop saturates there; after ``CLAMP_RETEST_S`` the loop's
+        own limits come back, and a BMS that still clamps is recognised again, silently."""
+        a, written = self.actuator, self.written
+        assert written is not None
+        if self.clamp is None or abs(self.clamp - clamp.present) > self.reads_tolerance():
+            self.log.warning("%s (%s): the BMS holds %g where we wrote %g, with no higher "
+                             "priority set: its own limit (a clamp, not an override); %g is "
+                             "our command, the local loop saturates there", a.name, a.object,
+                             clamp.present, written, clamp.present)
+        self.clamp, self.clamped_at = clamp.present, campus_time_s
+        self.written = clamp.present
+        if clamp.ours is not None:
+            self.own.record(a.object, clamp.ours)
+        if self.setpoint is not None and self.setpoint.base_c is not None:
+            self.setpoint.written_c = to_si(clamp.present, a.units)
+            output = self.setpoint.written_c - self.setpoint.base_c
+        else:
+            output = clamp.present
+        self.local.saturate_at(output, above=written > clamp.present)
+
+    def reads_tolerance(self) -> float:
+        return 1e-6 if self.reads is None else self.reads.tolerance()
 
     def command_ramp(self, ramp_kw_per_s: float, campus_time_s: float, step_s: float,
                      accepted_kw: float | None = None, held: bool = False) -> None:
@@ -315,6 +384,9 @@ class BmsPlant:
                 return
             if self.setpoint is not None and self.setpoint.due(campus_time_s):
                 self.setpoint.rebase(self._read_base(), campus_time_s)
+            if self.local.saturated and self.clamped_at is not None and \
+                    campus_time_s - self.clamped_at >= CLAMP_RETEST_S:
+                self.local.unsaturate()  # does the BMS still clamp? the next read tells
             output = self.local.update(power_kw, ramp_kw_per_s, step_s)
             value = output if self.setpoint is None else self.setpoint.value(output, step_s)
             if value is None:
@@ -355,6 +427,7 @@ class BmsPlant:
             return
         self.local.release()
         self.written = None
+        self.clamp = self.clamped_at = None
         if self.setpoint is not None:
             self.setpoint.release()
         try:

@@ -92,6 +92,19 @@ class TickReads:
         except DeviceError as exc:
             return exc
 
+    def present(self, values: dict[Pair, Any]) -> float | None:
+        """The actuator's present value as read this tick (None: not a number)."""
+        value = values.get((self.actuator.object, "present-value"))
+        try:
+            return None if value is None or isinstance(value, BaseException) else float(value)
+        except (TypeError, ValueError):
+            return None
+
+    def tolerance(self) -> float:
+        """How far a stored value may be from our write and still be it (the resolution)."""
+        resolution = self.actuator.resolution_in_units()
+        return (0.0 if resolution is None else resolution) + 1e-6
+
     def masked(self, values: dict[Pair, Any], written: float | None) -> bool:
         """Our last write is not what the actuator does: a higher priority holds it.  A BMS
         that stores values in steps (the actuator's ``resolution``) rounds our write: within
@@ -105,3 +118,18 @@ class TickReads:
             return False
         resolution = self.actuator.resolution_in_units()
         return difference > (0.0 if resolution is None else resolution + 1e-6)
+
+
+def clamp_or_override(slots: list[float | None], priority: int, written: float, present: float,
+                      tolerance: float) -> str:
+    """Our write is masked (the present value is not it): why.  ``override``: a higher
+    priority holds the actuator, or our slot no longer holds our write (released by the BMS's
+    watchdog, or written by another); ``clamp``: our slot holds our write (or the value the BMS
+    made of it) and nothing above it is set, so the BMS limited our value to its own range."""
+    if any(v is not None for v in slots[:priority - 1]):
+        return "override"
+    ours = slots[priority - 1]
+    if ours is None or not (abs(ours - float32(written)) <= tolerance
+                            or abs(ours - present) <= tolerance):
+        return "override"
+    return "clamp"

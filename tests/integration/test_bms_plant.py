@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 import math
+import re
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -611,3 +612,38 @@ def test_an_outdoor_air_point_is_the_weather_and_a_bad_one_is_no_fault(
             assert reading.ambient_c == float(AmbientProfile.of_campus(campus_config)(T0 + 5.0))
         finally:
             plant.close()
+
+
+def test_a_bms_that_clamps_our_write_is_a_clamp_not_an_override(
+        tmp_path: Path, campus_config: CampusConfig, caplog: pytest.LogCaptureFixture) -> None:
+    """The BMS clamps every setpoint write to its own high limit 25.5 °C (over a 25.0 °C
+    base, under the 2 °C the loop may add).  Shedding pushes our write beyond it: that is said
+    once, never an override over 10 minutes (no fault, our slot never relinquished, no
+    flapping), the loop saturates at the clamp (its offset stays at +0.5 °C), and an operator's
+    write at priority 8 is still an override at the next tick."""
+    objects = BacnetObjects(setpoint_limits=(18.0, 25.5))
+    with bms_devices(tmp_path, objects) as devices:
+        plant = make_plant(devices, campus_config)
+        faults, slots, written = [], [], []
+        try:
+            with caplog.at_level(logging.INFO):
+                for k in range(120):  # 10 minutes of 5 s ticks
+                    t = T0 + 5.0 * k
+                    faults.append(plant.read(t).fault)
+                    plant.command_ramp(-0.5, t, 5.0)
+                    slots.append(devices.bacnet.priority_array(SETPOINT)[9])
+                    written.append(plant.written)
+                assert plant.local.pi.output == pytest.approx(0.5, abs=1e-6)
+                devices.bacnet.command(SETPOINT, 21.0, 8)  # the operator
+                assert plant.read(T0 + 600.0).fault == "override"
+        finally:
+            plant.close()
+    assert faults == [None] * 120, [f for f in faults if f]
+    assert all(s is not None for s in slots), slots  # never relinquished: no flapping
+    assert max(s for s in slots if s is not None) == pytest.approx(25.5)
+    assert slots[-1] == pytest.approx(25.5)
+    clamps = [r.message for r in caplog.records if "a clamp, not an override" in r.message]
+    assert len(clamps) == 1, clamps  # said once, though re-tested every minute
+    asked = re.findall(r"holds 25\.5 where we wrote ([\d.]+)", clamps[0])
+    assert asked and float(asked[0]) > 25.5, clamps[0]
+    assert not [r for r in caplog.records if "relinquished priority 10, the BMS" in r.message]
