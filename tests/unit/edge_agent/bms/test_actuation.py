@@ -172,3 +172,24 @@ def test_default_gains_do_not_limit_cycle_on_a_thermostat_building() -> None:
     cycling = run_thermostat_plant(LocalLoop(steady, 350.0, K_F), 720)
     assert np.ptp(cycling[-120:]) > 2.5  # ±1.5 kW around the reference, an hour later
     assert_allclose(np.ptp(cycling[-120:]), np.ptp(cycling[-240:-120]), rtol=0.05)
+
+
+def test_a_clamp_saturates_the_loop_on_its_side_until_unsaturated() -> None:
+    """The BMS clamped our +offset at +0.5 °C: the loop's output is 0.5 and stays there while
+    the error pushes up (the integral holds: no windup), moves down at once when the error
+    turns, and has its own ±2 °C again after ``unsaturate``."""
+    loop = LocalLoop(SETPOINT, 350.0, K_F)
+    loop.engage(P0)
+    loop.saturate_at(0.5, above=True)
+    assert loop.saturated and loop.pi.output == 0.5
+    loop.reference.seed(P0 - 200.0)
+    for _ in range(50):  # the meter 200 kW above the reference: it wants ≈ +1.1 °C
+        assert loop.update(P0, 0.0, H) == 0.5
+    assert loop.pi.integral == 0.0  # held at the clamp all along: no windup
+    assert loop.update(P0 - 400.0, 0.0, H) < 0.5  # the error turns: it leaves the clamp
+    loop.unsaturate()
+    assert not loop.saturated and (loop.pi.low, loop.pi.high) == (-2.0, 2.0)
+    loop.saturate_at(-0.3, above=False)  # a low limit on the other side
+    assert (loop.pi.low, loop.pi.high) == (-0.3, 2.0)
+    loop.engage(P0)  # rejoining starts from the actuator's own limits
+    assert not loop.saturated

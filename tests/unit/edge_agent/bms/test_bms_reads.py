@@ -74,3 +74,21 @@ def test_a_write_rounded_within_the_resolution_is_ours() -> None:
     assert in_fahrenheit.actuator.resolution_in_units() == 0.5
     assert not in_fahrenheit.masked({(SETPOINT, "present-value"): 75.5}, 75.74)
     assert in_fahrenheit.masked({(SETPOINT, "present-value"): 75.0}, 75.74)
+
+
+def test_a_masked_write_is_a_clamp_only_while_our_slot_holds_it_and_nothing_is_above() -> None:
+    from edge_agent.bms.reads import clamp_or_override
+    empty: list[float | None] = [None] * 16
+
+    def at(**values: float) -> list[float | None]:
+        slots = list(empty)
+        for key, value in values.items():
+            slots[int(key[1:]) - 1] = value
+        return slots
+    # the BMS stores what it accepts (25.5) or keeps our 26.0 and runs 25.5: a clamp
+    assert clamp_or_override(at(p10=25.5), 10, 26.0, 25.5, 1e-6) == "clamp"
+    assert clamp_or_override(at(p10=26.0, p14=23.0), 10, 26.0, 25.5, 1e-6) == "clamp"
+    # an operator above us, our slot emptied (a watchdog), another writer in our slot
+    assert clamp_or_override(at(p8=21.0, p10=26.0), 10, 26.0, 21.0, 1e-6) == "override"
+    assert clamp_or_override(at(p14=23.0), 10, 26.0, 23.0, 1e-6) == "override"
+    assert clamp_or_override(at(p10=24.0), 10, 26.0, 25.5, 1e-6) == "override"
