@@ -26,9 +26,10 @@ from bacpypes3.app import Application
 from bacpypes3.basetypes import EngineeringUnits, IPMode, PriorityValue
 from bacpypes3.local.analog import AnalogInputObject, AnalogValueObject, AnalogValueObjectCmd
 from bacpypes3.local.binary import BinaryValueObjectCmd
+from bacpypes3.local.cmd import Commandable
 from bacpypes3.local.device import DeviceObject
 from bacpypes3.local.networkport import NetworkPortObject
-from bacpypes3.primitivedata import Null, Real
+from bacpypes3.primitivedata import Real
 from pymodbus.server import ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
@@ -108,21 +109,20 @@ class BacnetObjects:
 
 
 def limited_setpoint(limits: tuple[float, float] | None, **properties: Any) -> Any:
-    """The zone setpoint AV 1; with ``limits`` (in its units) a BMS that clamps every write to
-    its own range, as many do (a setpoint high limit): 26.0 written at any priority is stored
-    and run as 25.5 under a high limit of 25.5."""
+    """The zone setpoint AV 1; with ``limits`` (in its units) a BMS that clamps the setpoint it
+    runs to its own range, as many do (a setpoint high limit): 26.0 written at priority 10
+    stays in slot 10, the present value (what the building runs) is 25.5 under a high limit of
+    25.5."""
     if limits is None:
         return AnalogValueObjectCmd(**properties)
     low, high = limits
 
     class LimitedSetpoint(AnalogValueObjectCmd):  # type: ignore[misc]
-        async def write_property(self, attr: Any, value: Any, index: Any = None,
-                                 priority: Any = None) -> None:
-            name = self._property_identifier_class(attr).attr if isinstance(attr, int) \
-                else attr
-            if name in ("presentValue", "present-value") and not isinstance(value, Null):
-                value = Real(min(max(float(value), low), high))
-            await super().write_property(attr, value, index, priority)
+        def recalculating(self) -> None:
+            super().recalculating()  # the highest non-null slot, else the default
+            clamped = min(max(float(self.presentValue), low), high)
+            # past Commandable's own __setattr__, which would write priority 16
+            super(Commandable, self).__setattr__("presentValue", Real(clamped))
     return LimitedSetpoint(**properties)
 
 
@@ -263,7 +263,7 @@ def parser() -> argparse.ArgumentParser:
     clock.add_argument("--epoch", type=float, metavar="UNIX_S", help="default: now")
     clock.add_argument("--start", metavar="HH:MM", help="campus time at the epoch")
     p.add_argument("--setpoint-limits", type=limits_argument, metavar="LO,HI",
-                   help="the BMS clamps every write of the setpoint to LO..HI (its units)")
+                   help="the BMS runs the setpoint clamped to LO..HI (its units)")
     p.add_argument("--bbmd", action="store_true",
                    help="the device is also a BBMD that accepts foreign-device registrations "
                         "(an agent on another IP subnet)")

@@ -298,8 +298,7 @@ class BmsPlant:
             return True
         if not masked or present is None or self.written is None:
             return False
-        if clamp_or_override(slots, priority, self.written, present,
-                             reads.tolerance()) == "override":
+        if clamp_or_override(slots, priority, self.written, reads.tolerance()) == "override":
             return True
         return Clamped(present, slots[priority - 1])
 

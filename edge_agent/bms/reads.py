@@ -120,16 +120,17 @@ class TickReads:
         return difference > (0.0 if resolution is None else resolution + 1e-6)
 
 
-def clamp_or_override(slots: list[float | None], priority: int, written: float, present: float,
+def clamp_or_override(slots: list[float | None], priority: int, written: float,
                       tolerance: float) -> str:
-    """Our write is masked (the present value is not it): why.  ``override``: a higher
-    priority holds the actuator, or our slot no longer holds our write (released by the BMS's
-    watchdog, or written by another); ``clamp``: our slot holds our write (or the value the BMS
-    made of it) and nothing above it is set, so the BMS limited our value to its own range."""
+    """Our write is masked (the present value is not it): why.  ``clamp``: our slot holds our
+    write and nothing above it is set, so the BMS accepted our command and runs it limited to
+    its own range.  ``override``: a higher priority holds the actuator, or our slot no longer
+    holds our write (released by the BMS's watchdog, or written by another: a BMS that stores
+    a value of its own in our slot cannot be told from another writer, so it is an override,
+    and one that rounds what it stores needs the actuator's ``resolution``)."""
     if any(v is not None for v in slots[:priority - 1]):
         return "override"
     ours = slots[priority - 1]
-    if ours is None or not (abs(ours - float32(written)) <= tolerance
-                            or abs(ours - present) <= tolerance):
+    if ours is None or abs(ours - float32(written)) > tolerance:
         return "override"
     return "clamp"

@@ -616,15 +616,16 @@ def test_an_outdoor_air_point_is_the_weather_and_a_bad_one_is_no_fault(
 
 def test_a_bms_that_clamps_our_write_is_a_clamp_not_an_override(
         tmp_path: Path, campus_config: CampusConfig, caplog: pytest.LogCaptureFixture) -> None:
-    """The BMS clamps every setpoint write to its own high limit 25.5 °C (over a 25.0 °C
-    base, under the 2 °C the loop may add).  Shedding pushes our write beyond it: that is said
-    once, never an override over 10 minutes (no fault, our slot never relinquished, no
-    flapping), the loop saturates at the clamp (its offset stays at +0.5 °C), and an operator's
-    write at priority 8 is still an override at the next tick."""
+    """The BMS runs the setpoint clamped to its own high limit 25.5 °C (over a 25.0 °C base,
+    under the 2 °C the loop may add), our write kept in our slot.  Shedding pushes our write
+    beyond it: that is said once, never an override over 10 minutes (no fault, our slot never
+    relinquished, no flapping), the loop saturates at the clamp (its offset stays at +0.5 °C,
+    our writes at most one rate step beyond it, once a minute when the clamp is re-tested), and
+    an operator's write at priority 8 is still an override at the next tick."""
     objects = BacnetObjects(setpoint_limits=(18.0, 25.5))
     with bms_devices(tmp_path, objects) as devices:
         plant = make_plant(devices, campus_config)
-        faults, slots, written = [], [], []
+        faults, slots, running = [], [], []
         try:
             with caplog.at_level(logging.INFO):
                 for k in range(120):  # 10 minutes of 5 s ticks
@@ -632,7 +633,7 @@ def test_a_bms_that_clamps_our_write_is_a_clamp_not_an_override(
                     faults.append(plant.read(t).fault)
                     plant.command_ramp(-0.5, t, 5.0)
                     slots.append(devices.bacnet.priority_array(SETPOINT)[9])
-                    written.append(plant.written)
+                    running.append(devices.bacnet.present_value(SETPOINT))
                 assert plant.local.pi.output == pytest.approx(0.5, abs=1e-6)
                 devices.bacnet.command(SETPOINT, 21.0, 8)  # the operator
                 assert plant.read(T0 + 600.0).fault == "override"
@@ -640,8 +641,10 @@ def test_a_bms_that_clamps_our_write_is_a_clamp_not_an_override(
             plant.close()
     assert faults == [None] * 120, [f for f in faults if f]
     assert all(s is not None for s in slots), slots  # never relinquished: no flapping
-    assert max(s for s in slots if s is not None) == pytest.approx(25.5)
-    assert slots[-1] == pytest.approx(25.5)
+    step = 0.5 / 60.0 * 5.0  # max_rate × the period
+    assert max(running) == pytest.approx(25.5) and running[-1] == pytest.approx(25.5)
+    assert 25.5 < max(s for s in slots if s is not None) <= 25.5 + step + 1e-5
+    assert slots[-1] == pytest.approx(25.5, abs=step + 1e-5)
     clamps = [r.message for r in caplog.records if "a clamp, not an override" in r.message]
     assert len(clamps) == 1, clamps  # said once, though re-tested every minute
     asked = re.findall(r"holds 25\.5 where we wrote ([\d.]+)", clamps[0])

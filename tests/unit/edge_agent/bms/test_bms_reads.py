@@ -85,10 +85,12 @@ def test_a_masked_write_is_a_clamp_only_while_our_slot_holds_it_and_nothing_is_a
         for key, value in values.items():
             slots[int(key[1:]) - 1] = value
         return slots
-    # the BMS stores what it accepts (25.5) or keeps our 26.0 and runs 25.5: a clamp
-    assert clamp_or_override(at(p10=25.5), 10, 26.0, 25.5, 1e-6) == "clamp"
-    assert clamp_or_override(at(p10=26.0, p14=23.0), 10, 26.0, 25.5, 1e-6) == "clamp"
-    # an operator above us, our slot emptied (a watchdog), another writer in our slot
-    assert clamp_or_override(at(p8=21.0, p10=26.0), 10, 26.0, 21.0, 1e-6) == "override"
-    assert clamp_or_override(at(p14=23.0), 10, 26.0, 23.0, 1e-6) == "override"
-    assert clamp_or_override(at(p10=24.0), 10, 26.0, 25.5, 1e-6) == "override"
+    # the BMS keeps our 26.0 in our slot and runs 25.5: a clamp (below ours: no matter)
+    assert clamp_or_override(at(p10=26.0), 10, 26.0, 1e-6) == "clamp"
+    assert clamp_or_override(at(p10=26.0, p14=23.0), 10, 26.0, 1e-6) == "clamp"
+    assert clamp_or_override(at(p10=25.9), 10, 26.0, 0.2) == "clamp"  # within the resolution
+    # an operator above us, our slot emptied (a watchdog), another value in our slot (a
+    # writer, or a BMS that stores its own: the same to us)
+    assert clamp_or_override(at(p8=21.0, p10=26.0), 10, 26.0, 1e-6) == "override"
+    assert clamp_or_override(at(p14=23.0), 10, 26.0, 1e-6) == "override"
+    assert clamp_or_override(at(p10=25.5), 10, 26.0, 1e-6) == "override"
