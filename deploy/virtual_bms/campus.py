@@ -14,7 +14,7 @@ import subprocess
 import sys
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from deploy.virtual_bms.points import BmsEndpoints, render_point_list
@@ -40,14 +40,19 @@ class VirtualCampus:
     endpoints: dict[str, BmsEndpoints]
     point_lists: dict[str, Path]
     heartbeat_timeout_s: float
+    # per building, its BMS's DR heartbeat: commandable (default), plain or binary
+    heartbeats: dict[str, str] = field(default_factory=dict)
 
     def agent_arguments(self, building: str) -> list[str]:
         return ["--plant", "bms", "--points", str(self.point_lists[building])]
 
 
 def plan_campus(campus: CampusConfig, run_dir: Path, heartbeat_timeout_s: float,
-                word_order: str = "big") -> VirtualCampus:
-    """Free ports for every building; its point list written to ``run_dir/points/<id>.toml``."""
+                word_order: str = "big", heartbeats: dict[str, str] | None = None
+                ) -> VirtualCampus:
+    """Free ports for every building; its point list written to ``run_dir/points/<id>.toml``.
+    ``heartbeats``: per building the kind of its DR heartbeat (default commandable)."""
+    kinds = {b.id: (heartbeats or {}).get(b.id, "commandable") for b in campus.buildings}
     points_dir = run_dir / "points"
     points_dir.mkdir(parents=True, exist_ok=True)
     endpoints: dict[str, BmsEndpoints] = {}
@@ -61,8 +66,9 @@ def plan_campus(campus: CampusConfig, run_dir: Path, heartbeat_timeout_s: float,
             agent_bacnet_port=ports[1], modbus_port=ports[2], word_order=word_order)
         paths[building.id] = points_dir / f"{building.id}.toml"
         paths[building.id].write_text(render_point_list(building, endpoints[building.id],
-                                                        heartbeat_timeout_s))
-    return VirtualCampus(endpoints, paths, heartbeat_timeout_s)
+                                                        heartbeat_timeout_s,
+                                                        heartbeat=kinds[building.id]))
+    return VirtualCampus(endpoints, paths, heartbeat_timeout_s, kinds)
 
 
 def _fresh(pick: Callable[[], int], used: set[int]) -> int:
@@ -82,6 +88,7 @@ def bms_command(virtual: VirtualCampus, building: str, campus_file: Path, time_s
             "--building", building, "--bacnet-address", e.bacnet_address,
             "--device-instance", str(e.device_instance), "--modbus-port", str(e.modbus_port),
             "--word-order", e.word_order, "--heartbeat-timeout", repr(virtual.heartbeat_timeout_s),
+            "--heartbeat", virtual.heartbeats.get(building, "commandable"),
             "--time-scale", repr(time_scale), "--epoch", repr(epoch), "--start", start]
 
 

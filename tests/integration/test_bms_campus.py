@@ -250,3 +250,69 @@ def check_watchdog(campus_config: CampusConfig, seen: dict[str, Any], bms_log: s
     assert shed > 5.0  # it was shedding when it died
     assert seen["after_power"] - seen["release_power"] >= 0.8 * shed  # heading back
     assert bms_log.count("watchdog: heartbeat unchanged") == 1
+
+
+HEARTBEATS = {"B0": "commandable", "B1": "plain", "B2": "binary", "B3": "commandable",
+              "B4": "plain", "B5": "binary"}  # every kind, twice, in one campus
+SHED_WINDOW = (at("15:58"), at("16:14"))  # the ramp to 300 kW (16:00–16:05), then held
+SHED_CHECK = at("16:10")
+
+
+async def _heartbeat_states(clock: CampusClock, ports: dict[str, int]) -> dict[str, Any]:
+    """At SHED_CHECK, per building: the setpoint's slot 10 and its heartbeat twice, 0.3 s
+    (3–4 ticks at 60x) apart."""
+    await _sleep_until(clock, SHED_CHECK)
+    seen: dict[str, Any] = {}
+    async with BacnetClient(free_udp_port()) as c:
+        for building, port in ports.items():
+            beat = "binary-value,2" if HEARTBEATS[building] == "binary" else "analog-value,2"
+            values = []
+            for _ in range(4):
+                values.append(str(await c.read(port, beat)))
+                await asyncio.sleep(0.1)
+            commandable = HEARTBEATS[building] != "plain"
+            seen[building] = {"setpoint": (await c.priority_array(port))[9], "beats": values,
+                              "beat_slot": (await c.priority_array(port, beat))[9]
+                              if commandable else "none"}
+    return seen
+
+
+def test_a_campus_sheds_through_every_kind_of_heartbeat(tmp_path: Path,
+                                                        campus_config: CampusConfig) -> None:
+    """Six virtual BMSes, two each with a commandable analog heartbeat, a plain analog one
+    (no priority array) and a commandable binary one (toggled): at 16:10 every agent writes
+    its setpoint at 10 and beats, and the campus holds the 300 kW commitment."""
+    schedule = scenario_schedule("A")
+    found: dict[str, Any] = {}
+    with processes(tmp_path) as procs:
+        endpoint = f"tcp/127.0.0.1:{free_port()}"
+        start_router(procs, [endpoint])
+        virtual = plan_campus(campus_config, tmp_path, HEARTBEAT_S, heartbeats=HEARTBEATS)
+        epoch = time.time() + WARMUP_S
+        start_all(virtual, lambda name, command: procs.start(name, command, stdout_pipe=True),
+                  DEFAULT_CAMPUS, DISTURB_SCALE, epoch, iso(SHED_WINDOW[0]))
+        clock = CampusClock(epoch, SHED_WINDOW[0], DISTURB_SCALE)
+        ports = {b: e.bacnet_port for b, e in virtual.endpoints.items()}
+        checker = threading.Thread(target=lambda: found.update(
+            asyncio.run(_heartbeat_states(clock, ports))), daemon=True)
+        checker.start()
+        run = run_campus(procs, campus_config, tmp_path, "meter-campus", DISTURB_SCALE,
+                         lambda _: endpoint, epoch=epoch, agent_args=virtual.agent_arguments,
+                         timeout_s=200.0, window=SHED_WINDOW)
+        checker.join(10.0)
+        logs = {b: procs.log(f"bms-{b}") for b in campus_config.ids}
+    reduction = run.record.reduction(schedule.start_s)
+    held = (run.record.time >= at("16:07")) & (run.record.time < SHED_WINDOW[1] - 30.0)
+    error = reduction[held] - schedule.level(run.record.time[held])
+    rms = float(np.sqrt(np.mean(error ** 2)))
+    print(f"\nshed through every heartbeat kind, 16:07–16:13: campus RMS error {rms:.2f} kW "
+          f"({100 * rms / schedule.peak_kw:.2f} % of 300 kW), {run.wall_s:.0f} s wall")
+    assert set(found) == set(campus_config.ids), found
+    for building, kind in HEARTBEATS.items():
+        state = found[building]
+        assert state["setpoint"] is not None, (building, kind, state)  # shedding at 10
+        assert len(set(state["beats"])) > 1, (building, kind, state)  # it beats
+        if kind != "plain":
+            assert state["beat_slot"] is not None, (building, kind, state)
+        assert "watchdog: heartbeat unchanged" not in logs[building], logs[building]
+    assert rms <= 0.05 * schedule.peak_kw
