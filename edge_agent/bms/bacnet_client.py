@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import asyncio
 import math
+import socket
 from collections.abc import Sequence
 from typing import Any
 
@@ -42,12 +43,25 @@ _MISSING = object()
 REGISTERED = 0  # BIPForeign.bbmdRegistrationStatus: -2 unregistered, -1 pending, >0 a NAK
 
 
+def check_bindable(local_address: str) -> None:
+    """DeviceError ("unreachable") if the address cannot be bound: bacpypes3 binds in the
+    background and retries forever, so a wrong ``local_address`` would only show as silence."""
+    try:
+        host, port = Address(local_address).addrTuple[:2]
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+            probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            probe.bind((host, port))
+    except (OSError, ValueError, AttributeError) as exc:
+        raise DeviceError("unreachable", f"cannot bind {local_address}: {exc}") from None
+
+
 def local_application(local_address: str, instance: int, bbmd: str | None = None,
                       ttl_s: float = 900.0) -> Application:
     """The agent's own BACnet/IP application (a device object and one network port) bound to
     ``local_address``; with ``bbmd`` a foreign device (ASHRAE 135 Annex J.5) that registers
     with that BBMD and renews its registration every ``ttl_s`` (bacpypes3 does the renewal;
     the BBMD keeps an entry ttl + 30 s), so broadcasts (Who-Is, I-Am) cross IP subnets."""
+    check_bindable(local_address)
     device = DeviceObject(objectIdentifier=("device", instance),
                           objectName=f"edge-agent-{instance}", vendorIdentifier=VENDOR_ID)
     port = NetworkPortObject(local_address, objectIdentifier=("network-port", 1),

@@ -92,7 +92,8 @@ def build_parser() -> argparse.ArgumentParser:
     which.add_argument("--who-is-range", type=instance_range, metavar="LO-HI",
                        help="devices whose instance is in LO-HI")
     d.add_argument("--local-address", default="host:47808", metavar="ADDR",
-                   help="our own BACnet/IP binding, also the draft's local_address (default "
+                   help="our own BACnet/IP binding, also the draft's local_address, e.g. "
+                        "10.0.5.9/24:47808 (the /prefix is needed for a broadcast; default "
                         "host:47808: the default interface)")
     d.add_argument("--bbmd", metavar="HOST:PORT",
                    help="register as a foreign device with this BBMD (another subnet)")
@@ -147,7 +148,15 @@ async def _modbus_meter(args: argparse.Namespace) -> ModbusMeter:
 
 async def discover(args: argparse.Namespace) -> int:
     ttl = parse_duration(args.ttl)
-    app = local_application(args.local_address, DISCOVERY_INSTANCE, args.bbmd, ttl)
+    if args.bacnet_address == "*" and args.bbmd is None and "/" not in args.local_address:
+        progress(f"a broadcast needs the subnet of --local-address (e.g. 10.0.5.9/24:47808), "
+                 f"not {args.local_address}")
+        return EXIT_USAGE
+    try:
+        app = local_application(args.local_address, DISCOVERY_INSTANCE, args.bbmd, ttl)
+    except DeviceError as exc:
+        progress(str(exc))
+        return EXIT_RUNTIME
     try:
         if args.bbmd is not None:
             await registered(app, args.bbmd, args.timeout)
