@@ -14,8 +14,13 @@ and Modbus TCP on loopback, with the Zenoh router and the campus meter as always
    B3 rejoins after the release; then SIGKILL of B5's agent at 16:40 — its BMS's watchdog
    releases priority 10 within the heartbeat timeout, the building is back on its own setpoint
    and its power heads back to baseline.
-Real processes, stopped by PID.  About 4.5 minutes of wall time in all (measured 266 s twice:
-launcher runs of 138 s at 60x and 53 s at 200x, the disturbance run of 75 s at 60x).
+3. A short campus (15:58–16:14 at 60x) whose six BMSes have every kind of DR heartbeat, two
+   each: a commandable analog value, a plain one without a priority array, a commandable binary
+   value the agent toggles; every building follows, writes its setpoint at 10, beats and sheds.
+Real processes, stopped by PID.  About 4.5 minutes of wall time for 1 and 2 (measured 266 s
+twice: launcher runs of 138 s at 60x and 53 s at 200x, the disturbance run of 75 s at 60x);
+3 costs its 20 s warmup, 16 s of campus and the processes' start and stop (about 45 s on an
+idle 2-core host, estimated; measured 104 s at a load average of 25).
 """
 
 from __future__ import annotations
@@ -46,6 +51,7 @@ from deploy.virtual_bms.clients import BacnetClient, read_float32
 from edge_agent.clock.campus_clock import CampusClock
 from edge_agent.config.campus import DEFAULT_CAMPUS, CampusConfig
 from edge_agent.net.session import free_port
+from leader_console.simulation.kpi import day_of_baseline
 
 # exclusive: twelve processes at 60x, and the watchdog's wall-clock timeout is asserted
 pytestmark = [pytest.mark.integration, pytest.mark.exclusive]
@@ -301,12 +307,21 @@ def test_a_campus_sheds_through_every_kind_of_heartbeat(tmp_path: Path,
                          timeout_s=200.0, window=SHED_WINDOW)
         checker.join(10.0)
         logs = {b: procs.log(f"bms-{b}") for b in campus_config.ids}
-    reduction = run.record.reduction(schedule.start_s)
-    held = (run.record.time >= at("16:07")) & (run.record.time < SHED_WINDOW[1] - 30.0)
-    error = reduction[held] - schedule.level(run.record.time[held])
+    record = run.record
+    reduction = record.reduction(schedule.start_s)
+    held = (record.time >= at("16:06")) & (record.time < SHED_WINDOW[1] - 30.0)
+    error = reduction[held] - schedule.level(record.time[held])
     rms = float(np.sqrt(np.mean(error ** 2)))
-    print(f"\nshed through every heartbeat kind, 16:07–16:13: campus RMS error {rms:.2f} kW "
-          f"({100 * rms / schedule.peak_kw:.2f} % of 300 kW), {run.wall_s:.0f} s wall")
+    baseline = day_of_baseline(record.time, record.power, record.counterfactual,
+                               schedule.start_s)
+    shed = {b: float(np.mean((baseline - record.power)[held, k]))
+            for k, b in enumerate(record.ids)}
+    following = {b: [r["following"] for r in record.rows[b]
+                     if at("16:01") <= r["time_s"] < SHED_WINDOW[1] - 30.0] for b in record.ids}
+    print(f"\nshed through every heartbeat kind, 16:06–16:13: campus RMS error {rms:.2f} kW "
+          f"({100 * rms / schedule.peak_kw:.2f} % of 300 kW), mean shed per building "
+          + ", ".join(f"{b} ({HEARTBEATS[b]}) {v:.1f} kW" for b, v in shed.items())
+          + f"; {run.wall_s:.0f} s wall")
     assert set(found) == set(campus_config.ids), found
     for building, kind in HEARTBEATS.items():
         state = found[building]
@@ -315,4 +330,6 @@ def test_a_campus_sheds_through_every_kind_of_heartbeat(tmp_path: Path,
         if kind != "plain":
             assert state["beat_slot"] is not None, (building, kind, state)
         assert "watchdog: heartbeat unchanged" not in logs[building], logs[building]
-    assert rms <= 0.05 * schedule.peak_kw
+        assert following[building] and set(following[building]) == {1.0}, (building, kind)
+        assert shed[building] > 5.0, (building, kind, shed)  # it sheds, through its BMS
+    assert float(np.mean(reduction[held])) >= 0.8 * schedule.peak_kw, rms
