@@ -150,17 +150,13 @@ def _guess(role: str, o: ObjectInfo, others: list[ObjectInfo]) -> str:
     return line
 
 
-def render(inventory: DeviceInventory, options: DraftOptions) -> Draft:
-    """The draft point list of one device (the inventory, as comments, at the end)."""
-    objects = inventory.objects
-    used: set[str] = set()
-    draft = Draft("")
+def _header(inventory: DeviceInventory, options: DraftOptions) -> list[str]:
     out = [f"# Point list DRAFT of device {inventory.instance} {_q(inventory.name)} at "
            f"{inventory.address}, written by `edge-agent points discover`.",
            "# Every GUESS below is a guess from object names and units: check each against "
            "the BMS's documentation, complete what is commented out, then run",
            "# `edge-agent points probe` on this file (it reads every point once, writes "
-           "nothing).  docs/integrator.md, \"Discovery\".",
+           "nothing).  docs/integrator.md, \"Discovery and probe\".",
            "schema_version = 1", f"building = {_q(options.building)}", "",
            "[bacnet]", f"address = {_q(inventory.address)}",
            f"device_instance = {inventory.instance}",
@@ -173,105 +169,117 @@ def render(inventory: DeviceInventory, options: DraftOptions) -> Draft:
     if modbus is not None:
         out += ["", "[modbus]", f"host = {_q(modbus.host)}", f"port = {modbus.port}",
                 f"unit_id = {modbus.unit_id}", f"timeout = {_q(options.timeout)}"]
+    return [*out, ""]
 
+
+def _bacnet_point(o: ObjectInfo, used: set[str]) -> list[str]:
+    return [f"name = {_q(point_name(o, used))}", 'protocol = "bacnet"',
+            f"object = {_q(o.object)}"]
+
+
+def _zones(objects: list[ObjectInfo], used: set[str], draft: Draft) -> list[str]:
     zones = zone_candidates(objects)
-    out.append("")
-    if zones:
-        draft.guessed.append("zone_temperatures")
-        for o in zones:
-            out += [_guess("zone temperature", o, []), "[[zone_temperatures]]",
-                    f"name = {_q(point_name(o, used))}", 'protocol = "bacnet"',
-                    f"object = {_q(o.object)}", f"units = {_q(TEMPERATURE_UNITS[o.units or ''])}",
-                    "weight = 1.0  # the zone's share of the building (floor area)", ""]
-    else:
+    if not zones:
         draft.missing.append("zone_temperatures")
-        out += ["# NO CANDIDATE (zone temperature): no temperature input found; fill in",
+        return ["# NO CANDIDATE (zone temperature): no temperature input found; fill in",
                 "# [[zone_temperatures]]", '# name = "zone-1"', '# protocol = "bacnet"',
                 '# object = "analog-input,1"', '# units = "degC"', ""]
+    draft.guessed.append("zone_temperatures")
+    out: list[str] = []
+    for o in zones:
+        out += [_guess("zone temperature", o, []), "[[zone_temperatures]]",
+                *_bacnet_point(o, used), f"units = {_q(TEMPERATURE_UNITS[o.units or ''])}",
+                "weight = 1.0  # the zone's share of the building (floor area)", ""]
+    return out
 
+
+def _meter(objects: list[ObjectInfo], modbus: ModbusMeter | None, used: set[str],
+           draft: Draft) -> list[str]:
     meters = meter_candidates(objects)
     if modbus is not None:
         draft.guessed.append("power_meter")
         order = modbus.word_order or "big"
         value = "no plausible power in any word order" if modbus.word_order is None else \
             f"reads {modbus.value:g} with word_order {order}"
-        out += [_c(f"# GUESS (power meter): Modbus {modbus.register_kind} register "
+        also = [] if not meters else ["# (BACnet power objects also found: " + "; ".join(
+            f"{x.object} {_q(x.name)}" for x in meters) + ")", ""]
+        return [_c(f"# GUESS (power meter): Modbus {modbus.register_kind} register "
                    f"{modbus.register} {modbus.data_type}, {value}; the units are not "
                    "discoverable over Modbus: check them (`points probe --modbus` shows every "
                    "order)"),
                 "[power_meter]", 'name = "main-meter"', 'protocol = "modbus"',
                 f"register = {modbus.register}", f"register_kind = {_q(modbus.register_kind)}",
                 f"data_type = {_q(modbus.data_type)}", f"word_order = {_q(order)}",
-                f"byte_order = {_q(modbus.byte_order)}", 'units = "kW"', ""]
-        if meters:
-            out += ["# (BACnet power objects also found: " + "; ".join(
-                f"{x.object} {_q(x.name)}" for x in meters) + ")", ""]
-    elif meters:
-        draft.guessed.append("power_meter")
-        o = meters[0]
-        out += [_guess("power meter", o, meters[1:]), "[power_meter]",
-                f"name = {_q(point_name(o, used))}", 'protocol = "bacnet"',
-                f"object = {_q(o.object)}", f"units = {_q(POWER_UNITS[o.units or ''])}", ""]
-    else:
+                f"byte_order = {_q(modbus.byte_order)}", 'units = "kW"', "", *also]
+    if not meters:
         draft.missing.append("power_meter")
-        out += ["# NO CANDIDATE (power meter): no BACnet power object; a Modbus meter: run "
+        return ["# NO CANDIDATE (power meter): no BACnet power object; a Modbus meter: run "
                 "discover with --modbus HOST:PORT --register R, or fill in",
                 "# [power_meter]", '# name = "main-meter"', '# protocol = "modbus"',
                 "# register = 0", '# data_type = "float32"', '# units = "kW"', ""]
+    draft.guessed.append("power_meter")
+    o = meters[0]
+    return [_guess("power meter", o, meters[1:]), "[power_meter]", *_bacnet_point(o, used),
+            f"units = {_q(POWER_UNITS[o.units or ''])}", ""]
 
+
+def _actuator(objects: list[ObjectInfo], options: DraftOptions, used: set[str],
+              draft: Draft) -> list[str]:
     setpoints = setpoint_candidates(objects)
-    if setpoints:
-        draft.guessed.append("actuator")
-        o = setpoints[0]
-        units = TEMPERATURE_UNITS[o.units or ""]
-        out += [_guess("cooling setpoint", o, setpoints[1:]), "[actuator]",
-                f"name = {_q(point_name(o, used))}", 'kind = "setpoint-offset"',
-                'protocol = "bacnet"', f"object = {_q(o.object)}",
-                f"priority = {options.priority}  # the agent's own slot: no other writer here",
-                f"units = {_q(units)}",
-                f"max_offset = {_q(options.max_offset)}  # at most the building's comfort "
-                "tolerance (campus file)",
-                f"max_rate = {_q(options.max_rate)}",
-                '# resolution = "0.1 degF"  # if the BMS stores setpoints in steps', ""]
-    else:
+    if not setpoints:
         draft.missing.append("actuator")
-        out += ["# NO CANDIDATE (cooling setpoint): no commandable temperature value; fill "
+        return ["# NO CANDIDATE (cooling setpoint): no commandable temperature value; fill "
                 "in (or a demand-limit actuator in percent)",
                 "# [actuator]", '# name = "zone-setpoint"', '# kind = "setpoint-offset"',
                 '# object = "analog-value,1"', f"# priority = {options.priority}",
                 '# units = "degC"', f"# max_offset = {_q(options.max_offset)}",
                 f"# max_rate = {_q(options.max_rate)}", ""]
+    draft.guessed.append("actuator")
+    o = setpoints[0]
+    return [_guess("cooling setpoint", o, setpoints[1:]), "[actuator]",
+            *_bacnet_point(o, used), 'kind = "setpoint-offset"',
+            f"priority = {options.priority}  # the agent's own slot: no other writer here",
+            f"units = {_q(TEMPERATURE_UNITS[o.units or ''])}",
+            f"max_offset = {_q(options.max_offset)}  # at most the building's comfort "
+            "tolerance (campus file)",
+            f"max_rate = {_q(options.max_rate)}",
+            '# resolution = "0.1 degF"  # if the BMS stores setpoints in steps', ""]
 
+
+def _heartbeat(objects: list[ObjectInfo], used: set[str], draft: Draft) -> list[str]:
     beats = heartbeat_candidates(objects)
-    if beats:
-        draft.guessed.append("heartbeat")
-        o = beats[0]
-        out += [_guess("heartbeat", o, beats[1:]), "[heartbeat]",
-                f"name = {_q(point_name(o, used))}", 'protocol = "bacnet"',
-                f"object = {_q(o.object)}"]
-        if not o.commandable:
-            out.append("priority_array = false  # a plain writable value (the device says)")
-        out += ['timeout = "30 s"  # the BMS watchdog\'s: check it', ""]
-    else:
+    if not beats:
         draft.missing.append("heartbeat")
-        out += ["# NO CANDIDATE (heartbeat): no value named heartbeat/watchdog; the BMS's DR "
+        return ["# NO CANDIDATE (heartbeat): no value named heartbeat/watchdog; the BMS's DR "
                 "watchdog point: fill in", "# [heartbeat]", '# name = "dr-heartbeat"',
                 '# object = "analog-value,2"', '# timeout = "30 s"', ""]
+    draft.guessed.append("heartbeat")
+    o = beats[0]
+    plain = [] if o.commandable else \
+        ["priority_array = false  # a plain writable value (the device says)"]
+    return [_guess("heartbeat", o, beats[1:]), "[heartbeat]", *_bacnet_point(o, used), *plain,
+            'timeout = "30 s"  # the BMS watchdog\'s: check it', ""]
 
+
+def _outdoor(objects: list[ObjectInfo], used: set[str], draft: Draft) -> list[str]:
     outdoor = outdoor_candidates(objects)
-    if outdoor:
-        draft.guessed.append("outdoor_air")
-        o = outdoor[0]
-        out += [_guess("outdoor air", o, outdoor[1:]), "[outdoor_air]",
-                f"name = {_q(point_name(o, used))}", 'protocol = "bacnet"',
-                f"object = {_q(o.object)}", f"units = {_q(TEMPERATURE_UNITS[o.units or ''])}",
-                ""]
-    else:
-        out += ["# (optional) no outdoor-air candidate: the campus file's profile is used",
-                ""]
+    if not outdoor:
+        return ["# (optional) no outdoor-air candidate: the campus file's profile is used", ""]
+    draft.guessed.append("outdoor_air")
+    o = outdoor[0]
+    return [_guess("outdoor air", o, outdoor[1:]), "[outdoor_air]", *_bacnet_point(o, used),
+            f"units = {_q(TEMPERATURE_UNITS[o.units or ''])}", ""]
 
-    out += [f"# Inventory of device {inventory.instance}: {len(objects)} point objects"]
-    out += [f"#   {describe(o)}" + (", status flags" if o.status_flags else "")
-            for o in objects]
+
+def render(inventory: DeviceInventory, options: DraftOptions) -> Draft:
+    """The draft point list of one device (the inventory, as comments, at the end)."""
+    objects, used, draft = inventory.objects, set[str](), Draft("")
+    out = [*_header(inventory, options), *_zones(objects, used, draft),
+           *_meter(objects, options.modbus, used, draft),
+           *_actuator(objects, options, used, draft), *_heartbeat(objects, used, draft),
+           *_outdoor(objects, used, draft),
+           f"# Inventory of device {inventory.instance}: {len(objects)} point objects",
+           *(f"#   {describe(o)}" + (", status flags" if o.status_flags else "")
+             for o in objects)]
     draft.text = "\n".join(out) + "\n"
     return draft

@@ -14,13 +14,13 @@ import logging
 import math
 import time
 from collections.abc import Callable, Coroutine
-from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 from typing import Any, TypeVar
 
 from edge_agent.bms.actuation import LocalLoop, proportional_band_sensitivity
 from edge_agent.bms.bacnet_client import BacnetClient
+from edge_agent.bms.clamp import Clamped, ClampWatch, judge_override
 from edge_agent.bms.connection import BmsConnection
 from edge_agent.bms.device_io import DeviceError
 from edge_agent.bms.own_writes import OwnWrites, check_heartbeat, claim, commanded
@@ -32,7 +32,7 @@ from edge_agent.bms.points import (
     PointsError,
     to_si,
 )
-from edge_agent.bms.reads import TickReads, clamp_or_override, point_value
+from edge_agent.bms.reads import TickReads, point_value
 from edge_agent.bms.setpoint_base import OffsetSetpoint, SetpointBase, base_without
 from edge_agent.config.campus import BuildingConfig
 from edge_agent.core.thermal import AmbientProfile
@@ -71,17 +71,6 @@ def check_units(points: PointList, read_units: Callable[[str], str]) -> None:
 
 
 PLAUSIBLE_OUTDOOR_C = (-60.0, 60.0)
-CLAMP_RETEST_S = 60.0  # campus seconds a clamp bounds the local loop before it is re-tested
-
-
-@dataclass(frozen=True)
-class Clamped:
-    """The BMS holds ``present`` where we wrote more (or less); ``ours``: our slot's value."""
-
-    present: float
-    ours: float | None
-
-
 # a tick's values: zones, meters, outdoor air, the override (or its error, or a clamp),
 # heartbeat and flags
 TickValues = tuple[list[Any], list[Any], list[Any], bool | BaseException | Clamped, list[Any]]
@@ -105,11 +94,6 @@ def has_flags(read_flags: Callable[[], Any]) -> bool:
         return True
     except DeviceError:
         return False
-
-
-def overridden(slots: list[float | None], priority: int) -> bool:
-    """A non-null slot at a higher priority (a lower number) than ``priority``."""
-    return any(v is not None for v in slots[:priority - 1])
 
 
 def where(point: Point) -> str:
@@ -151,6 +135,31 @@ def first_fault(faults: list[str]) -> str | None:
                else len(FAULT_ORDER))
 
 
+def log_registration(points: PointList, log: logging.Logger) -> None:
+    bacnet = points.bacnet
+    if bacnet is not None and bacnet.bbmd is not None:
+        log.info("registered as a foreign device with BBMD %s (renewed every %g s)",
+                 bacnet.bbmd, bacnet.ttl)
+
+
+def relinquish_commanded(io: BmsConnection, points: PointList, own: OwnWrites,
+                         log: logging.Logger) -> None:
+    """Null at our priority on everything we command (the actuator, a commandable
+    heartbeat), concurrently; each one relinquished is forgotten from our record."""
+    objects = tuple(obj for _, obj in commanded(points))
+    priority = points.actuator.priority
+    try:
+        results = io.call(io.relinquish_all(objects, priority))
+    except DeviceError as exc:
+        results = [exc] * len(objects)
+    for obj, result in zip(objects, results, strict=True):
+        if isinstance(result, BaseException):
+            log.warning("close: relinquish %s failed (%s)", obj, result)
+        else:
+            own.forget(obj)
+            log.info("closed: relinquished priority %d of %s", priority, obj)
+
+
 class BmsPlant:
     """The building of ``points`` through its BACnet/IP device and Modbus TCP meter."""
 
@@ -176,9 +185,9 @@ class BmsPlant:
         self.heartbeat = 0
         self.flagged: list[str] = []  # BACnet inputs whose status flags are read every tick
         self.reads: TickReads | None = None  # a tick's BACnet reads (bms_reads.py)
+        self.clamps = ClampWatch(points.actuator, (points.actuator.resolution_in_units() or 0.0)
+                                 + 1e-6, self.log)
         self.written: float | None = None  # our value in the actuator's slot, as written
-        self.clamp: float | None = None  # the value the BMS clamps our write to, if it does
-        self.clamped_at: float | None = None  # campus time the clamp was last seen
         self.setpoint = OffsetSetpoint(points.actuator, self.log) \
             if points.actuator.kind == "setpoint-offset" else None
         self.last_power_kw: float | None = None
@@ -214,10 +223,7 @@ class BmsPlant:
                     raise RuntimeError(f"{self.points.building}: the BMS does not answer "
                                        f"({exc})") from None
                 time.sleep(0.2)
-        bacnet = self.points.bacnet
-        if bacnet is not None and bacnet.bbmd is not None:
-            self.log.info("registered as a foreign device with BBMD %s (renewed every %g s)",
-                          bacnet.bbmd, bacnet.ttl)
+        log_registration(self.points, self.log)
         self.flagged = [o for o in bacnet_inputs(self.points)
                         if has_flags(partial(self._call, self._bac().read(o, "status-flags")))]
         # the outdoor air is read with the inputs; its flags are not the building's faults
@@ -272,35 +278,7 @@ class BmsPlant:
                 point_value(bacnet[(p.object or "", "present-value")], p) for p in inputs]
         flags = [bacnet[(o, "status-flags")] for o in self.flagged]
         return read[:zones], read[zones:zones + meters], read[zones + meters:], \
-            await self._override(bacnet), [answers[-1], *flags]
-
-    async def _override(self, bacnet: dict[tuple[str, str], Any]
-                        ) -> bool | BaseException | Clamped:
-        """Whether an operator holds the actuator: a higher slot in the priority array (read
-        this tick), or our write masked.  A masked write is told apart from the BMS clamping
-        it (:func:`~edge_agent.bms.reads.clamp_or_override`) on the priority array, read now
-        if this tick did not (one request more, only on a masked tick)."""
-        reads, priority = self.reads, self.actuator.priority
-        assert reads is not None
-        slots = reads.slots(bacnet)
-        if isinstance(slots, BaseException):
-            return slots
-        masked = reads.masked(bacnet, self.written)
-        present = reads.present(bacnet)
-        if slots is None and masked:
-            try:
-                slots = await self._bac().read_priority_array(self.actuator.object)
-            except DeviceError as exc:
-                return exc
-        if slots is None:
-            return False
-        if overridden(slots, priority):
-            return True
-        if not masked or present is None or self.written is None:
-            return False
-        if clamp_or_override(slots, priority, self.written, reads.tolerance()) == "override":
-            return True
-        return Clamped(present, slots[priority - 1])
+            await judge_override(bac, reads, bacnet, self.written), [answers[-1], *flags]
 
     def read(self, campus_time_s: float) -> Measurement:
         """One bounded round, all requests at once: the heartbeat write, the zones (weighted
@@ -328,41 +306,15 @@ class BmsPlant:
             faults.append("bad-value")
         if math.isfinite(power_kw):
             self.last_power_kw = power_kw
-        if isinstance(override, Clamped):
-            self._clamped(override, campus_time_s)
+        if isinstance(override, Clamped) and self.written is not None:
+            self.written = self.clamps.apply(override, self.written, campus_time_s, self.local,
+                                             self.setpoint, self.own)
         elif override is True:
             faults.append("override")
         if self.write_fault is not None:
             faults.append(self.write_fault)
         return Measurement(temperature, power_kw, ambient if measured is None else measured,
                            fault=first_fault(faults), ambient_measured=measured is not None)
-
-    def _clamped(self, clamp: Clamped, campus_time_s: float) -> None:
-        """The BMS limits our write to its own range: not an override (the building stays
-        ours and follows), said once per clamped value.  The clamped value is our command from
-        now on (the next write is slewed from it, and it is recorded as our write, as our slot
-        may hold it) and the local loop saturates there; after ``CLAMP_RETEST_S`` the loop's
-        own limits come back, and a BMS that still clamps is recognised again, silently."""
-        a, written = self.actuator, self.written
-        assert written is not None
-        if self.clamp is None or abs(self.clamp - clamp.present) > self.reads_tolerance():
-            self.log.warning("%s (%s): the BMS holds %g where we wrote %g, with no higher "
-                             "priority set: its own limit (a clamp, not an override); %g is "
-                             "our command, the local loop saturates there", a.name, a.object,
-                             clamp.present, written, clamp.present)
-        self.clamp, self.clamped_at = clamp.present, campus_time_s
-        self.written = clamp.present
-        if clamp.ours is not None:
-            self.own.record(a.object, clamp.ours)
-        if self.setpoint is not None and self.setpoint.base_c is not None:
-            self.setpoint.written_c = to_si(clamp.present, a.units)
-            output = self.setpoint.written_c - self.setpoint.base_c
-        else:
-            output = clamp.present
-        self.local.saturate_at(output, above=written > clamp.present)
-
-    def reads_tolerance(self) -> float:
-        return 1e-6 if self.reads is None else self.reads.tolerance()
 
     def command_ramp(self, ramp_kw_per_s: float, campus_time_s: float, step_s: float,
                      accepted_kw: float | None = None, held: bool = False) -> None:
@@ -383,9 +335,7 @@ class BmsPlant:
                 return
             if self.setpoint is not None and self.setpoint.due(campus_time_s):
                 self.setpoint.rebase(self._read_base(), campus_time_s)
-            if self.local.saturated and self.clamped_at is not None and \
-                    campus_time_s - self.clamped_at >= CLAMP_RETEST_S:
-                self.local.unsaturate()  # does the BMS still clamp? the next read tells
+            self.clamps.retest(campus_time_s, self.local)
             output = self.local.update(power_kw, ramp_kw_per_s, step_s)
             value = output if self.setpoint is None else self.setpoint.value(output, step_s)
             if value is None:
@@ -426,7 +376,7 @@ class BmsPlant:
             return
         self.local.release()
         self.written = None
-        self.clamp = self.clamped_at = None
+        self.clamps.reset()
         if self.setpoint is not None:
             self.setpoint.release()
         try:
@@ -448,18 +398,7 @@ class BmsPlant:
             return
         self.closed = True
         if self.io.bacnet is not None and self.claimed:  # else another writer's: left alone
-            objects = tuple(obj for _, obj in commanded(self.points))
-            try:
-                results = self._call(self.io.relinquish_all(objects, self.actuator.priority))
-            except DeviceError as exc:
-                results = [exc] * len(objects)
-            for obj, result in zip(objects, results, strict=True):
-                if isinstance(result, BaseException):
-                    self.log.warning("close: relinquish %s failed (%s)", obj, result)
-                else:
-                    self.own.forget(obj)
-                    self.log.info("closed: relinquished priority %d of %s",
-                                  self.actuator.priority, obj)
+            relinquish_commanded(self.io, self.points, self.own, self.log)
         try:
             self.io.close()
         except DeviceError as exc:

@@ -250,6 +250,7 @@ def run_agent(args: argparse.Namespace, campus: CampusConfig, plant: Plant,
 def main(argv: Sequence[str] | None = None) -> int:
     arguments = list(sys.argv[1:] if argv is None else argv)
     if arguments[:1] == ["points"]:  # `edge-agent points discover|probe` (no agent runs)
+        # lazy import: bacpypes3 and pymodbus only for the points commands
         from edge_agent.cli.points import main as points_main
         return points_main(arguments[1:])
     parser = build_parser()
