@@ -308,6 +308,9 @@ def test_a_campus_sheds_through_every_kind_of_heartbeat(tmp_path: Path,
         checker.join(10.0)
         logs = {b: procs.log(f"bms-{b}") for b in campus_config.ids}
     record = run.record
+    assert record.time.size, ("no tick recorded by every agent: they started after the run "
+                              f"(a host too loaded for the {WARMUP_S:g} s warmup)\n"
+                              + procs.log("B0")[-1500:])
     reduction = record.reduction(schedule.start_s)
     held = (record.time >= at("16:06")) & (record.time < SHED_WINDOW[1] - 30.0)
     error = reduction[held] - schedule.level(record.time[held])
