@@ -28,11 +28,13 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from bacpypes3.app import Application
-from bacpypes3.basetypes import EngineeringUnits, PriorityValue
+from bacpypes3.basetypes import EngineeringUnits, IPMode, PriorityValue
 from bacpypes3.local.analog import AnalogInputObject, AnalogValueObject, AnalogValueObjectCmd
 from bacpypes3.local.binary import BinaryValueObjectCmd
+from bacpypes3.local.cmd import Commandable
 from bacpypes3.local.device import DeviceObject
 from bacpypes3.local.networkport import NetworkPortObject
+from bacpypes3.primitivedata import Real
 from pymodbus.server import ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
@@ -154,12 +156,18 @@ class BacnetObjects:
                                    objectName=f"virtual-bms-{name}", vendorIdentifier=999)
         self.port = NetworkPortObject(args.bacnet_address, objectIdentifier=("network-port", 1),
                                       objectName="NetworkPort-1")
+        if args.bbmd:  # the device is its subnet's BBMD too, as BMS controllers often are
+            self.port.bacnetIPMode = IPMode.bbmd
+            self.port.bbmdAcceptFDRegistrations = True
+            self.port.bbmdForeignDeviceTable = []
+            self.port.bbmdBroadcastDistributionTable = []
         self.zone = AnalogInputObject(objectIdentifier=("analog-input", 1),
                                       objectName=f"{name}-zone-temperature", units=units,
                                       presentValue=to_unit(temperature_c, self.fahrenheit))
-        self.setpoint = AnalogValueObjectCmd(objectIdentifier=("analog-value", 1),
-                                             objectName=f"{name}-zone-setpoint", units=units,
-                                             presentValue=own, relinquishDefault=own)
+        self.setpoint = limited_setpoint(args.setpoint_limits,
+                                         objectIdentifier=("analog-value", 1),
+                                         objectName=f"{name}-zone-setpoint", units=units,
+                                         presentValue=own, relinquishDefault=own)
         self.outdoor = AnalogInputObject(objectIdentifier=("analog-input", 3),
                                          objectName=f"{name}-outdoor-air", units=units,
                                          presentValue=to_unit(outdoor_air_c, self.fahrenheit))
@@ -198,6 +206,34 @@ class BacnetObjects:
         self.zone.presentValue = to_unit(physics.temperature_c, self.fahrenheit)
         self.outdoor.presentValue = to_unit(physics.outdoor_air_c, self.fahrenheit)
         self.power.presentValue = physics.power_kw
+
+
+def limited_setpoint(limits: tuple[float, float] | None, **properties: Any) -> Any:
+    """The zone setpoint AV 1; with ``limits`` (in its units) a BMS that clamps the setpoint it
+    runs to its own range, as many do (a setpoint high limit): 26.0 written at priority 10
+    stays in slot 10, the present value (what the building runs) is 25.5 under a high limit of
+    25.5."""
+    if limits is None:
+        return AnalogValueObjectCmd(**properties)
+    low, high = limits
+
+    class LimitedSetpoint(AnalogValueObjectCmd):  # type: ignore[misc]
+        def recalculating(self) -> None:
+            super().recalculating()  # the highest non-null slot, else the default
+            clamped = min(max(float(self.presentValue), low), high)
+            # past Commandable's own __setattr__, which would write priority 16
+            super(Commandable, self).__setattr__("presentValue", Real(clamped))
+    return LimitedSetpoint(**properties)
+
+
+def limits_argument(text: str) -> tuple[float, float]:
+    try:
+        low, high = (float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LO,HI, got {text!r}") from None
+    if not low < high:
+        raise argparse.ArgumentTypeError(f"expected LO < HI, got {text!r}")
+    return low, high
 
 
 def heartbeat_object(kind: str, name: str) -> Any:
@@ -358,6 +394,11 @@ def parser() -> argparse.ArgumentParser:
     clock.add_argument("--time-scale", type=float, default=1.0, metavar="K")
     clock.add_argument("--epoch", type=float, metavar="UNIX_S", help="default: now")
     clock.add_argument("--start", metavar="HH:MM", help="campus time at the epoch")
+    p.add_argument("--setpoint-limits", type=limits_argument, metavar="LO,HI",
+                   help="the BMS runs the setpoint clamped to LO..HI (its units)")
+    p.add_argument("--bbmd", action="store_true",
+                   help="the device is also a BBMD that accepts foreign-device registrations "
+                        "(an agent on another IP subnet)")
     p.add_argument("--log-level", default="info")
     return p
 

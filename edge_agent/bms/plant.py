@@ -20,6 +20,7 @@ from typing import Any, TypeVar
 
 from edge_agent.bms.actuation import LocalLoop, proportional_band_sensitivity
 from edge_agent.bms.bacnet_client import BacnetClient
+from edge_agent.bms.clamp import Clamped, ClampWatch, judge_override
 from edge_agent.bms.connection import BmsConnection
 from edge_agent.bms.device_io import DeviceError
 from edge_agent.bms.own_writes import OwnWrites, check_heartbeat, claim, commanded
@@ -71,8 +72,9 @@ def check_units(points: PointList, read_units: Callable[[str], str]) -> None:
 
 
 PLAUSIBLE_OUTDOOR_C = (-60.0, 60.0)
-# a tick's values: zones, meters, outdoor air, the override (or its error), heartbeat and flags
-TickValues = tuple[list[Any], list[Any], list[Any], bool | BaseException, list[Any]]
+# a tick's values: zones, meters, outdoor air, the override (or its error, or a clamp),
+# heartbeat and flags
+TickValues = tuple[list[Any], list[Any], list[Any], bool | BaseException | Clamped, list[Any]]
 
 
 def outdoor_air_c(values: list[Any], points: list[OutdoorAir]) -> float | None:
@@ -93,11 +95,6 @@ def has_flags(read_flags: Callable[[], Any]) -> bool:
         return True
     except DeviceError:
         return False
-
-
-def overridden(slots: list[float | None], priority: int) -> bool:
-    """A non-null slot at a higher priority (a lower number) than ``priority``."""
-    return any(v is not None for v in slots[:priority - 1])
 
 
 def where(point: Point) -> str:
@@ -148,6 +145,34 @@ def hvac_power_kw(meters: list[Any], points: PointList, base_load_kw: float) -> 
         - base_load_kw
 
 
+def log_registration(points: PointList, log: logging.Logger) -> None:
+    bacnet = points.bacnet
+    if bacnet is not None and bacnet.bbmd is not None:
+        log.info("registered as a foreign device with BBMD %s (renewed every %g s)",
+                 bacnet.bbmd, bacnet.ttl)
+
+
+def relinquish_commanded(io: BmsConnection, points: PointList, own: OwnWrites,
+                         log: logging.Logger, wrote: Callable[[str], bool]) -> None:
+    """Null at our priority on what we command (the actuator, a commandable heartbeat) and
+    ``wrote`` (an agent that never took the slot, excluded all day, leaves it untouched),
+    concurrently; each one relinquished is forgotten from our record."""
+    objects = tuple(obj for _, obj in commanded(points) if wrote(obj))
+    if not objects:
+        return
+    priority = points.actuator.priority
+    try:
+        results = io.call(io.relinquish_all(objects, priority))
+    except DeviceError as exc:
+        results = [exc] * len(objects)
+    for obj, result in zip(objects, results, strict=True):
+        if isinstance(result, BaseException):
+            log.warning("close: relinquish %s failed (%s)", obj, result)
+        else:
+            own.forget(obj)
+            log.info("closed: relinquished priority %d of %s", priority, obj)
+
+
 class BmsPlant:
     """The building of ``points`` through its BACnet/IP device and Modbus TCP meter."""
 
@@ -174,6 +199,8 @@ class BmsPlant:
         self.heartbeat = 0
         self.flagged: list[str] = []  # BACnet inputs whose status flags are read every tick
         self.reads: TickReads | None = None  # a tick's BACnet reads (bms_reads.py)
+        self.clamps = ClampWatch(points.actuator, (points.actuator.resolution_in_units() or 0.0)
+                                 + 1e-6, self.log)
         self.written: float | None = None  # our value in the actuator's slot, as written
         self.setpoint = OffsetSetpoint(points.actuator, self.log) \
             if points.actuator.kind == "setpoint-offset" else None
@@ -214,6 +241,7 @@ class BmsPlant:
                     raise RuntimeError(f"{self.points.building}: the BMS does not answer "
                                        f"({exc})") from None
                 time.sleep(0.2)
+        log_registration(self.points, self.log)
         self.flagged = [o for o in bacnet_inputs(self.points)
                         if has_flags(partial(self._call, self._bac().read(o, "status-flags")))]
         # the outdoor air is read with the inputs; its flags are not the building's faults
@@ -267,13 +295,9 @@ class BmsPlant:
         values = iter(answers[:len(modbus)])
         read = [next(values) if p.protocol == "modbus" else
                 point_value(bacnet[(p.object or "", "present-value")], p) for p in inputs]
-        slots = reads.slots(bacnet)
-        override: bool | BaseException = slots if isinstance(slots, BaseException) else \
-            reads.masked(bacnet, self.written) if slots is None else \
-            overridden(slots, self.actuator.priority)
         flags = [bacnet[(o, "status-flags")] for o in self.flagged]
-        return read[:zones], read[zones:zones + meters], read[zones + meters:], override, \
-            [answers[-1], *flags]
+        return read[:zones], read[zones:zones + meters], read[zones + meters:], \
+            await judge_override(bac, reads, bacnet, self.written), [answers[-1], *flags]
 
     def read(self, campus_time_s: float) -> Measurement:
         """One bounded round, all requests at once: the heartbeat write, the zones (weighted
@@ -300,7 +324,10 @@ class BmsPlant:
             faults.append("bad-value")
         if math.isfinite(power_kw):
             self.last_power_kw = power_kw
-        if override is True:
+        if isinstance(override, Clamped) and self.written is not None:
+            self.written = self.clamps.apply(override, self.written, campus_time_s, self.local,
+                                             self.setpoint, self.own)
+        elif override is True:
             faults.append("override")
         if self.write_fault is not None:
             faults.append(self.write_fault)
@@ -326,6 +353,7 @@ class BmsPlant:
                 return
             if self.setpoint is not None and self.setpoint.due(campus_time_s):
                 self.setpoint.rebase(self._read_base(), campus_time_s)
+            self.clamps.retest(campus_time_s, self.local)
             output = self.local.update(power_kw, ramp_kw_per_s, step_s)
             value = output if self.setpoint is None else self.setpoint.value(output, step_s)
             if value is None:
@@ -367,6 +395,7 @@ class BmsPlant:
             return
         self.local.release()
         self.written = None
+        self.clamps.reset()
         if self.setpoint is not None:
             self.setpoint.release()
         try:
@@ -388,20 +417,8 @@ class BmsPlant:
             return
         self.closed = True
         if self.io.bacnet is not None and self.claimed:  # else another writer's: left alone
-            objects = tuple(obj for _, obj in commanded(self.points) if obj in self.touched
-                            or self.released_pending)
-            try:
-                results = self._call(self.io.relinquish_all(objects, self.actuator.priority)) \
-                    if objects else []
-            except DeviceError as exc:
-                results = [exc] * len(objects)
-            for obj, result in zip(objects, results, strict=True):
-                if isinstance(result, BaseException):
-                    self.log.warning("close: relinquish %s failed (%s)", obj, result)
-                else:
-                    self.own.forget(obj)
-                    self.log.info("closed: relinquished priority %d of %s",
-                                  self.actuator.priority, obj)
+            relinquish_commanded(self.io, self.points, self.own, self.log,
+                                 lambda obj: obj in self.touched or self.released_pending)
         try:
             self.io.close()
         except DeviceError as exc:

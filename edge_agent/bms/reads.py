@@ -92,6 +92,19 @@ class TickReads:
         except DeviceError as exc:
             return exc
 
+    def present(self, values: dict[Pair, Any]) -> float | None:
+        """The actuator's present value as read this tick (None: not a number)."""
+        value = values.get((self.actuator.object, "present-value"))
+        try:
+            return None if value is None or isinstance(value, BaseException) else float(value)
+        except (TypeError, ValueError):
+            return None
+
+    def tolerance(self) -> float:
+        """How far a stored value may be from our write and still be it (the resolution)."""
+        resolution = self.actuator.resolution_in_units()
+        return (0.0 if resolution is None else resolution) + 1e-6
+
     def masked(self, values: dict[Pair, Any], written: float | None) -> bool:
         """Our last write is not what the actuator does: a higher priority holds it.  A BMS
         that stores values in steps (the actuator's ``resolution``) rounds our write: within
@@ -105,3 +118,19 @@ class TickReads:
             return False
         resolution = self.actuator.resolution_in_units()
         return difference > (0.0 if resolution is None else resolution + 1e-6)
+
+
+def clamp_or_override(slots: list[float | None], priority: int, written: float,
+                      tolerance: float) -> str:
+    """Our write is masked (the present value is not it): why.  ``clamp``: our slot holds our
+    write and nothing above it is set, so the BMS accepted our command and runs it limited to
+    its own range.  ``override``: a higher priority holds the actuator, or our slot no longer
+    holds our write (released by the BMS's watchdog, or written by another: a BMS that stores
+    a value of its own in our slot cannot be told from another writer, so it is an override,
+    and one that rounds what it stores needs the actuator's ``resolution``)."""
+    if any(v is not None for v in slots[:priority - 1]):
+        return "override"
+    ours = slots[priority - 1]
+    if ours is None or abs(ours - float32(written)) > tolerance:
+        return "override"
+    return "clamp"

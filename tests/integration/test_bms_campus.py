@@ -14,8 +14,12 @@ and Modbus TCP on loopback, with the Zenoh router and the campus meter as always
    B3 rejoins after the release; then SIGKILL of B5's agent at 16:40 — its BMS's watchdog
    releases priority 10 within the heartbeat timeout, the building is back on its own setpoint
    and its power heads back to baseline.
-Real processes, stopped by PID.  About 3.5 minutes of wall time in all (measured before: the
-launcher run 138 s at 60x, the disturbance run 75 s at 60x).
+3. A short campus (15:58–16:14 at 60x) whose six BMSes have every kind of DR heartbeat, two
+   each: a commandable analog value, a plain one without a priority array, a commandable binary
+   value the agent toggles; every building follows, writes its setpoint at 10, beats and sheds.
+Real processes, stopped by PID.  About 4.5 minutes of wall time in all (measured before: the
+launcher run 138 s at 60x, the disturbance run 75 s at 60x; 3 about 45 s on an idle 2-core
+host, estimated; 104 s measured at a load average of 25).
 """
 
 from __future__ import annotations
@@ -46,6 +50,7 @@ from deploy.virtual_bms.clients import BacnetClient, read_float32
 from edge_agent.clock.campus_clock import CampusClock
 from edge_agent.config.campus import DEFAULT_CAMPUS, CampusConfig
 from edge_agent.net.session import free_port
+from leader_console.simulation.kpi import day_of_baseline
 from leader_console.simulation.simulate import LEAD_S, TAIL_S
 
 # exclusive: twelve processes at 60x, and the watchdog's wall-clock timeout is asserted
@@ -247,3 +252,84 @@ def check_watchdog(campus_config: CampusConfig, seen: dict[str, Any], bms_log: s
     assert shed > 5.0  # it was shedding when it died
     assert seen["after_power"] - seen["release_power"] >= 0.8 * shed  # heading back
     assert bms_log.count("watchdog: heartbeat unchanged") == 1
+
+
+HEARTBEATS = {"B0": "commandable", "B1": "plain", "B2": "binary", "B3": "commandable",
+              "B4": "plain", "B5": "binary"}  # every kind, twice, in one campus
+SHED_WINDOW = (at("15:58"), at("16:14"))  # the ramp to 300 kW (16:00–16:05), then held
+SHED_CHECK = at("16:10")
+
+
+async def _heartbeat_states(clock: CampusClock, ports: dict[str, int]) -> dict[str, Any]:
+    """At SHED_CHECK, per building: the setpoint's slot 10 and its heartbeat twice, 0.3 s
+    (3–4 ticks at 60x) apart."""
+    await _sleep_until(clock, SHED_CHECK)
+    seen: dict[str, Any] = {}
+    async with BacnetClient(free_udp_port()) as c:
+        for building, port in ports.items():
+            beat = "binary-value,2" if HEARTBEATS[building] == "binary" else "analog-value,2"
+            values = []
+            for _ in range(4):
+                values.append(str(await c.read(port, beat)))
+                await asyncio.sleep(0.1)
+            commandable = HEARTBEATS[building] != "plain"
+            seen[building] = {"setpoint": (await c.priority_array(port))[9], "beats": values,
+                              "beat_slot": (await c.priority_array(port, beat))[9]
+                              if commandable else "none"}
+    return seen
+
+
+def test_a_campus_sheds_through_every_kind_of_heartbeat(tmp_path: Path,
+                                                        campus_config: CampusConfig) -> None:
+    """Six virtual BMSes, two each with a commandable analog heartbeat, a plain analog one
+    (no priority array) and a commandable binary one (toggled): at 16:10 every agent writes
+    its setpoint at 10 and beats, and the campus holds the 300 kW commitment."""
+    schedule = scenario_schedule("A")
+    found: dict[str, Any] = {}
+    with processes(tmp_path) as procs:
+        endpoint = f"tcp/127.0.0.1:{free_port()}"
+        start_router(procs, [endpoint])
+        virtual = plan_campus(campus_config, tmp_path, HEARTBEAT_S, heartbeats=HEARTBEATS)
+        epoch = time.time() + WARMUP_S
+        start_all(virtual, lambda name, command: procs.start(name, command, stdout_pipe=True),
+                  DEFAULT_CAMPUS, DISTURB_SCALE, epoch, iso(SHED_WINDOW[0]))
+        clock = CampusClock(epoch, SHED_WINDOW[0], DISTURB_SCALE)
+        ports = {b: e.bacnet_port for b, e in virtual.endpoints.items()}
+        checker = threading.Thread(target=lambda: found.update(
+            asyncio.run(_heartbeat_states(clock, ports))), daemon=True)
+        checker.start()
+        run = run_campus(procs, campus_config, tmp_path, "meter-campus", DISTURB_SCALE,
+                         lambda _: endpoint, epoch=epoch, agent_args=virtual.agent_arguments,
+                         timeout_s=200.0, window=SHED_WINDOW)
+        checker.join(10.0)
+        logs = {b: procs.log(f"bms-{b}") for b in campus_config.ids}
+    record = run.record
+    assert record.time.size, ("no tick recorded by every agent: they started after the run "
+                              f"(a host too loaded for the {WARMUP_S:g} s warmup)\n"
+                              + procs.log("B0")[-1500:])
+    reduction = record.reduction(schedule.start_s)
+    held = (record.time >= at("16:06")) & (record.time < SHED_WINDOW[1] - 30.0)
+    error = reduction[held] - schedule.level(record.time[held])
+    rms = float(np.sqrt(np.mean(error ** 2)))
+    baseline = day_of_baseline(record.time, record.power, record.counterfactual,
+                               schedule.start_s)
+    shed = {b: float(np.mean((baseline - record.power)[held, k]))
+            for k, b in enumerate(record.ids)}
+    following = {b: [r["following"] for r in record.rows[b]
+                     if at("16:01") <= r["time_s"] < SHED_WINDOW[1] - 30.0] for b in record.ids}
+    print(f"\nshed through every heartbeat kind, 16:06–16:13: campus RMS error {rms:.2f} kW "
+          f"({100 * rms / schedule.peak_kw:.2f} % of 300 kW), mean shed per building "
+          + ", ".join(f"{b} ({HEARTBEATS[b]}) {v:.1f} kW" for b, v in shed.items())
+          + f"; {run.wall_s:.0f} s wall")
+    assert set(found) == set(campus_config.ids), found
+    for building, kind in HEARTBEATS.items():
+        state = found[building]
+        assert state["setpoint"] is not None, (building, kind, state)  # shedding at 10
+        assert len(set(state["beats"])) > 1, (building, kind, state)  # it beats
+        if kind != "plain":
+            assert state["beat_slot"] is not None, (building, kind, state)
+        assert "watchdog: heartbeat unchanged" not in logs[building], logs[building]
+        # it follows (a tick held by the reading guard on a loaded host aside)
+        assert following[building] and np.mean(following[building]) >= 0.9, (building, kind)
+        assert shed[building] > 5.0, (building, kind, shed)  # it sheds, through its BMS
+    assert float(np.mean(reduction[held])) >= 0.8 * schedule.peak_kw, rms
