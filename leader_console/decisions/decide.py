@@ -49,7 +49,7 @@ from edge_agent.core.thermal import AmbientProfile
 from edge_agent.core.weather import WeatherSource
 from edge_agent.leader import IDLE_SCHEDULE
 from edge_agent.net.session import ZenohOptions
-from leader_console.campus.link import console_session
+from leader_console.campus.link import CampusLink, console_session
 from leader_console.campus.publisher import PlanPublisher
 from leader_console.decisions.adopt import adopt_leader_plan
 from leader_console.decisions.log import (
@@ -204,6 +204,8 @@ class Connected:
     # the schedule the leader follows of its own (--scenario/--schedule, no console plan) if
     # it still runs: what exclude/include keep when the log has no active plan
     leader_own: CommitmentSchedule | None = None
+    # buildings with no liveliness token and no state: the preview runs without them
+    absent: tuple[str, ...] = ()
 
 
 @contextmanager
@@ -226,7 +228,19 @@ def leader_session(settings: DecisionSettings, config: CampusConfig
                 answer.schedule.end_s <= now else answer.schedule
             weather = settings.weather or WeatherSource(AmbientProfile.of_campus(config))
             yield Connected(PlanPublisher(link.session, link), now, link.view.weather(weather),
-                            own)
+                            own, absent_buildings(link, config))
+
+
+ABSENT_GRACE_S = 1.0  # for the other buildings' states after the leader's (liveliness: at once)
+
+
+def absent_buildings(link: CampusLink, config: CampusConfig) -> tuple[str, ...]:
+    """The buildings without a liveliness token and without a state (issue 20 item 5): the
+    preview runs without them and says so; the plan itself is not changed."""
+    link.wait_for_states(ABSENT_GRACE_S, list(config.ids))
+    with link.view.lock:
+        heard = set(link.view.alive) | set(link.view.states)
+    return tuple(b for b in config.ids if b not in heard)
 
 
 ChooseAction = Callable[[Decision | None, float], Action]  # by what runs now (OpenADR)
@@ -291,12 +305,18 @@ def _decide(action: Action | ChooseAction, settings: DecisionSettings, config: C
             exclusions = _always_excluded(exclusions, settings.always_excluded,
                                           requested_schedule, config.calendar)
         excluded = excluded_names(exclusions, config, requested_schedule)
-        campus = Campus.from_config(config).under(connected.ambient).without(excluded)
+        absent = tuple(b for b in connected.absent if b not in excluded)
+        campus = Campus.from_config(config).under(connected.ambient).without(
+            (*excluded, *absent))
         shown = sys.stderr if settings.quiet else sys.stdout
         print(f"campus {config.name} at {config.calendar.format(now, seconds=True)} — "
               f"{action}", file=shown)
         if exclusions:
             print("excluded   " + "; ".join(e.describe() for e in exclusions), file=shown)
+        if absent:
+            print(f"absent     {', '.join(absent)}: no liveliness token and no state; "
+                  "previewed without it (not excluded: it takes part again when it returns)",
+                  file=shown)
         if requested_schedule is IDLE_SCHEDULE:  # exclude/include without an active plan
             return _commit(action, settings, config, log, publisher, now, IDLE_SCHEDULE,
                            None, exclusions, event_id, request,
@@ -312,6 +332,8 @@ def _decide(action: Action | ChooseAction, settings: DecisionSettings, config: C
                                    "preview": result.summary()}
         if exclusions:
             summary["exclusions"] = [e.describe() for e in exclusions]
+        if absent:
+            summary["absent"] = list(absent)
         if not result.feasible:
             if not settings.override_ceiling:
                 print(f"leader-console: refused: {schedule.peak_kw:g} kW {result.reason}; "

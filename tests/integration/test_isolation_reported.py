@@ -6,11 +6,16 @@ zenoh session plays B1: following for 10 ticks, then not following (an override,
 (``isolated``) and its ``PowerReading`` on ``building/B3/power`` says ``following = false``, so
 that the campus meter lists it and the leader counts it out at once (edge_agent/core/
 non_following.py) instead of summing a building that no longer sheds.
+
+Beside it, with the test also playing the leader B0's state, a ``leader-console start`` sees
+B2, B4 and B5 absent (no liveliness token, no state) and previews the plan without them,
+saying so (the fake leader never confirms the plan: exit 6).
 """
 
 from __future__ import annotations
 
 import json
+import subprocess
 import threading
 import time
 from pathlib import Path
@@ -44,6 +49,15 @@ def test_an_isolated_building_reports_it_does_not_follow(tmp_path: Path,
     heard: dict[int, bool] = {}
     lock = threading.Lock()
     decoder = Decoder()
+    console: list[subprocess.CompletedProcess[str]] = []
+
+    def start_a_plan() -> None:
+        console.append(subprocess.run(
+            [PY, "-m", "leader_console.cli", "start", "--no-recovery", "--reduce", "100kW",
+             "--start", "15:30", "--for", "10min", "--yes", "--ack-timeout", "1",
+             "--wait", "20", "--log", str(tmp_path / "decisions.jsonl"), "--zenoh-mode",
+             "client", "--connect", endpoint], capture_output=True, text=True, timeout=60.0,
+            stdin=subprocess.DEVNULL))
 
     def on_power(sample: zenoh.Sample) -> None:
         reading = decoder.decode(sample.payload.to_bytes(), PowerReading, str(sample.key_expr),
@@ -63,6 +77,7 @@ def test_an_isolated_building_reports_it_does_not_follow(tmp_path: Path,
         try:
             subscriber = session.declare_subscriber(keys.building_power(campus, "B3"), on_power)
             first = CampusClock.tick_at(start, h)
+            asking = threading.Thread(target=start_a_plan, daemon=True)
             for j in range(-1, TICKS):  # B1's tick first + j, published after B3's tick
                 k = first + j
                 t = clock.tick_time(k, h)
@@ -72,7 +87,15 @@ def test_an_isolated_building_reports_it_does_not_follow(tmp_path: Path,
                     comfort_index=0.5, comfort_rate=0.0, input_effect=0.0,
                     following=0.0 if j in CUT else 1.0, temperature_c=23.0, power_kw=300.0,
                     ramp_kw_per_s=0.0, measured_comfort_index=0.5).encode())
+                session.put(keys.building_state(campus, "B0"), BuildingState(
+                    sender="B0", seq=j + 1, tick=k, campus_time_s=t, wall_time_s=time.time(),
+                    comfort_index=0.5, comfort_rate=0.0, input_effect=0.0, temperature_c=25.0,
+                    power_kw=200.0, ramp_kw_per_s=0.0, measured_comfort_index=0.5,
+                    plan_version=-1, commitment_kw=0.0).encode())
+                if j == 0:
+                    asking.start()
             assert procs.children["B3"].wait(20) == 0, procs.log("B3")[-2000:]
+            asking.join(60.0)
             subscriber.undeclare()
         finally:
             close_session(session)
@@ -88,3 +111,14 @@ def test_an_isolated_building_reports_it_does_not_follow(tmp_path: Path,
             assert heard[k] is (not rows[k - 1]["isolated"]), (k - first, heard[k])
     assert sum(1 for k in heard if not heard[k]) >= len(CUT) - 2
     assert sum(1 for k in heard if heard[k]) >= TICKS - len(CUT) - 5
+    (ran,) = console
+    assert ran.returncode == 6, ran.stdout + ran.stderr  # published, never confirmed
+    assert "absent     B2, B4, B5: no liveliness token and no state" in ran.stdout, ran.stdout
+    shares = next(line for line in ran.stdout.splitlines() if line.startswith("15:30"))
+    share = dict(zip(("B0", "B1", "B2", "B3", "B4", "B5"),
+                     (float(v) for v in shares.split()[-6:]), strict=True))
+    assert share["B2"] == share["B4"] == share["B5"] == 0.0, shares
+    # the three carry the 100 kW by their 1/|b_i| (5.76, 10.368, 3.024 MW·s of Table 1): on the
+    # first stage the slope term dominates
+    for b, flex in (("B0", 5.76), ("B1", 10.368), ("B3", 3.024)):
+        assert abs(share[b] - 100.0 * flex / 19.152) < 0.03 * 100.0 * flex / 19.152, shares
