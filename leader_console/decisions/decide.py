@@ -237,10 +237,13 @@ ABSENT_GRACE_S = 1.0  # for the other buildings' states after the leader's (live
 def absent_buildings(link: CampusLink, config: CampusConfig) -> tuple[str, ...]:
     """The buildings without a liveliness token and without a state (issue 20 item 5): the
     preview runs without them and says so; the plan itself is not changed."""
-    link.wait_for_states(ABSENT_GRACE_S, list(config.ids))
-    with link.view.lock:
-        heard = set(link.view.alive) | set(link.view.states)
-    return tuple(b for b in config.ids if b not in heard)
+    def unheard() -> list[str]:
+        with link.view.lock:
+            heard = set(link.view.alive) | set(link.view.states)
+        return [b for b in config.ids if b not in heard]
+    if unheard():  # waits only when some building is not heard yet: a decision's deadline
+        link.wait_for_states(ABSENT_GRACE_S, unheard())
+    return tuple(unheard())
 
 
 ChooseAction = Callable[[Decision | None, float], Action]  # by what runs now (OpenADR)
