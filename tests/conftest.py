@@ -46,7 +46,6 @@ LONG_FILES_S = {
     "test_fault_fuzz.py": 40, "test_wheel_install.py": 57, "test_openadr3.py": 70,
     "test_openadr_2b.py": 81, "test_calendar_midnight.py": 57, "test_calendar_weather.py": 50,
     "test_calendar_week.py": 15, "test_exclude_campus.py": 90, "test_exclude_bms.py": 75,
-    "test_isolation_reported.py": 15,
 }
 
 

@@ -170,7 +170,10 @@ class BmsPlant:
         self.write_fault: str | None = None
         self.released_pending = False  # a relinquish that failed, retried on the next release
         self.claimed = False  # our priority is ours on both objects (checked at start)
-        self.touched: set[str] = set()  # objects written (or tried): relinquish_written
+        # the commanded objects this run wrote, or tried to: only those are relinquished at
+        # close, so that an agent that never took the slot (excluded all day:
+        # edge_agent/core/participation.py) leaves it untouched even as it exits
+        self.touched: set[str] = set()
         self.closed = False
         try:
             self._start(start_wait_s)
@@ -375,26 +378,21 @@ class BmsPlant:
             return
         self.closed = True
         if self.io.bacnet is not None and self.claimed:  # else another writer's: left alone
-            relinquish_written(self, tuple(obj for _, obj in commanded(self.points)
-                                           if obj in self.touched or self.released_pending))
+            objects = tuple(obj for _, obj in commanded(self.points) if obj in self.touched
+                            or self.released_pending)
+            try:
+                results = self._call(self.io.relinquish_all(objects, self.actuator.priority)) \
+                    if objects else []
+            except DeviceError as exc:
+                results = [exc] * len(objects)
+            for obj, result in zip(objects, results, strict=True):
+                if isinstance(result, BaseException):
+                    self.log.warning("close: relinquish %s failed (%s)", obj, result)
+                else:
+                    self.own.forget(obj)
+                    self.log.info("closed: relinquished priority %d of %s",
+                                  self.actuator.priority, obj)
         try:
             self.io.close()
         except DeviceError as exc:
             self.log.warning("close: %s", exc)
-
-
-def relinquish_written(plant: BmsPlant, objects: tuple[str, ...]) -> None:
-    """Close: Null at our priority on ``objects``, the commanded objects this run wrote or
-    tried to, so that an agent that never took its slot (excluded all day:
-    edge_agent/core/participation.py) leaves it untouched even as it exits."""
-    priority = plant.actuator.priority
-    try:
-        results = plant._call(plant.io.relinquish_all(objects, priority)) if objects else []
-    except DeviceError as exc:
-        results = [exc] * len(objects)
-    for obj, result in zip(objects, results, strict=True):
-        if isinstance(result, BaseException):
-            plant.log.warning("close: relinquish %s failed (%s)", obj, result)
-        else:
-            plant.own.forget(obj)
-            plant.log.info("closed: relinquished priority %d of %s", priority, obj)
