@@ -55,7 +55,9 @@ FILE_S = {
     "test_hosts_secure_default.py": 6, "test_security.py": 35, "test_agent_lifecycle.py": 18,
     "test_openadr_tls.py": 13, "test_launcher.py": 12, "test_bms_agent.py": 11,
     "test_dashboard.py": 10, "test_hosts_sd_notify.py": 10, "test_meter_history.py": 7,
-    "test_console_cli.py": 4, "test_exclude_campus.py": 90, "test_exclude_bms.py": 75,
+    "test_console_cli.py": 4, "test_exclude_campus.py": 80, "test_exclude_bms.py": 70,
+    "test_commission_energyplus.py": 60, "test_bms_discover.py": 35, "test_district_kpis.py": 10,
+    "test_isolation_reported.py": 15,
 }
 # Light integration tests: one process (or a client and its server) that needs at most one
 # core, asserts no wall-clock timing and starts no campus.  Like the unit tests they run
@@ -65,10 +67,11 @@ LIGHT_FILES = frozenset({
     "test_heat_wave_cli.py", "test_recovery_cli.py", "test_hosts_systemd_units.py",
     "test_lean_imports.py", "test_hosts_secure_default.py", "test_bms_plant.py",
     "test_bms_agent.py", "test_meter_history.py", "test_console_cli.py", "test_openadr_tls.py",
+    "test_district_kpis.py", "test_bms_discover.py", "test_isolation_reported.py",
 })
 
 
-UNIT_S = 45.0  # all the unit tests, one worker
+UNIT_S = 55.0  # all the unit tests, one worker
 
 
 def light(item: pytest.Item) -> bool:
