@@ -3,17 +3,20 @@
     campus-launch                                  # Scenario A, 60x faster than real time
     campus-launch --time-scale 200 --scenario B --mode meter
     campus-launch --plant virtual-bms              # a virtual BMS per building, BACnet and Modbus
+    campus-launch --plant energyplus               # ... each one an EnergyPlus prototype
     campus-launch --open-viewer --rrd-dir runs/A   # the Rerun dashboard, its recordings in runs/A
 
 Every building is its own edge-agent process, a client of a router on 127.0.0.1; the launcher
 commits the scenario, prints progress from the buildings' states and, at the end, the campus
 reduction against the commitment.  Ctrl-C or SIGTERM stops every process it started, by PID.
-Virtual BMS: docs/integrator.md, "The virtual BMS"; dashboard: docs/design.md, "The dashboard".
+Virtual BMS: docs/integrator.md, "The virtual BMS"; EnergyPlus buildings: docs/energyplus.md;
+dashboard: docs/design.md, "The dashboard".
 """
 
 from __future__ import annotations
 
 import argparse
+import datetime as dt
 import json
 import logging
 import subprocess
@@ -21,11 +24,12 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from contextlib import ExitStack, suppress
 from dataclasses import dataclass
 from pathlib import Path
 
+from deploy.energyplus.campus_plant import ENERGYPLUS_CAMPUS, PlantError, prototypes_of
 from deploy.router_mesh import RouterMesh
 from deploy.viewer import has_display, viewer_command
 from deploy.virtual_bms.campus import (
@@ -50,6 +54,9 @@ from leader_console.simulation.records import assemble
 from leader_console.simulation.simulate import LEAD_S, TAIL_S
 
 BMS_WARMUP_S = 5.0  # extra wall seconds before the epoch: the virtual BMSs start first
+# --plant energyplus: EnergyPlus sizes each prototype and warms it up before its first step
+# (tens of seconds to minutes of CPU per building on a shared machine, docs/energyplus.md)
+ENERGYPLUS_WARMUP_S = 240.0
 
 
 
@@ -181,7 +188,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="campus-launch", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     add_version_argument(parser)
-    parser.add_argument("--campus", type=Path, default=DEFAULT_CAMPUS)
+    parser.add_argument("--campus", type=Path, default=None, metavar="FILE",
+                        help="the agents' campus file (default: the paper's campus; with "
+                             "--plant energyplus deploy/energyplus/campus-energyplus.toml, "
+                             "estimated rows until commissioning replaces them)")
     parser.add_argument("--scenario", choices=sorted(SCENARIOS), default="A")
     parser.add_argument("--mode", choices=list(MODES), default=DEFAULT_MODE,
                         help="estimation mode of every agent")
@@ -190,10 +200,25 @@ def build_parser() -> argparse.ArgumentParser:
                         help="console (default): commit the scenario with `leader-console "
                              "start` once the campus runs, as a manager would; agent: give it "
                              "to the leader at start-up")
-    parser.add_argument("--plant", choices=["simulated", "virtual-bms"], default="simulated",
+    parser.add_argument("--plant", choices=["simulated", "virtual-bms", "energyplus"],
+                        default="simulated",
                         help="simulated (default): each agent simulates its building; "
-                             "virtual-bms: one virtual BMS per building, each agent drives it "
-                             "over BACnet/IP and Modbus TCP with its point list")
+                             "virtual-bms: one virtual BMS per building (eq. (1) of its "
+                             "campus-file row: the agents' own model), each agent drives it "
+                             "over BACnet/IP and Modbus TCP with its point list; energyplus: "
+                             "the same, each BMS an EnergyPlus prototype "
+                             "(deploy/energyplus/campus_plant.py)")
+    eplus = parser.add_argument_group("--plant energyplus")
+    eplus.add_argument("--weather", default="denver", metavar="NAME",
+                       help="the TMY3 weather site of every building (default denver)")
+    eplus.add_argument("--date", type=_date, default=dt.date(2026, 7, 15),
+                       metavar="YYYY-MM-DD",
+                       help="the simulated day the scenario runs on (default 2026-07-15, a "
+                            "hot Wednesday)")
+    eplus.add_argument("--energyplus-warmup", type=float, default=ENERGYPLUS_WARMUP_S,
+                       metavar="S",
+                       help="wall seconds the EnergyPlus buildings get to size and warm up "
+                            f"before the epoch (default {ENERGYPLUS_WARMUP_S:g})")
     parser.add_argument("--heartbeat-timeout", type=float, default=10.0, metavar="S",
                         help="virtual-bms: wall seconds without a heartbeat before a BMS "
                              "releases the DR override (default 10)")
@@ -234,13 +259,24 @@ class Run:
     mesh: RouterMesh  # every router's endpoint (--routers)
 
 
+def _date(text: str) -> dt.date:
+    try:
+        return dt.date.fromisoformat(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a date YYYY-MM-DD") from None
+
+
 def plan_run(args: argparse.Namespace) -> Run:
+    if args.campus is None:
+        args.campus = ENERGYPLUS_CAMPUS if args.plant == "energyplus" else DEFAULT_CAMPUS
     campus = load_campus(args.campus)
-    # the scenario on today's local date of the campus: the virtual clock starts LEAD_S before
+    # the scenario on today's local date of the campus (EnergyPlus: the simulated --date):
+    # the virtual clock starts LEAD_S before
     calendar = campus.calendar
     scenario = SCENARIOS[args.scenario]
     description = scenario.description
-    schedule = scenario.on(calendar, calendar.day_of(time.time()))
+    day = args.date if args.plant == "energyplus" else calendar.day_of(time.time())
+    schedule = scenario.on(calendar, day)
     start_s = schedule.start_s - LEAD_S
     record_dir = args.record_dir or Path(tempfile.mkdtemp(prefix="campus-"))
     record_dir.mkdir(parents=True, exist_ok=True)
@@ -262,14 +298,40 @@ def plan_run(args: argparse.Namespace) -> Run:
 
 def start_virtual_bms(args: argparse.Namespace, run: Run, launcher: Launcher, epoch: float
                       ) -> VirtualCampus | None:
-    """``--plant virtual-bms``: one virtual BMS per building, its point list in the run
-    directory (deploy/virtual_bms/campus.py); None for the simulated plant."""
-    if args.plant != "virtual-bms":
+    """``--plant virtual-bms`` or ``energyplus``: one virtual BMS per building, its point list
+    in the run directory (deploy/virtual_bms/campus.py); None for the simulated plant."""
+    if args.plant not in ("virtual-bms", "energyplus"):
         return None
-    virtual = plan_campus(run.campus, run.record_dir, args.heartbeat_timeout)
+    energyplus = args.plant == "energyplus"
+    extra = energyplus_arguments(args, run) if energyplus else None
+    virtual = plan_campus(run.campus, run.record_dir, args.heartbeat_timeout,
+                          outdoor_air=energyplus)
+    if energyplus:
+        print(f"starting {len(run.campus.ids)} EnergyPlus buildings (sizing and warm-up take "
+              "a while; progress in bms-*.log)", flush=True)
     start_all(virtual, lambda name, command: launcher.start(name, command, capture=True),
-              args.campus, args.time_scale, epoch, run.campus.calendar.iso(run.start_s))
+              args.campus, args.time_scale, epoch, run.campus.calendar.iso(run.start_s),
+              timeout_s=args.energyplus_warmup + 600.0 if energyplus else 30.0, extra=extra)
+    late = time.time() - epoch
+    if late > 0:
+        print(f"launcher: the buildings were ready {late:.0f} s after the epoch: the campus "
+              f"clock had run {late * args.time_scale / 60:.0f} campus minutes of the lead-in "
+              "without agents (raise --energyplus-warmup)", file=sys.stderr, flush=True)
     return virtual
+
+
+def energyplus_arguments(args: argparse.Namespace, run: Run) -> Callable[[str], list[str]]:
+    """Each building's ``--physics energyplus`` arguments (its prototype, the run's weather,
+    date and time zone, its own EnergyPlus directory)."""
+    models = prototypes_of(run.campus)
+    days = max(1, (run.campus.calendar.day_of(run.start_s + run.duration_s) - args.date).days
+               + 1)
+    return lambda building: [
+        "--physics", "energyplus", "--model", models[building], "--weather", args.weather,
+        "--date", args.date.isoformat(), "--days", str(days),
+        "--time-zone", run.campus.calendar.time_zone,
+        "--run-dir", str(run.record_dir / "energyplus" / building),
+        "--ready-timeout", repr(args.energyplus_warmup + 600.0)]
 
 
 def start_processes(args: argparse.Namespace, run: Run, launcher: Launcher,
@@ -358,7 +420,9 @@ def run_campus(args: argparse.Namespace, run: Run, launcher: Launcher, viewers: 
     for name, router_command in run.mesh.commands():
         wait_ready(launcher.start(name, router_command, capture=True), 20.0)
     viewer_url = start_viewer(args, viewers)
-    epoch = time.time() + args.warmup + (BMS_WARMUP_S if args.plant == "virtual-bms" else 0.0)
+    epoch = time.time() + args.warmup + {"virtual-bms": BMS_WARMUP_S,
+                                         "energyplus": args.energyplus_warmup
+                                         }.get(args.plant, 0.0)
     virtual = start_virtual_bms(args, run, launcher, epoch)
     agents = start_processes(args, run, launcher, viewer_url, epoch, virtual)
     # the dashboard's campus side from the first tick on, before the console commits
@@ -392,7 +456,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     viewers = Launcher(run.record_dir)  # stopped after the processes that stream to them
     try:
         agents, interrupted = run_campus(args, run, launcher, viewers, stop)
-    except RuntimeError as exc:
+    except (RuntimeError, PlantError) as exc:
         print(f"launcher: {exc}", file=sys.stderr)
         return 1
     finally:

@@ -117,8 +117,15 @@ class EnergyPlusBms:
 
     def prepare(self) -> None:
         """Start EnergyPlus and wait until it has caught up with the campus clock."""
+        config = self.physics.config
+        log.info("EnergyPlus %s in %s from %s: sizing, warming up and catching up with the "
+                 "campus clock (%s) …", config.model, config.weather, config.days.first,
+                 _utc(self.clock.campus_time()))
+        started = time.monotonic()
         self.physics.start()
         self.sample = self.physics.wait_caught_up(self.ready_timeout_s)
+        log.info("EnergyPlus %s caught up at %s after %.1f s wall", config.model,
+                 _utc(self.sample.time_s), time.monotonic() - started)
 
     def _now(self) -> Sample:
         if self.sample is None:

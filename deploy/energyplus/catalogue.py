@@ -45,6 +45,8 @@ def _prototype(name: str, stem: str, description: str) -> Prototype:
     return Prototype(name, f"ASHRAE901_{stem}_STD2019_Denver.idf", description)
 
 
+# Not here: OutPatientHealthCare (its water-coil autosizing fails in EnergyPlus 25.2: "Autosizing
+# of heating coil UA failed"), and the apartment high-rise (230 zones: slow at one-minute steps).
 PROTOTYPES: dict[str, Prototype] = {p.name: p for p in (
     _prototype("office_small", "OfficeSmall",
                "small office, 1 floor, packaged single-zone heat pumps"),
@@ -58,8 +60,6 @@ PROTOTYPES: dict[str, Prototype] = {p.name: p for p in (
                "secondary school, 2 floors, VAV and chillers"),
     _prototype("hospital", "Hospital",
                "hospital, 5 floors + basement, chillers and VAV"),
-    _prototype("outpatient", "OutPatientHealthCare",
-               "outpatient clinic, 3 floors, VAV"),
     _prototype("hotel_large", "HotelLarge",
                "large hotel, 6 floors + basement, fan coils and VAV"),
     _prototype("hotel_small", "HotelSmall",

@@ -13,7 +13,8 @@ import socket
 import subprocess
 import sys
 import threading
-from collections.abc import Callable
+import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -46,8 +47,9 @@ class VirtualCampus:
 
 
 def plan_campus(campus: CampusConfig, run_dir: Path, heartbeat_timeout_s: float,
-                word_order: str = "big") -> VirtualCampus:
-    """Free ports for every building; its point list written to ``run_dir/points/<id>.toml``."""
+                word_order: str = "big", outdoor_air: bool = False) -> VirtualCampus:
+    """Free ports for every building; its point list written to ``run_dir/points/<id>.toml``
+    (``outdoor_air``: with the BMS's outdoor-air sensor)."""
     points_dir = run_dir / "points"
     points_dir.mkdir(parents=True, exist_ok=True)
     endpoints: dict[str, BmsEndpoints] = {}
@@ -61,7 +63,8 @@ def plan_campus(campus: CampusConfig, run_dir: Path, heartbeat_timeout_s: float,
             agent_bacnet_port=ports[1], modbus_port=ports[2], word_order=word_order)
         paths[building.id] = points_dir / f"{building.id}.toml"
         paths[building.id].write_text(render_point_list(building, endpoints[building.id],
-                                                        heartbeat_timeout_s))
+                                                        heartbeat_timeout_s,
+                                                        outdoor_air=outdoor_air))
     return VirtualCampus(endpoints, paths, heartbeat_timeout_s)
 
 
@@ -76,25 +79,29 @@ def _fresh(pick: Callable[[], int], used: set[int]) -> int:
 
 
 def bms_command(virtual: VirtualCampus, building: str, campus_file: Path, time_scale: float,
-                epoch: float, start: str) -> list[str]:
+                epoch: float, start: str, extra: Sequence[str] = ()) -> list[str]:
     e = virtual.endpoints[building]
     return [*VIRTUAL_BMS, "--campus", str(campus_file),
             "--building", building, "--bacnet-address", e.bacnet_address,
             "--device-instance", str(e.device_instance), "--modbus-port", str(e.modbus_port),
             "--word-order", e.word_order, "--heartbeat-timeout", repr(virtual.heartbeat_timeout_s),
-            "--time-scale", repr(time_scale), "--epoch", repr(epoch), "--start", start]
+            "--time-scale", repr(time_scale), "--epoch", repr(epoch), "--start", start,
+            *extra]
 
 
 def start_all(virtual: VirtualCampus, start: Starter, campus_file: Path, time_scale: float,
-              epoch: float, start_clock: str, timeout_s: float = 30.0
+              epoch: float, start_clock: str, timeout_s: float = 30.0,
+              extra: Callable[[str], list[str]] | None = None
               ) -> dict[str, subprocess.Popen[bytes]]:
-    """Start every building's BMS (``start(name, command)`` must pipe its stdout), then wait
-    for all of them to print READY; RuntimeError names the first that did not."""
+    """Start every building's BMS (``start(name, command)`` must pipe its stdout; ``extra``:
+    more arguments of a building's, e.g. its ``--physics``), then wait for all of them to
+    print READY; RuntimeError names the first that did not."""
     started = {b: start(f"bms-{b}", bms_command(virtual, b, campus_file, time_scale, epoch,
-                                                start_clock))
+                                                start_clock, extra(b) if extra else []))
                for b in virtual.endpoints}
-    for building, process in started.items():
-        if not ready(process, timeout_s):
+    deadline = time.monotonic() + timeout_s
+    for building, process in started.items():  # started together: one deadline for all
+        if not ready(process, max(1.0, deadline - time.monotonic())):
             raise RuntimeError(f"the virtual BMS of {building} did not start "
                                f"(exit code {process.poll()})")
     return started

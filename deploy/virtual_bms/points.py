@@ -57,10 +57,12 @@ HEARTBEAT_POINTS = {  # the virtual BMS's --heartbeat → the point list's [hear
 
 def render_point_list(building: BuildingConfig, endpoints: BmsEndpoints,
                       heartbeat_timeout_s: float, fahrenheit: bool = False,
-                      power_via: str = "modbus", heartbeat: str = "commandable") -> str:
+                      power_via: str = "modbus", heartbeat: str = "commandable",
+                      outdoor_air: bool = False) -> str:
     """The POINTS.md point list of ``building`` on ``endpoints``: zone temperature AI 1,
     setpoint AV 1 (offset within ±Δθ of the campus file), heartbeat AV 2, power on Modbus
-    input registers 0–1 (FLOAT32, kW) or ``power_via="bacnet"`` on AI 10."""
+    input registers 0–1 (FLOAT32, kW) or ``power_via="bacnet"`` on AI 10; ``outdoor_air``:
+    the BMS's outdoor-air sensor AI 3 too (the weather of an EnergyPlus building)."""
     degrees = "degF" if fahrenheit else "degC"
     gain = LOOP_SHARE / thermostat_for(BuildingParameters.from_config([building])).gain_kw_per_c
     tolerance = float(building.comfort_tolerance) * (1.8 if fahrenheit else 1.0)
@@ -86,6 +88,13 @@ units = "kW"
     else:
         raise ValueError(f"power_via must be 'modbus' or 'bacnet'; got {power_via!r}")
     rate = MAX_RATE if not fahrenheit else "1.8 degF/min"
+    outdoor = f"""
+[outdoor_air]
+name = "outdoor-air"
+protocol = "bacnet"
+object = "analog-input,3"
+units = "{degrees}"
+""" if outdoor_air else ""
     return f"""# Point list of {building.id}: a virtual BMS (deploy/virtual_bms/device.py).
 schema_version = 1
 building = "{building.id}"
@@ -108,7 +117,7 @@ protocol = "bacnet"
 object = "analog-input,1"
 units = "{degrees}"
 weight = 1.0
-
+{outdoor}
 {meter}
 [actuator]
 name = "zone-setpoint"
