@@ -296,8 +296,8 @@ def plan_run(args: argparse.Namespace) -> Run:
     return run
 
 
-def start_virtual_bms(args: argparse.Namespace, run: Run, launcher: Launcher, epoch: float
-                      ) -> VirtualCampus | None:
+def start_virtual_bms(args: argparse.Namespace, run: Run, launcher: Launcher, epoch: float,
+                      stop: threading.Event | None = None) -> VirtualCampus | None:
     """``--plant virtual-bms`` or ``energyplus``: one virtual BMS per building, its point list
     in the run directory (deploy/virtual_bms/campus.py); None for the simulated plant."""
     if args.plant not in ("virtual-bms", "energyplus"):
@@ -311,7 +311,8 @@ def start_virtual_bms(args: argparse.Namespace, run: Run, launcher: Launcher, ep
               "a while; progress in bms-*.log)", flush=True)
     start_all(virtual, lambda name, command: launcher.start(name, command, capture=True),
               args.campus, args.time_scale, epoch, run.campus.calendar.iso(run.start_s),
-              timeout_s=args.energyplus_warmup + 600.0 if energyplus else 30.0, extra=extra)
+              timeout_s=args.energyplus_warmup + 600.0 if energyplus else 30.0, extra=extra,
+              stop=stop)
     late = time.time() - epoch
     if late > 0:
         print(f"launcher: the buildings were ready {late:.0f} s after the epoch: the campus "
@@ -423,7 +424,7 @@ def run_campus(args: argparse.Namespace, run: Run, launcher: Launcher, viewers: 
     epoch = time.time() + args.warmup + {"virtual-bms": BMS_WARMUP_S,
                                          "energyplus": args.energyplus_warmup
                                          }.get(args.plant, 0.0)
-    virtual = start_virtual_bms(args, run, launcher, epoch)
+    virtual = start_virtual_bms(args, run, launcher, epoch, stop)
     agents = start_processes(args, run, launcher, viewer_url, epoch, virtual)
     # the dashboard's campus side from the first tick on, before the console commits
     with ExitStack() as stack:
@@ -458,7 +459,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         agents, interrupted = run_campus(args, run, launcher, viewers, stop)
     except (RuntimeError, PlantError) as exc:
         print(f"launcher: {exc}", file=sys.stderr)
-        return 1
+        return 130 if stop.is_set() else 1
     finally:
         launcher.stop_all()
         viewers.stop_all()

@@ -95,7 +95,9 @@ class EnergyPlusPhysics:
 
     def close(self) -> None:
         self.run.stop()
-        self.run.finished.wait(10.0)
+        # EnergyPlus winds down at its next step; a BMS stops promptly (a supervisor's grace
+        # is seconds) and the worker thread is a daemon
+        self.run.finished.wait(2.0)
 
 
 def _standard_offset(config: RunConfig, day: dt.date) -> float:

@@ -20,7 +20,7 @@ ENERGYPLUS_CAMPUS = Path(__file__).resolve().parent / "campus-energyplus.toml"
 PLANT: dict[str, str] = {
     "E0": "office_medium",
     "E1": "hotel_large",
-    "E2": "hotel_small",
+    "E2": "office_medium",  # a second one: hotel_small warms up for minutes
     "E3": "school_primary",
     "E4": "retail_standalone",
     "E5": "retail_stripmall",

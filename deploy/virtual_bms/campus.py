@@ -91,29 +91,35 @@ def bms_command(virtual: VirtualCampus, building: str, campus_file: Path, time_s
 
 def start_all(virtual: VirtualCampus, start: Starter, campus_file: Path, time_scale: float,
               epoch: float, start_clock: str, timeout_s: float = 30.0,
-              extra: Callable[[str], list[str]] | None = None
-              ) -> dict[str, subprocess.Popen[bytes]]:
+              extra: Callable[[str], list[str]] | None = None,
+              stop: threading.Event | None = None) -> dict[str, subprocess.Popen[bytes]]:
     """Start every building's BMS (``start(name, command)`` must pipe its stdout; ``extra``:
     more arguments of a building's, e.g. its ``--physics``), then wait for all of them to
-    print READY; RuntimeError names the first that did not."""
+    print READY; RuntimeError names the first that did not, or says ``stop`` was set first."""
     started = {b: start(f"bms-{b}", bms_command(virtual, b, campus_file, time_scale, epoch,
                                                 start_clock, extra(b) if extra else []))
                for b in virtual.endpoints}
     deadline = time.monotonic() + timeout_s
     for building, process in started.items():  # started together: one deadline for all
-        if not ready(process, max(1.0, deadline - time.monotonic())):
+        if not ready(process, max(1.0, deadline - time.monotonic()), stop):
             raise RuntimeError(f"the virtual BMS of {building} did not start "
                                f"(exit code {process.poll()})")
     return started
 
 
-def ready(process: subprocess.Popen[bytes], timeout_s: float) -> bool:
-    """True once the process printed a line starting with READY on its piped stdout."""
+def ready(process: subprocess.Popen[bytes], timeout_s: float,
+          stop: threading.Event | None = None) -> bool:
+    """True once the process printed a line starting with READY on its piped stdout;
+    RuntimeError if ``stop`` is set while waiting."""
     if process.stdout is None:
         raise ValueError("the process's stdout must be a pipe")
     line: list[bytes] = []
     reader = threading.Thread(target=lambda: line.append(process.stdout.readline()  # type: ignore[union-attr]
                                                          ), daemon=True)
     reader.start()
-    reader.join(timeout_s)
+    deadline = time.monotonic() + timeout_s
+    while reader.is_alive() and time.monotonic() < deadline:
+        reader.join(min(0.2, max(0.0, deadline - time.monotonic())))
+        if stop is not None and stop.is_set():
+            raise RuntimeError("stopped while the virtual BMSs were starting")
     return bool(line) and line[0].startswith(b"READY")

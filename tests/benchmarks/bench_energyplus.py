@@ -22,8 +22,8 @@ from deploy.energyplus.model_file import RunDays
 from deploy.energyplus.runner import PrototypeRun, RunConfig, Sample
 from deploy.energyplus.sizing import design_cooling_kw
 
-CAMPUS = ["office_large", "hospital", "school_secondary", "hotel_large", "office_medium",
-          "retail_standalone"]
+CAMPUS = ["office_medium", "hotel_large", "school_primary", "retail_standalone",
+          "retail_stripmall"]  # E0 and E2 are both office_medium
 
 
 COP = 3.0  # placeholder: the prototypes' DX coils are rated about 3-3.5
@@ -94,11 +94,10 @@ def main() -> None:
         total = power if total is None else total + power
         if args.campus_rows:
             rows.append(estimated_row(model, samples, local, design))
+            print(rows[-1], flush=True)
             outdoor = [(t, s.outdoor_air_c) for s, t in zip(samples, local, strict=True)
                        if t.minute == 0]
     assert total is not None
-    for row in rows:
-        print(row)
     if args.campus_rows:
         print("profile = [")
         for t, c in outdoor:

@@ -24,7 +24,7 @@ def test_the_placeholder_campus_has_a_prototype_for_every_building() -> None:
     assert "estimated" in ENERGYPLUS_CAMPUS.read_text()
     with pytest.raises(PlantError, match="B0"):
         prototypes_of(load_campus())  # the paper's campus: no prototypes behind B0…B5
-    assert len(set(PLANT.values())) == len(PLANT)
+    assert set(PLANT) == set(campus.ids)
 
 
 def test_bad_energyplus_arguments_are_one_line_errors(capsys: pytest.CaptureFixture[str]
