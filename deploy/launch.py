@@ -56,7 +56,7 @@ from leader_console.simulation.simulate import LEAD_S, TAIL_S
 BMS_WARMUP_S = 5.0  # extra wall seconds before the epoch: the virtual BMSs start first
 # --plant energyplus: EnergyPlus sizes each prototype and warms it up before its first step
 # (tens of seconds to minutes of CPU per building on a shared machine, docs/energyplus.md)
-ENERGYPLUS_WARMUP_S = 240.0
+ENERGYPLUS_WARMUP_S = 300.0
 
 
 
@@ -460,8 +460,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (RuntimeError, PlantError) as exc:
         print(f"launcher: {exc}", file=sys.stderr)
         return 130 if stop.is_set() else 1
-    finally:
-        launcher.stop_all()
+    finally:  # an EnergyPlus building winds its run down first: a longer grace
+        launcher.stop_all(10.0 if args.plant == "energyplus" else 3.0)
         viewers.stop_all()
         if args.rrd_dir is not None:
             merge_run(args.rrd_dir)
