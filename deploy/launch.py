@@ -179,7 +179,9 @@ def commit_via_console(args: argparse.Namespace, campus_args: list[str], endpoin
                "--yes", "--operator", "launcher", "--log", str(log), *campus_args,
                "--wait", f"{wait_s:.0f}", "--zenoh-mode", "client", "--connect", endpoint]
     print("$ leader-console start --scenario " + args.scenario + " --yes", flush=True)
-    result = subprocess.run(command, stdin=subprocess.DEVNULL, timeout=120, check=False)
+    # the console waits up to wait_s for the leader, then commits: its own timeout is longer
+    result = subprocess.run(command, stdin=subprocess.DEVNULL, timeout=wait_s + 120.0,
+                            check=False)
     if result.returncode != 0:
         print(f"launcher: leader-console exited with {result.returncode}", file=sys.stderr)
 
