@@ -55,6 +55,17 @@ HEARTBEAT_POINTS = {  # the virtual BMS's --heartbeat → the point list's [hear
     "binary": 'object = "binary-value,2"'}
 
 
+def outdoor_air_table(degrees: str) -> str:
+    """The ``[outdoor_air]`` table of the BMS's outdoor-air sensor AI 3."""
+    return f"""
+[outdoor_air]
+name = "outdoor-air"
+protocol = "bacnet"
+object = "analog-input,3"
+units = "{degrees}"
+"""
+
+
 def render_point_list(building: BuildingConfig, endpoints: BmsEndpoints,
                       heartbeat_timeout_s: float, fahrenheit: bool = False,
                       power_via: str = "modbus", heartbeat: str = "commandable",
@@ -88,13 +99,7 @@ units = "kW"
     else:
         raise ValueError(f"power_via must be 'modbus' or 'bacnet'; got {power_via!r}")
     rate = MAX_RATE if not fahrenheit else "1.8 degF/min"
-    outdoor = f"""
-[outdoor_air]
-name = "outdoor-air"
-protocol = "bacnet"
-object = "analog-input,3"
-units = "{degrees}"
-""" if outdoor_air else ""
+    outdoor = outdoor_air_table(degrees) if outdoor_air else ""
     return f"""# Point list of {building.id}: a virtual BMS (deploy/virtual_bms/device.py).
 schema_version = 1
 building = "{building.id}"
