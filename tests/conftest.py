@@ -45,7 +45,7 @@ LONG_FILES_S = {
     "test_dashboard_campus.py": 90, "test_hosts_campus_and_clock.py": 56,
     "test_fault_fuzz.py": 40, "test_wheel_install.py": 57, "test_openadr3.py": 70,
     "test_openadr_2b.py": 81, "test_calendar_midnight.py": 57, "test_calendar_weather.py": 50,
-    "test_calendar_week.py": 15,
+    "test_calendar_week.py": 15, "test_energyplus_run.py": 40, "test_energyplus_bms.py": 30,
 }
 
 
