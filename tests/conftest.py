@@ -57,7 +57,7 @@ FILE_S = {
     "test_dashboard.py": 10, "test_hosts_sd_notify.py": 10, "test_meter_history.py": 7,
     "test_console_cli.py": 4, "test_exclude_campus.py": 80, "test_exclude_bms.py": 70,
     "test_commission_energyplus.py": 60, "test_bms_discover.py": 35, "test_district_kpis.py": 10,
-    "test_isolation_reported.py": 15,
+    "test_isolation_reported.py": 15, "test_energyplus_run.py": 40, "test_energyplus_bms.py": 30,
 }
 # Light integration tests: one process (or a client and its server) that needs at most one
 # core, asserts no wall-clock timing and starts no campus.  Like the unit tests they run

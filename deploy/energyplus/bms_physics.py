@@ -95,7 +95,9 @@ class EnergyPlusPhysics:
 
     def close(self) -> None:
         self.run.stop()
-        self.run.finished.wait(10.0)
+        # EnergyPlus winds down at its next step; a BMS stops promptly (a supervisor's grace
+        # is seconds) and the worker thread is a daemon
+        self.run.finished.wait(2.0)
 
 
 def _standard_offset(config: RunConfig, day: dt.date) -> float:
@@ -117,8 +119,15 @@ class EnergyPlusBms:
 
     def prepare(self) -> None:
         """Start EnergyPlus and wait until it has caught up with the campus clock."""
+        config = self.physics.config
+        log.info("EnergyPlus %s in %s from %s: sizing, warming up and catching up with the "
+                 "campus clock (%s) …", config.model, config.weather, config.days.first,
+                 _utc(self.clock.campus_time()))
+        started = time.monotonic()
         self.physics.start()
         self.sample = self.physics.wait_caught_up(self.ready_timeout_s)
+        log.info("EnergyPlus %s caught up at %s after %.1f s wall", config.model,
+                 _utc(self.sample.time_s), time.monotonic() - started)
 
     def _now(self) -> Sample:
         if self.sample is None:

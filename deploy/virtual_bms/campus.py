@@ -13,7 +13,8 @@ import socket
 import subprocess
 import sys
 import threading
-from collections.abc import Callable
+import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -48,10 +49,11 @@ class VirtualCampus:
 
 
 def plan_campus(campus: CampusConfig, run_dir: Path, heartbeat_timeout_s: float,
-                word_order: str = "big", heartbeats: dict[str, str] | None = None
-                ) -> VirtualCampus:
+                word_order: str = "big", heartbeats: dict[str, str] | None = None,
+                outdoor_air: bool = False) -> VirtualCampus:
     """Free ports for every building; its point list written to ``run_dir/points/<id>.toml``.
-    ``heartbeats``: per building the kind of its DR heartbeat (default commandable)."""
+    ``heartbeats``: per building the kind of its DR heartbeat (default commandable);
+    ``outdoor_air``: with the BMS's outdoor-air sensor."""
     kinds = {b.id: (heartbeats or {}).get(b.id, "commandable") for b in campus.buildings}
     points_dir = run_dir / "points"
     points_dir.mkdir(parents=True, exist_ok=True)
@@ -67,7 +69,8 @@ def plan_campus(campus: CampusConfig, run_dir: Path, heartbeat_timeout_s: float,
         paths[building.id] = points_dir / f"{building.id}.toml"
         paths[building.id].write_text(render_point_list(building, endpoints[building.id],
                                                         heartbeat_timeout_s,
-                                                        heartbeat=kinds[building.id]))
+                                                        heartbeat=kinds[building.id],
+                                                        outdoor_air=outdoor_air))
     return VirtualCampus(endpoints, paths, heartbeat_timeout_s, kinds)
 
 
@@ -82,38 +85,48 @@ def _fresh(pick: Callable[[], int], used: set[int]) -> int:
 
 
 def bms_command(virtual: VirtualCampus, building: str, campus_file: Path, time_scale: float,
-                epoch: float, start: str) -> list[str]:
+                epoch: float, start: str, extra: Sequence[str] = ()) -> list[str]:
     e = virtual.endpoints[building]
     return [*VIRTUAL_BMS, "--campus", str(campus_file),
             "--building", building, "--bacnet-address", e.bacnet_address,
             "--device-instance", str(e.device_instance), "--modbus-port", str(e.modbus_port),
             "--word-order", e.word_order, "--heartbeat-timeout", repr(virtual.heartbeat_timeout_s),
             "--heartbeat", virtual.heartbeats.get(building, "commandable"),
-            "--time-scale", repr(time_scale), "--epoch", repr(epoch), "--start", start]
+            "--time-scale", repr(time_scale), "--epoch", repr(epoch), "--start", start,
+            *extra]
 
 
 def start_all(virtual: VirtualCampus, start: Starter, campus_file: Path, time_scale: float,
-              epoch: float, start_clock: str, timeout_s: float = 30.0
-              ) -> dict[str, subprocess.Popen[bytes]]:
-    """Start every building's BMS (``start(name, command)`` must pipe its stdout), then wait
-    for all of them to print READY; RuntimeError names the first that did not."""
+              epoch: float, start_clock: str, timeout_s: float = 30.0,
+              extra: Callable[[str], list[str]] | None = None,
+              stop: threading.Event | None = None) -> dict[str, subprocess.Popen[bytes]]:
+    """Start every building's BMS (``start(name, command)`` must pipe its stdout; ``extra``:
+    more arguments of a building's, e.g. its ``--physics``), then wait for all of them to
+    print READY; RuntimeError names the first that did not, or says ``stop`` was set first."""
     started = {b: start(f"bms-{b}", bms_command(virtual, b, campus_file, time_scale, epoch,
-                                                start_clock))
+                                                start_clock, extra(b) if extra else []))
                for b in virtual.endpoints}
-    for building, process in started.items():
-        if not ready(process, timeout_s):
+    deadline = time.monotonic() + timeout_s
+    for building, process in started.items():  # started together: one deadline for all
+        if not ready(process, max(1.0, deadline - time.monotonic()), stop):
             raise RuntimeError(f"the virtual BMS of {building} did not start "
                                f"(exit code {process.poll()})")
     return started
 
 
-def ready(process: subprocess.Popen[bytes], timeout_s: float) -> bool:
-    """True once the process printed a line starting with READY on its piped stdout."""
+def ready(process: subprocess.Popen[bytes], timeout_s: float,
+          stop: threading.Event | None = None) -> bool:
+    """True once the process printed a line starting with READY on its piped stdout;
+    RuntimeError if ``stop`` is set while waiting."""
     if process.stdout is None:
         raise ValueError("the process's stdout must be a pipe")
     line: list[bytes] = []
     reader = threading.Thread(target=lambda: line.append(process.stdout.readline()  # type: ignore[union-attr]
                                                          ), daemon=True)
     reader.start()
-    reader.join(timeout_s)
+    deadline = time.monotonic() + timeout_s
+    while reader.is_alive() and time.monotonic() < deadline:
+        reader.join(min(0.2, max(0.0, deadline - time.monotonic())))
+        if stop is not None and stop.is_set():
+            raise RuntimeError("stopped while the virtual BMSs were starting")
     return bool(line) and line[0].startswith(b"READY")
