@@ -70,6 +70,32 @@ class Processes:
         stop_by_pid(list(self.children.items()), grace_s)
 
 
+def console_runner(log_path: Path, zenoh: list[str]
+                   ) -> Callable[..., subprocess.CompletedProcess[str]]:
+    """``console(*args)``: one ``leader-console`` command on the test's campus and decision
+    log, its output captured; ``--wait 20`` for the leader's state on a loaded shared host
+    (5 s, the default, failed)."""
+    def console(*args: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run([PY, "-m", "leader_console.cli", *args, "--log", str(log_path),
+                               "--wait", "20", *zenoh], capture_output=True, text=True,
+                              timeout=60.0, stdin=subprocess.DEVNULL)
+    return console
+
+
+def add_namespaces(names: Collection[str], created: list[str]) -> None:
+    """``ip netns add`` each of ``names`` (appended to ``created`` for the caller's cleanup);
+    skips the test if the kernel refuses."""
+    import pytest
+
+    for ns in names:
+        result = subprocess.run(["ip", "netns", "add", ns], capture_output=True, text=True,
+                                check=False)
+        if result.returncode != 0:
+            pytest.skip(f"the kernel refuses network namespaces here: `ip netns add` said "
+                        f"{result.stderr.strip()!r}")
+        created.append(ns)
+
+
 def wait_for(predicate: Callable[[], Any], timeout_s: float, what: str) -> Any:
     """``predicate()``'s first true value within ``timeout_s`` wall seconds; else fail."""
     deadline = time.time() + timeout_s

@@ -52,6 +52,17 @@ class BacnetClient:
         slots = await self.read(device_port, obj, "priority-array")
         return [None if s.null is not None else float(getattr(s, s._choice)) for s in slots]
 
+    async def beat(self, device_port: int, seconds: float, start: int = 1) -> int:
+        """An agent's heartbeat: the counter written at priority 10 every 0.2 s for
+        ``seconds`` (wall); returns the next value."""
+        n = start
+        deadline = asyncio.get_running_loop().time() + seconds
+        while asyncio.get_running_loop().time() < deadline:
+            await self.write(device_port, "analog-value,2", float(n), 10)
+            n += 1
+            await asyncio.sleep(0.2)
+        return n
+
 
 async def read_float32(client: AsyncModbusTcpClient, word_order: str = "big") -> float:
     response = await client.read_input_registers(0, count=2, device_id=1)

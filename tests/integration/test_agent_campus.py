@@ -12,7 +12,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from support import compare_with_simulator, processes, run_campus, start_router
+from support import add_namespaces, compare_with_simulator, processes, run_campus, start_router
 
 from edge_agent.config.campus import CampusConfig
 from edge_agent.core.modes import DEFAULT_MODE
@@ -64,12 +64,7 @@ def namespaces() -> Iterator[dict[str, str]]:
     names = {"router": f"dr-r-{tag}", "a": f"dr-a-{tag}", "b": f"dr-b-{tag}"}
     created: list[str] = []
     try:
-        for ns in names.values():
-            result = _ip("netns", "add", ns)
-            if result.returncode != 0:
-                pytest.skip(f"the kernel refuses network namespaces here: `ip netns add` said "
-                            f"{result.stderr.strip()!r}")
-            created.append(ns)
+        add_namespaces(names.values(), created)
         for k, side in enumerate(("a", "b"), start=1):
             left, right = f"vr{side}{tag}", f"v{side}{tag}"
             steps = [

@@ -25,7 +25,7 @@ from pathlib import Path
 import pytest
 from campus_time import at, iso
 from pymodbus.client import AsyncModbusTcpClient
-from support import PY, Processes, processes, wait_for
+from support import PY, Processes, add_namespaces, processes, wait_for
 
 from deploy.virtual_bms.campus import VIRTUAL_BMS, free_udp_port, ready
 from deploy.virtual_bms.clients import BacnetClient, read_float32
@@ -138,12 +138,7 @@ def subnets() -> Iterator[dict[str, list[str]]]:
     names = {"site": f"dr-site-{tag}", "bms": f"dr-bms-{tag}"}
     created: list[str] = []
     try:
-        for ns in names.values():
-            result = _ip("netns", "add", ns)
-            if result.returncode != 0:
-                pytest.skip(f"the kernel refuses network namespaces here: `ip netns add` said "
-                            f"{result.stderr.strip()!r}")
-            created.append(ns)
+        add_namespaces(names.values(), created)
         site, bms = f"vs{tag}", f"vb{tag}"
         steps = [("link", "add", site, "type", "veth", "peer", "name", bms),
                  ("link", "set", site, "netns", names["site"]),

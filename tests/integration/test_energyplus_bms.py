@@ -43,16 +43,6 @@ def start_bms(procs: Processes, tmp_path: Path) -> tuple[int, int]:
     return bacnet, modbus
 
 
-async def _beat(client: BacnetClient, port: int, seconds: float, start: int) -> int:
-    n = start
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        await client.write(port, "analog-value,2", float(n), 10)
-        n += 1
-        await asyncio.sleep(0.2)
-    return n
-
-
 async def _exercise(bacnet: int, modbus: int) -> dict[str, Any]:
     seen: dict[str, Any] = {}
     meter = AsyncModbusTcpClient("127.0.0.1", port=modbus)
@@ -70,12 +60,12 @@ async def _exercise(bacnet: int, modbus: int) -> dict[str, Any]:
             seen["power_own"] = sum(powers) / len(powers)
             seen["power0_bacnet"] = float(await c.read(bacnet, "analog-input,10"))
             await c.write(bacnet, "analog-value,1", seen["default"] + 2.0, 10)
-            n = await _beat(c, bacnet, 6.0, 1)  # 12 campus minutes at +2 degC
+            n = await c.beat(bacnet, 6.0, 1)  # 12 campus minutes at +2 degC
             seen["dr_effective"] = float(await c.read(bacnet, "analog-value,1"))
             seen["dr_zone"] = float(await c.read(bacnet, "analog-input,1"))
             seen["dr_power"] = await read_float32(meter)
             await c.write(bacnet, "analog-value,1", None, 10)
-            await _beat(c, bacnet, 1.0, n)
+            await c.beat(bacnet, 1.0, n)
             seen["released_effective"] = float(await c.read(bacnet, "analog-value,1"))
     finally:
         meter.close()

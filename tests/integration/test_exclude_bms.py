@@ -14,7 +14,6 @@ agent's heartbeat keeps counting (it is alive, so the BMS's watchdog never acts)
 from __future__ import annotations
 
 import asyncio
-import subprocess
 import threading
 import time
 from pathlib import Path
@@ -22,7 +21,7 @@ from typing import Any
 
 import pytest
 from campus_time import at, iso
-from support import PY, processes, start_router, wait_for
+from support import PY, console_runner, processes, start_router, wait_for
 
 from deploy.virtual_bms.campus import bms_command, free_udp_port, plan_campus, ready
 from deploy.virtual_bms.clients import BacnetClient
@@ -90,12 +89,7 @@ def test_b3_excluded_on_the_event_date_leaves_its_bms_slot_empty(tmp_path: Path)
               "--campus", str(DEFAULT_CAMPUS)]
     zenoh = ["--zenoh-mode", "client", "--connect", endpoint]
 
-    def console(*args: str) -> subprocess.CompletedProcess[str]:
-        # --wait 20: the leader's state on a loaded shared host (5 s, the default, failed)
-        return subprocess.run([PY, "-m", "leader_console.cli", *args, "--log", str(log_path),
-                               "--wait", "20", *zenoh], capture_output=True, text=True,
-                              timeout=60.0,
-                              stdin=subprocess.DEVNULL)
+    console = console_runner(log_path, zenoh)
 
     def agent(building: str) -> list[str]:
         return [PY, "-m", "edge_agent.cli.agent", *common, "--building", building, "--mode",

@@ -18,7 +18,6 @@ baseline and it never follows.
 from __future__ import annotations
 
 import json
-import subprocess
 import time
 from pathlib import Path
 from typing import Any
@@ -26,7 +25,7 @@ from typing import Any
 import numpy as np
 import pytest
 from campus_time import at, iso
-from support import PY, processes, start_router
+from support import PY, console_runner, processes, start_router
 
 from edge_agent.clock.campus_clock import CampusClock
 from edge_agent.config.campus import DEFAULT_CAMPUS, load_campus
@@ -54,12 +53,7 @@ def test_b3_excluded_on_the_event_day_the_others_carry_it(tmp_path: Path) -> Non
               "--campus", str(DEFAULT_CAMPUS)]
     zenoh = ["--zenoh-mode", "client", "--connect", endpoint]
 
-    def console(*args: str) -> subprocess.CompletedProcess[str]:
-        # --wait 20: the leader's state on a loaded shared host (5 s, the default, failed)
-        return subprocess.run([PY, "-m", "leader_console.cli", *args, "--log", str(log_path),
-                               "--wait", "20", *zenoh], capture_output=True, text=True,
-                              timeout=60.0,
-                              stdin=subprocess.DEVNULL)
+    console = console_runner(log_path, zenoh)
 
     with processes(tmp_path) as procs:
         start_router(procs, [endpoint])

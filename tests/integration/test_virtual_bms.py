@@ -47,17 +47,6 @@ def start_bms(procs: Processes, building: str, *extra: str, epoch: float | None 
     return bacnet, modbus
 
 
-async def _beat(client: BacnetClient, port: int, seconds: float, start: int = 1) -> int:
-    """Write the heartbeat counter at 10 every 0.2 s for ``seconds``; returns the next value."""
-    n = start
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        await client.write(port, "analog-value,2", float(n), 10)
-        n += 1
-        await asyncio.sleep(0.2)
-    return n
-
-
 async def _exercise(bacnet: int, modbus: int) -> dict[str, object]:
     seen: dict[str, object] = {}
     meter = AsyncModbusTcpClient("127.0.0.1", port=modbus)
@@ -75,16 +64,16 @@ async def _exercise(bacnet: int, modbus: int) -> dict[str, object]:
             seen["slots0"] = await c.priority_array(bacnet)
             # DR: 1 °C up at priority 10, with a live heartbeat, 3 s wall = 3 min campus
             await c.write(bacnet, "analog-value,1", 26.0, 10)
-            n = await _beat(c, bacnet, 3.0)
+            n = await c.beat(bacnet, 3.0)
             seen["dr_effective"] = float(await c.read(bacnet, "analog-value,1"))
             seen["dr_power"] = await read_float32(meter)
             # an operator overrides at 8: it wins, slot 10 is kept
             await c.write(bacnet, "analog-value,1", 24.0, 8)
-            n = await _beat(c, bacnet, 0.6, n)
+            n = await c.beat(bacnet, 0.6, n)
             seen["override_effective"] = float(await c.read(bacnet, "analog-value,1"))
             seen["override_slots"] = await c.priority_array(bacnet)
             await c.write(bacnet, "analog-value,1", None, 8)
-            n = await _beat(c, bacnet, 0.6, n)
+            n = await c.beat(bacnet, 0.6, n)
             seen["released_effective"] = float(await c.read(bacnet, "analog-value,1"))
             # the agent "dies": no more beats; the watchdog releases 10 after TIMEOUT_S
             silent = time.monotonic()
