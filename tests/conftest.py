@@ -41,23 +41,23 @@ def _share_the_machine(request: pytest.FixtureRequest) -> Iterator[None]:
 # free worker) the longest start first, so that the two workers end together
 # (longest-processing-time first); a file not listed counts as 10 s.
 FILE_S = {
-    "test_bms_campus.py": 215, "test_openadr.py": 190, "test_hosts_leader_restart.py": 105,
-    "test_hosts_portfolio.py": 75,
-    "test_console_campus.py": 88, "test_fault_campus.py": 140, "test_agent_campus.py": 81,
-    "test_hosts_router_failover.py": 80, "test_hosts_try_multihost.py": 230,
-    "test_dashboard_campus.py": 90, "test_hosts_campus_and_clock.py": 56,
-    "test_fault_fuzz.py": 40, "test_wheel_install.py": 57, "test_openadr3.py": 70,
-    "test_openadr_2b.py": 81, "test_calendar_midnight.py": 57, "test_calendar_weather.py": 50,
-    "test_calendar_week.py": 15, "test_calendar_independent_starts.py": 90,
+    "test_bms_campus.py": 300, "test_openadr.py": 205, "test_hosts_leader_restart.py": 100,
+    "test_hosts_portfolio.py": 72,
+    "test_console_campus.py": 88, "test_fault_campus.py": 190, "test_agent_campus.py": 83,
+    "test_hosts_router_failover.py": 82, "test_hosts_try_multihost.py": 230,
+    "test_dashboard_campus.py": 110, "test_hosts_campus_and_clock.py": 56,
+    "test_fault_fuzz.py": 55, "test_wheel_install.py": 120, "test_openadr3.py": 72,
+    "test_openadr_2b.py": 85, "test_calendar_midnight.py": 57, "test_calendar_weather.py": 53,
+    "test_calendar_week.py": 15, "test_calendar_independent_starts.py": 68,
     "test_openadr3_notices.py": 25, "test_virtual_bms.py": 45, "test_bms_plant.py": 35,
-    "test_reproduction_doc_exact.py": 15, "test_cli_errors.py": 15, "test_heat_wave_cli.py": 10,
+    "test_reproduction_doc_exact.py": 22, "test_cli_errors.py": 15, "test_heat_wave_cli.py": 30,
     "test_hosts_systemd_units.py": 10, "test_lean_imports.py": 5, "test_recovery_cli.py": 3,
     "test_hosts_secure_default.py": 6, "test_security.py": 35, "test_agent_lifecycle.py": 18,
     "test_openadr_tls.py": 13, "test_launcher.py": 12, "test_bms_agent.py": 11,
     "test_dashboard.py": 10, "test_hosts_sd_notify.py": 10, "test_meter_history.py": 7,
-    "test_console_cli.py": 4, "test_exclude_campus.py": 80, "test_exclude_bms.py": 70,
-    "test_commission_energyplus.py": 60, "test_bms_discover.py": 35, "test_district_kpis.py": 10,
-    "test_isolation_reported.py": 15, "test_energyplus_run.py": 40, "test_energyplus_bms.py": 30,
+    "test_console_cli.py": 4, "test_exclude_campus.py": 86, "test_exclude_bms.py": 61,
+    "test_commission_energyplus.py": 26, "test_bms_discover.py": 25, "test_district_kpis.py": 12,
+    "test_isolation_reported.py": 15, "test_energyplus_run.py": 18, "test_energyplus_bms.py": 18,
 }
 # Light integration tests: one process (or a client and its server) that needs at most one
 # core, asserts no wall-clock timing and starts no campus.  Like the unit tests they run
@@ -75,7 +75,9 @@ UNIT_S = 55.0  # all the unit tests, one worker
 
 
 def light(item: pytest.Item) -> bool:
-    return item.path.name in LIGHT_FILES and item.get_closest_marker("exclusive") is None
+    """In LIGHT_FILES by its file, or by ``file::test``; never an exclusive test."""
+    named = item.path.name in LIGHT_FILES or f"{item.path.name}::{item.name}" in LIGHT_FILES
+    return named and item.get_closest_marker("exclusive") is None
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:

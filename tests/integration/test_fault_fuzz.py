@@ -39,7 +39,9 @@ pytestmark = pytest.mark.integration
 
 T16 = at("16:00")
 SCALE = 40.0  # 5 s periods in 125 ms
-START, DURATION = T16 - 60.0, 600.0  # 120 ticks, 15 s of wall time
+# 180 ticks, 22.5 s of wall time: 100,000 messages from one Python process in 20 s (at 600 campus s,
+# 12.5 s, the attacker fell behind on a loaded two-worker run and the agents ended first)
+START, DURATION = T16 - 60.0, 900.0
 SCHEDULE = CommitmentSchedule.request(150.0, T16, 240.0, ramp_s=60.0)
 ATTACK_MESSAGES = 100_000
 

@@ -144,7 +144,9 @@ def test_rogue_identity_publishes_nothing_that_takes_effect(
     rows = {b: read_record(tmp_path / f"{b}.jsonl") for b in ("B0", "B1")}
     assert all(r["plan_version"] == 1 for r in rows["B0"] if r["time_s"] >= T16), \
         {r["plan_version"] for r in rows["B0"]}
-    assert summaries["B0"]["accepted"] == 1  # the console's plan, and nothing of the rogue's
+    # the console's plan and the leader's own participation message, once a tick (it hears its
+    # own on the one path every agent does: edge_agent/link.py), nothing of the rogue's
+    assert 1 < summaries["B0"]["accepted"] <= 1 + summaries["B0"]["ticks"], summaries["B0"]
     for r in rows["B1"]:
         assert r["neighbour_rows"]["B0"][0] < 1.0, r  # never the forged 3.0
     for b in ("B0", "B1"):
