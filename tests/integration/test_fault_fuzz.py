@@ -38,10 +38,11 @@ from leader_console.simulation.records import read_record
 pytestmark = pytest.mark.integration
 
 T16 = at("16:00")
-SCALE = 40.0  # 5 s periods in 125 ms
-# 180 ticks, 22.5 s of wall time: 100,000 messages from one Python process in 20 s (at 600 campus s,
-# 12.5 s, the attacker fell behind on a loaded two-worker run and the agents ended first)
-START, DURATION = T16 - 60.0, 900.0
+# 5 s periods in 200 ms: 100,000 messages from one Python process in 20 s (at 40x, 12.5 s, the
+# attacker fell behind on a loaded two-worker run and the agents ended first).  The campus span
+# stays 600 s: the attacker's messages stamped in the agents' future must stay in it.
+SCALE = 25.0
+START, DURATION = T16 - 60.0, 600.0  # 120 ticks, 24 s of wall time
 SCHEDULE = CommitmentSchedule.request(150.0, T16, 240.0, ramp_s=60.0)
 ATTACK_MESSAGES = 100_000
 
@@ -86,7 +87,7 @@ def hostile_state(honest: dict[str, Any] | None, rng: random.Random, kind: int) 
         return json.dumps({**fresh, "tick": base["tick"] + 10**4,
                            "campus_time_s": base["campus_time_s"] + 5e4}).encode()
     if kind == 9:
-        return json.dumps({**fresh, "schema_version": rng.choice([0, 3, 99])}).encode()
+        return json.dumps({**fresh, "schema_version": rng.choice([0, 4, 99])}).encode()
     if kind == 10:
         return json.dumps({**fresh, "extra_field": 1}).encode()
     return b'{"pad": "' + b"x" * (MAX_PAYLOAD_BYTES + rng.randrange(1, 1000)) + b'"}'
@@ -119,7 +120,7 @@ def hostile_plan(honest: LeaderPlan, rng: random.Random, kind: int) -> bytes:
         return json.dumps({**fresh, "schedule": {"changes": [
             {"time_s": float(i), "level_kw": 1.0} for i in range(300)]}}).encode()
     if kind == 9:
-        return json.dumps({**fresh, "schema_version": 2}).encode()
+        return json.dumps({**fresh, "schema_version": 99}).encode()
     if kind == 10:
         return json.dumps({**fresh, "schedule": {"changes": [
             {"time_s": T16 + 60, "level_kw": 1.0}, {"time_s": T16, "level_kw": 2.0}]}}).encode()
@@ -266,11 +267,14 @@ def test_fuzz_running_agents(runs: dict[str, dict[str, Any]]) -> None:
         for b in ("B0", "B1"):
             assert run["summaries"][b]["ticks"] == ticks, run["summaries"][b]
     b0, b1 = attacked["summaries"]["B0"], attacked["summaries"]["B1"]
-    # zero accepted from the attacker: the leader accepted the console's one plan, B1 only B0's
-    # own states; every attack message that reached them is counted under a reason
-    assert b0["accepted"] == 1 == quiet["summaries"]["B0"]["accepted"], b0
-    # B0 published ticks + 1 states (tick −1 first, possibly before B1 had subscribed)
-    assert ticks - 1 <= b1["accepted"] <= ticks + 1, b1
+    # zero accepted from the attacker: each accepted what it did in the quiet twin run (the
+    # leader the console's one plan and its own participation message a tick, B1 B0's states
+    # and the same participation; give or take the first tick's, sent possibly before the
+    # subscriber was up); every attack message that reached them is counted under a reason
+    for b, summary in (("B0", b0), ("B1", b1)):
+        assert abs(summary["accepted"] - quiet["summaries"][b]["accepted"]) <= 2, \
+            (summary, quiet["summaries"][b])
+    assert b0["accepted"] >= 1 and b1["accepted"] >= ticks - 1, (b0, b1)
     assert sum(b0["rejected"].values()) == sent["plan"], (b0, sent)
     assert sum(b1["rejected"].values()) == sent["B0 state"], (b1, sent)
     for reason in ("size", "json", "schema", "version", "range", "sender", "stale", "replay"):
