@@ -5,12 +5,14 @@ accelerated clock and no plan; every event is committed, revised and extended wi
 ``leader-console`` processes, exactly as a manager would type them:
 
   Scenario C  start 300 kW 16:00 for 2 h, then extend --add 200kW --at 17:00
-  Scenario B  start 300 kW 18:30 for 1 h, then revise --to 100kW --at 18:32
+  Scenario B  start 300 kW 18:45 for 1 h, then revise --to 100kW --at 18:47
 
-(Scenario A, a plain start, is what Scenario C begins with.)  The campus file is the embedded
-one with the ambient held at 30 °C all evening, so that the events fit in one run (with the
-real evening's cooling, a late 300 kW event can be above the ceiling and is refused, as it
-should be).
+(Scenario A, a plain start, is what Scenario C begins with.)  Scenario B starts 45 min after
+Scenario C ends: C has no recovery, and its rebound lasts about 25 min, while B's day-of
+baseline is adjusted over the 10 min before B (a rebound's tail there shifted it by 7 kW).
+The campus file is the embedded one with the ambient held at 30 °C all evening, so that the
+events fit in one run (with the real evening's cooling, a late 300 kW event can be above the
+ceiling and is refused, as it should be).
 
 Also: an infeasible request is refused with the ceiling and the binding building named, even
 with --yes; killing a console mid-event does not stop the event, and a new console shows the
@@ -42,7 +44,7 @@ from leader_console.simulation.records import assemble
 pytestmark = pytest.mark.integration
 
 SCALE = 200.0
-START, END = at("15:15"), at("19:45")
+START, END = at("15:15"), at("20:00")
 
 
 def test_console_drives_scenarios_a_b_c(tmp_path: Path) -> None:
@@ -110,10 +112,10 @@ def test_console_drives_scenarios_a_b_c(tmp_path: Path) -> None:
         assert all(b["alive"] for b in view["buildings"])
 
         until("18:10")
-        ran = console("start", "--no-recovery", "--reduce", "300kW", "--start", "18:30",
+        ran = console("start", "--no-recovery", "--reduce", "300kW", "--start", "18:45",
                       "--for", "1h", "--yes")
         assert ran.returncode == 0, ran.stdout + ran.stderr
-        ran = console("revise", "--to", "100kW", "--at", "18:32", "--yes")
+        ran = console("revise", "--to", "100kW", "--at", "18:47", "--yes")
         assert ran.returncode == 0, ran.stdout + ran.stderr
         assert "plan v4 accepted" in ran.stdout
 
@@ -128,7 +130,7 @@ def test_console_drives_scenarios_a_b_c(tmp_path: Path) -> None:
     record = assemble({b: tmp_path / f"{b}.jsonl" for b in campus_config.ids})
     accepted = {d.plan_version: d.schedule for d in DecisionLog(log_path).read()[0]}
     t = record.time
-    for version, window in ((2, ("15:15", "18:20")), (4, ("18:20", "19:45"))):
+    for version, window in ((2, ("15:15", "18:20")), (4, ("18:35", "20:00"))):
         schedule = accepted[version]
         inside = (t >= at(window[0])) & (t < at(window[1]))
         baseline = day_of_baseline(t, record.power, record.counterfactual, schedule.start_s)
@@ -140,5 +142,5 @@ def test_console_drives_scenarios_a_b_c(tmp_path: Path) -> None:
             stage = (t >= at("17:15")) & (t < at("18:00"))
             assert np.abs(reduction[stage] - 500.0).max() < 10.0
         if version == 4:  # the revision of Scenario B takes effect
-            stage = (t >= at("18:45")) & (t < at("19:30"))
+            stage = (t >= at("19:00")) & (t < at("19:45"))
             assert np.abs(reduction[stage] - 100.0).max() < 5.0
