@@ -4,6 +4,7 @@ beyond its limit, along the consensus trajectory of :mod:`edge_agent.core.trajec
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -75,12 +76,11 @@ def feasibility(schedule: CommitmentSchedule, model: BuildingParameters, leader:
         np.full(len(model) - 1, leader, dtype=np.intp),
         np.array([i for i in range(len(model)) if i != leader], dtype=np.intp))
     since = schedule.start_s - history_s
-
-    def warmed() -> Participation:
-        return _warmed(model, source, target, leader, ambient, since, times[0], step, out)
+    # stepped once over the hour before; each of the two passes over the event steps its copy
+    warmed = _warmed(model, source, target, leader, ambient, since, times[0], step, out)
     comfort, rate, following = participating_trajectory(
-        unit, model, leader, times, ambient=air, participation=warmed())
-    hot, lost = _dropping_out(warmed(), air)
+        unit, model, leader, times, ambient=air, participation=copy.deepcopy(warmed))
+    hot, lost = _dropping_out(warmed, air)
     reduction = model.reduction_for_state(comfort[:, None], rate[:, None])  # (T, n) per unit
     reduction_rate = np.gradient(reduction, step, axis=0)
     switched = np.zeros(len(times), dtype=bool)
