@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import os
+import resource
+import time
 from collections.abc import Iterator
 
 import pytest
@@ -23,6 +26,29 @@ def campus_config() -> CampusConfig:
 @pytest.fixture(scope="session")
 def campus(campus_config: CampusConfig) -> Campus:
     return Campus.from_config(campus_config)
+
+
+@pytest.fixture(autouse=True)
+def _record_cost(request: pytest.FixtureRequest, _share_the_machine: None) -> Iterator[None]:
+    """With ``CAMPUS_DR_TEST_COST=FILE``: append each test's wall span (its wait for the
+    machine left out) and CPU seconds (this worker and the processes it reaped) as a JSON
+    line, to keep FILE_S and the markers true."""
+    path = os.environ.get("CAMPUS_DR_TEST_COST")
+    if not path:
+        yield
+        return
+
+    def cpu() -> float:
+        own, kids = (resource.getrusage(w) for w in (resource.RUSAGE_SELF,
+                                                       resource.RUSAGE_CHILDREN))
+        return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+    start, cpu0 = time.time(), cpu()
+    yield
+    line = {"test": request.node.nodeid, "worker": os.environ.get("PYTEST_XDIST_WORKER", ""),
+            "start": start, "end": time.time(), "cpu": cpu() - cpu0}
+    with open(path, "a", encoding="utf-8") as out:
+        out.write(json.dumps(line) + "\n")
 
 
 @pytest.fixture(autouse=True)
