@@ -9,7 +9,7 @@ import time
 from collections.abc import Iterator
 
 import pytest
-from machine_share import machine_share
+from machine_share import capacity, machine_share
 
 from edge_agent.config.campus import CampusConfig, load_campus
 from leader_console.simulation.simulate import Campus
@@ -53,67 +53,90 @@ def _record_cost(request: pytest.FixtureRequest, _share_the_machine: None) -> It
 
 @pytest.fixture(autouse=True)
 def _share_the_machine(request: pytest.FixtureRequest) -> Iterator[None]:
-    """Under pytest-xdist: an ``exclusive`` test runs alone (tests/machine_share.py); unit
-    tests and the light integration tests take no part in the share."""
-    if request.node.get_closest_marker("integration") is None or light(request.node):
+    """Under pytest-xdist an integration test holds its load of the machine while it runs
+    (tests/machine_share.py); the unit tests take no part."""
+    if request.node.get_closest_marker("integration") is None:
         yield
         return
-    with machine_share(request.node.get_closest_marker("exclusive") is not None):
+    with machine_share(load(request.node)):
         yield
 
 
 # Wall seconds of the integration test files (a file's tests in all), measured on the 2-core
-# CI machine: under pytest-xdist (``-n 2 --maxschedchunk 1``, one test at a time to the next
-# free worker) the longest start first, so that the two workers end together
-# (longest-processing-time first); a file not listed counts as 10 s.
+# CI machine under pytest-xdist (CAMPUS_DR_TEST_COST; tests sharing the machine by their
+# loads): they start longest first, so that the workers end together (longest-processing-time
+# first); a file not listed counts as 10 s.
 FILE_S = {
-    "test_bms_campus.py": 300, "test_openadr.py": 205, "test_hosts_leader_restart.py": 100,
-    "test_hosts_portfolio.py": 72,
-    "test_console_campus.py": 88, "test_fault_campus.py": 190, "test_agent_campus.py": 83,
-    "test_hosts_router_failover.py": 82, "test_hosts_try_multihost.py": 230,
-    "test_dashboard_campus.py": 110, "test_hosts_campus_and_clock.py": 56,
-    "test_fault_fuzz.py": 55, "test_wheel_install.py": 120, "test_openadr3.py": 72,
-    "test_openadr_2b.py": 85, "test_calendar_midnight.py": 57, "test_calendar_weather.py": 53,
-    "test_calendar_week.py": 15, "test_calendar_independent_starts.py": 68,
-    "test_openadr3_notices.py": 25, "test_virtual_bms.py": 45, "test_bms_plant.py": 35,
-    "test_reproduction_doc_exact.py": 22, "test_cli_errors.py": 15, "test_heat_wave_cli.py": 30,
-    "test_hosts_systemd_units.py": 10, "test_lean_imports.py": 5, "test_recovery_cli.py": 3,
-    "test_hosts_secure_default.py": 6, "test_security.py": 35, "test_agent_lifecycle.py": 18,
-    "test_openadr_tls.py": 13, "test_launcher.py": 12, "test_bms_agent.py": 11,
-    "test_dashboard.py": 10, "test_hosts_sd_notify.py": 10, "test_meter_history.py": 7,
-    "test_console_cli.py": 4, "test_exclude_campus.py": 86, "test_exclude_bms.py": 61,
-    "test_commission_energyplus.py": 26, "test_bms_discover.py": 25, "test_district_kpis.py": 12,
-    "test_isolation_reported.py": 15, "test_energyplus_run.py": 18, "test_energyplus_bms.py": 18,
+    "test_bms_campus.py": 258, "test_hosts_try_multihost.py": 249, "test_openadr.py": 197,
+    "test_fault_campus.py": 191, "test_wheel_install.py": 143, "test_dashboard_campus.py": 124,
+    "test_hosts_leader_restart.py": 105, "test_console_campus.py": 96, "test_agent_campus.py": 90,
+    "test_exclude_campus.py": 87, "test_openadr_2b.py": 86, "test_hosts_router_failover.py": 84,
+    "test_hosts_portfolio.py": 75, "test_openadr3.py": 70,
+    "test_calendar_independent_starts.py": 69, "test_energyplus_run.py": 65,
+    "test_exclude_bms.py": 61, "test_commission_energyplus.py": 61,
+    "test_calendar_midnight.py": 57, "test_hosts_campus_and_clock.py": 56,
+    "test_calendar_weather.py": 51, "test_reproduction_doc_exact.py": 40,
+    "test_heat_wave_cli.py": 39, "test_bms_plant.py": 31, "test_virtual_bms.py": 29,
+    "test_energyplus_bms.py": 28, "test_security.py": 26, "test_bms_discover.py": 22,
+    "test_openadr3_notices.py": 19, "test_agent_lifecycle.py": 18, "test_console_cli.py": 15,
+    "test_openadr_tls.py": 14, "test_cli_errors.py": 14, "test_calendar_week.py": 13,
+    "test_isolation_reported.py": 13, "test_hosts_sd_notify.py": 11, "test_launcher.py": 10,
+    "test_dashboard.py": 10, "test_bms_agent.py": 9, "test_agent_isolation.py": 8,
+    "test_district_kpis.py": 8, "test_meter_history.py": 7, "test_hosts_systemd_units.py": 7,
+    "test_lean_imports.py": 6, "test_recovery_cli.py": 4, "test_reading_faults.py": 4,
+    "test_hosts_secure_default.py": 3, "test_fault_fuzz.py": 56,
 }
-# Light integration tests: one process (or a client and its server) that needs at most one
-# core, asserts no wall-clock timing and starts no campus.  Like the unit tests they run
-# beside anything, an exclusive test too, and fill the other worker while one runs.
-LIGHT_FILES = frozenset({
-    "test_wheel_install.py", "test_reproduction_doc_exact.py", "test_cli_errors.py",
-    "test_heat_wave_cli.py", "test_recovery_cli.py", "test_hosts_systemd_units.py",
-    "test_lean_imports.py", "test_hosts_secure_default.py", "test_bms_plant.py",
-    "test_bms_agent.py", "test_meter_history.py", "test_console_cli.py", "test_openadr_tls.py",
-    "test_district_kpis.py", "test_bms_discover.py", "test_isolation_reported.py",
-})
 
-
+# The cores an integration test holds while it runs (tests/machine_share.py): by ``file::test``
+# (without parameters) or by file, else DEFAULT_CORES.  What it uses, measured as for FILE_S
+# (CPU seconds of the test and the processes it started over its wall time) and rounded up
+# with 0.1 to spare, or, where its assertions are sensitive to wall-clock timing, what it
+# reserves so that the processes beside it cannot make it miss a deadline.  A test marked
+# ``exclusive`` holds the whole machine.
+CORES = {
+    # reserved: twelve processes at 60x and the watchdog's wall-clock timeout
+    "test_bms_campus.py": 1.6,
+    # reserved: with a second campus test beside it B3's lost and late inputs pile up (200
+    # late at B3/B4 instead of ~30) and the error measures the machine, not the loss
+    "test_fault_campus.py::test_commitment_met_with_packet_loss": 1.6,
+    # reserved: a BMS agent's ticks beside seven processes (test_bms_campus.py's reasons)
+    "test_exclude_bms.py": 1.2,
+    # reserved: every process starts each tick within 50 ms of the others
+    "test_calendar_independent_starts.py": 1.0,
+    # reserved: a notice within 2 s, a reminder before the deadline
+    "test_openadr3_notices.py": 1.0,
+    # measured
+    "test_hosts_secure_default.py": 1.3, "test_recovery_cli.py": 1.2, "test_fault_fuzz.py": 1.4,
+    "test_launcher.py": 1.2, "test_commission_energyplus.py": 1.0, "test_bms_agent.py": 1.0,
+    "test_dashboard_campus.py": 1.0, "test_bms_plant.py": 0.9, "test_lean_imports.py": 0.9,
+    "test_console_campus.py": 0.9, "test_fault_campus.py": 0.8, "test_agent_campus.py": 0.8,
+    "test_hosts_try_multihost.py::test_try_multihost_passes": 0.9,
+    "test_hosts_try_multihost.py": 0.3, "test_bms_discover.py": 0.7, "test_openadr.py": 0.7,
+    "test_district_kpis.py": 0.7, "test_calendar_week.py": 0.6, "test_openadr3.py": 0.6,
+    "test_wheel_install.py": 0.6, "test_virtual_bms.py": 0.6, "test_console_cli.py": 0.6,
+    "test_exclude_campus.py": 0.6, "test_openadr_2b.py": 0.6, "test_energyplus_bms.py": 0.5,
+    "test_calendar_midnight.py": 0.5, "test_hosts_portfolio.py": 0.5,
+    "test_hosts_systemd_units.py": 0.5, "test_energyplus_run.py": 0.5,
+    "test_hosts_router_failover.py": 0.5, "test_heat_wave_cli.py": 0.4,
+    "test_dashboard.py": 0.4, "test_openadr_tls.py": 0.4, "test_reproduction_doc_exact.py": 0.4,
+    "test_agent_lifecycle.py": 0.4, "test_meter_history.py": 0.4, "test_cli_errors.py": 0.4,
+    "test_hosts_campus_and_clock.py": 0.4,
+}
+DEFAULT_CORES = 0.3
 UNIT_S = 55.0  # all the unit tests, one worker
 
 
-def light(item: pytest.Item) -> bool:
-    """In LIGHT_FILES by its file, or by ``file::test``; never an exclusive test."""
-    named = item.path.name in LIGHT_FILES or f"{item.path.name}::{item.name}" in LIGHT_FILES
-    return named and item.get_closest_marker("exclusive") is None
+def load(item: pytest.Item) -> float:
+    """The cores ``item`` holds (CORES); an ``exclusive`` test the whole machine."""
+    if item.get_closest_marker("exclusive") is not None:
+        return capacity()
+    name = item.name.split("[")[0]
+    return CORES.get(f"{item.path.name}::{name}", CORES.get(item.path.name, DEFAULT_CORES))
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """The longest exclusive test first, the unit tests beside it (they take no lock: the
-    other worker would only wait), each other exclusive test after a batch of light tests
-    about as long as the exclusive test before it (what the other worker does meanwhile),
-    then the other integration tests longest first, then what is left of the light ones."""
-    def exclusive(item: pytest.Item) -> bool:
-        return item.get_closest_marker("exclusive") is not None
-
+    """The unit tests first (they take no part in the share: on every worker they are done in
+    about half a minute), then the integration tests longest first."""
     def integration(item: pytest.Item) -> bool:
         return item.get_closest_marker("integration") is not None
 
@@ -121,30 +144,9 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
         per_file[item.path.name] = per_file.get(item.path.name, 0) + 1
 
-    units = [i for i in items if not integration(i)]
-
     def seconds(item: pytest.Item) -> float:
-        if not integration(item):
-            return UNIT_S / len(units)
         return FILE_S.get(item.path.name, 10.0) / per_file[item.path.name]
 
-    alone = sorted((i for i in items if integration(i) and exclusive(i)), key=seconds,
-                   reverse=True)
-    fillers = sorted((i for i in items if integration(i) and light(i)),
-                     key=seconds, reverse=True)
-    others = sorted((i for i in items if integration(i) and not light(i) and not exclusive(i)),
-                    key=seconds, reverse=True)
-    order: list[pytest.Item] = [] if alone else list(units)
-    beside = -sum(seconds(i) for i in units)  # the unit tests run beside the first
-    for test in alone:
-        while fillers and beside > 0:
-            beside -= seconds(fillers[0])
-            order.append(fillers.pop(0))
-        order.append(test)
-        if test is alone[0]:
-            order += units
-        beside += seconds(test)
-    while fillers and beside > 0:  # beside the last exclusive test too
-        beside -= seconds(fillers[0])
-        order.append(fillers.pop(0))
-    items[:] = order + others + fillers
+    units = [i for i in items if not integration(i)]
+    others = sorted((i for i in items if integration(i)), key=seconds, reverse=True)
+    items[:] = units + others

@@ -246,12 +246,12 @@ def wait(procs: Processes, name: str) -> int:
         raise AssertionError(f"{name} did not finish:\n{procs.log(name)[-3000:]}") from None
 
 
-@pytest.fixture(scope="module")
-def runs(tmp_path_factory: pytest.TempPathFactory, campus_config: CampusConfig
-         ) -> dict[str, dict[str, Any]]:
-    return {"quiet": run_pair(tmp_path_factory.mktemp("quiet"), campus_config, attack=False),
-            "attacked": run_pair(tmp_path_factory.mktemp("attacked"), campus_config,
-                                 attack=True)}
+@pytest.fixture  # of the test's own scope, so that the runs hold the test's share
+def runs(tmp_path: Path, campus_config: CampusConfig) -> dict[str, dict[str, Any]]:
+    (tmp_path / "quiet").mkdir()
+    (tmp_path / "attacked").mkdir()
+    return {"quiet": run_pair(tmp_path / "quiet", campus_config, attack=False),
+            "attacked": run_pair(tmp_path / "attacked", campus_config, attack=True)}
 
 
 def test_fuzz_running_agents(runs: dict[str, dict[str, Any]]) -> None:
