@@ -9,7 +9,7 @@ import time
 from collections.abc import Iterator
 
 import pytest
-from machine_share import capacity, machine_share
+from machine_share import machine_share
 
 from edge_agent.config.campus import CampusConfig, load_campus
 from leader_console.simulation.simulate import Campus
@@ -89,49 +89,54 @@ FILE_S = {
 
 # The cores an integration test holds while it runs (tests/machine_share.py): by ``file::test``
 # (without parameters) or by file, else DEFAULT_CORES.  What it uses, measured as for FILE_S
-# (CPU seconds of the test and the processes it started over its wall time) and rounded up
-# with 0.1 to spare, or, where its assertions are sensitive to wall-clock timing, what it
-# reserves so that the processes beside it cannot make it miss a deadline.  A test marked
-# ``exclusive`` holds the whole machine.
+# (CPU seconds of the test and the processes it started, over its wall time, rounded up to
+# 0.1), or, where its assertions are sensitive to wall-clock timing, what it reserves so that
+# the processes beside it cannot make it miss a deadline; a test marked ``timing`` (it asserts
+# on wall-clock timing: a watchdog's timeout, a loop's rate) reserves TIMING_CORES.
 CORES = {
-    # reserved: twelve processes at 60x and the watchdog's wall-clock timeout
-    "test_bms_campus.py": 1.6,
+    # reserved: twelve processes at 60x and the watchdog's wall-clock timeout (uses 1.3)
+    "test_bms_campus.py": 1.4,
     # reserved: with a second campus test beside it B3's lost and late inputs pile up (200
-    # late at B3/B4 instead of ~30) and the error measures the machine, not the loss
-    "test_fault_campus.py::test_commitment_met_with_packet_loss": 1.6,
-    # reserved: a BMS agent's ticks beside seven processes (test_bms_campus.py's reasons)
-    "test_exclude_bms.py": 1.2,
-    # reserved: every process starts each tick within 50 ms of the others
-    "test_calendar_independent_starts.py": 1.0,
-    # reserved: a notice within 2 s, a reminder before the deadline
-    "test_openadr3_notices.py": 1.0,
+    # late at B3/B4 instead of ~30) and the error measures the machine, not the loss (0.4)
+    "test_fault_campus.py::test_commitment_met_with_packet_loss": 1.0,
+    # reserved: a BMS agent's ticks beside seven processes (test_bms_campus.py's; 0.6)
+    "test_exclude_bms.py": 0.8,
+    # reserved: every process starts each tick within 50 ms of the others (0.2)
+    "test_calendar_independent_starts.py": 0.5,
+    # reserved: a notice within 2 s, a reminder before the deadline (0.2)
+    "test_openadr3_notices.py": 0.5,
     # measured
-    "test_hosts_secure_default.py": 1.3, "test_recovery_cli.py": 1.2, "test_fault_fuzz.py": 1.4,
-    "test_launcher.py": 1.2, "test_commission_energyplus.py": 1.0, "test_bms_agent.py": 1.0,
-    "test_dashboard_campus.py": 1.0, "test_bms_plant.py": 0.9, "test_lean_imports.py": 0.9,
-    "test_console_campus.py": 0.9, "test_fault_campus.py": 0.8, "test_agent_campus.py": 0.8,
-    "test_hosts_try_multihost.py::test_try_multihost_passes": 0.9,
-    "test_hosts_try_multihost.py": 0.3, "test_bms_discover.py": 0.7, "test_openadr.py": 0.7,
-    "test_district_kpis.py": 0.7, "test_calendar_week.py": 0.6, "test_openadr3.py": 0.6,
-    "test_wheel_install.py": 0.6, "test_virtual_bms.py": 0.6, "test_console_cli.py": 0.6,
-    "test_exclude_campus.py": 0.6, "test_openadr_2b.py": 0.6, "test_energyplus_bms.py": 0.5,
-    "test_calendar_midnight.py": 0.5, "test_hosts_portfolio.py": 0.5,
-    "test_hosts_systemd_units.py": 0.5, "test_energyplus_run.py": 0.5,
-    "test_hosts_router_failover.py": 0.5, "test_heat_wave_cli.py": 0.4,
-    "test_dashboard.py": 0.4, "test_openadr_tls.py": 0.4, "test_reproduction_doc_exact.py": 0.4,
-    "test_agent_lifecycle.py": 0.4, "test_meter_history.py": 0.4, "test_cli_errors.py": 0.4,
-    "test_hosts_campus_and_clock.py": 0.4,
+    "test_hosts_secure_default.py": 1.2, "test_recovery_cli.py": 1.1, "test_fault_fuzz.py": 1.1,
+    "test_launcher.py": 1.1, "test_commission_energyplus.py": 0.9, "test_bms_agent.py": 0.9,
+    "test_dashboard_campus.py": 0.9, "test_bms_plant.py": 0.8, "test_lean_imports.py": 0.8,
+    "test_console_campus.py": 0.8, "test_agent_campus.py": 0.7, "test_bms_discover.py": 0.6,
+    "test_openadr.py": 0.6, "test_district_kpis.py": 0.6, "test_fault_campus.py": 0.6,
+    "test_hosts_try_multihost.py::test_try_multihost_passes": 0.8,
+    "test_hosts_try_multihost.py": 0.2, "test_calendar_week.py": 0.5, "test_openadr3.py": 0.5,
+    "test_wheel_install.py": 0.5, "test_virtual_bms.py": 0.5, "test_console_cli.py": 0.5,
+    "test_exclude_campus.py": 0.5, "test_openadr_2b.py": 0.5, "test_energyplus_bms.py": 0.4,
+    "test_calendar_midnight.py": 0.4, "test_hosts_portfolio.py": 0.4,
+    "test_hosts_systemd_units.py": 0.4, "test_energyplus_run.py": 0.4,
+    "test_hosts_router_failover.py": 0.4, "test_heat_wave_cli.py": 0.3, "test_dashboard.py": 0.3,
+    "test_openadr_tls.py": 0.3, "test_reproduction_doc_exact.py": 0.3,
+    "test_agent_lifecycle.py": 0.3, "test_meter_history.py": 0.3, "test_cli_errors.py": 0.3,
+    "test_hosts_campus_and_clock.py": 0.3, "test_hosts_sd_notify.py": 0.2, "test_security.py": 0.2,
+    "test_agent_isolation.py": 0.2, "test_calendar_weather.py": 0.2,
+    "test_hosts_leader_restart.py": 0.2, "test_isolation_reported.py": 0.2,
+    "test_reading_faults.py": 0.1,
 }
-DEFAULT_CORES = 0.3
+DEFAULT_CORES = 0.5
+TIMING_CORES = 1.0
 UNIT_S = 55.0  # all the unit tests, one worker
 
 
 def load(item: pytest.Item) -> float:
-    """The cores ``item`` holds (CORES); an ``exclusive`` test the whole machine."""
-    if item.get_closest_marker("exclusive") is not None:
-        return capacity()
+    """The cores ``item`` holds: CORES, at least TIMING_CORES for a ``timing`` test."""
     name = item.name.split("[")[0]
-    return CORES.get(f"{item.path.name}::{name}", CORES.get(item.path.name, DEFAULT_CORES))
+    cores = CORES.get(f"{item.path.name}::{name}", CORES.get(item.path.name, DEFAULT_CORES))
+    if item.get_closest_marker("timing") is not None:
+        return max(cores, TIMING_CORES)
+    return cores
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:

@@ -1,13 +1,12 @@
 """Sharing the machine between pytest-xdist workers: each integration test holds its load.
 
-The README's test command runs the suite on four workers of a 2-core machine (``-n 4``).  Most
+The README's test command runs the suite on five workers of a 2-core machine (``-n 5``).  Most
 campus tests sleep most of the time (six simulated agents at 60× use about half a core), so
 several at once cut the wall time; too many at once make agents miss their ticks.  So every
 integration test holds its *load*, the cores it uses (measured: ``CAMPUS_DR_TEST_COST``,
 tests/conftest.py), and starts only when the loads running beside it leave room for its own
 within the machine's *capacity* (its cores), or when nothing runs.  A test that asserts on
-wall-clock timing (a watchdog's timeout, a loop's rate) reserves more than it uses, or, marked
-``exclusive``, the whole machine.
+wall-clock timing (a watchdog's timeout, a loop's rate) reserves more than it uses.
 
 The running loads and the tests waiting for room are a small JSON file of this test run
 (xdist's ``PYTEST_XDIST_TESTRUNUID``), read and written under an ``fcntl.flock``; a waiter looks
@@ -31,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 POLL_S = 0.2
-PATIENCE_S = 30.0
+PATIENCE_S = 60.0
 
 
 def capacity() -> float:

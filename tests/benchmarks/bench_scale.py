@@ -15,7 +15,9 @@ s step) it prints:
 - late inputs: an in-neighbour's state (or, at the leader, the campus meter) that is not of the
   previous tick when the control update runs, per tick and as % of all inputs (target < 0.1 %);
 - router CPU (% of one core, over the run's ticks) and RSS;
-- agent RSS (median, max, sum) and CPU.
+- agent RSS (median, max, sum), PSS (the same with shared pages divided among the processes
+  that share them: the sum is what they take together) and CPU;
+- the host's memory in use (MemTotal − MemAvailable), more than before the start.
 
 No assertions: a report.  Every process is stopped by its PID, every namespace deleted.
 """
@@ -87,6 +89,26 @@ def proc_rss_mb(pid: int) -> float:
     return float("nan")
 
 
+def proc_pss_mb(pid: int) -> float:
+    """Proportional set size: the process's private pages plus its share of the pages it
+    shares (libzenoh, numpy, Python's own), so that the sum over processes is the memory
+    they take together; RSS counts every shared page once per process."""
+    try:
+        for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
+            if line.startswith("Pss:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return float("nan")
+
+
+def used_mb() -> float:
+    """The host's memory in use: MemTotal − MemAvailable."""
+    info = {line.split(":")[0]: int(line.split()[1])
+            for line in Path("/proc/meminfo").read_text().splitlines()}
+    return (info["MemTotal"] - info["MemAvailable"]) / 1024.0
+
+
 def late_inputs(records: dict[str, list[dict[str, Any]]], campus_loop: bool,
                 from_tick: int = 0) -> tuple[int, int, int]:
     """(late, inputs, ticks) from tick ``from_tick`` on: inputs not of the previous tick at the
@@ -131,6 +153,7 @@ def main() -> int:
     mode = get_mode(DEFAULT_MODE)
     warmup = args.warmup or 1.5 * len(ids) + 10.0  # ~1.2 s of CPU each to start
     epoch = time.time() + warmup
+    used_before = used_mb()
     start_s = float(epoch)  # the campus clock is the wall clock, from the epoch on
     schedule = CommitmentSchedule(changes=(
         Change(time_s=start_s + 60.0, level_kw=0.02 * float(np.sum(campus.params.max_power)),
@@ -193,6 +216,9 @@ def main() -> int:
                           for n, p in routers.items()}
             router_rss = {n: proc_rss_mb(p.pid) for n, p in routers.items()}
             rss = [proc_rss_mb(p.pid) for p in agents.values() if p.poll() is None]
+            pss = [proc_pss_mb(p.pid) for p in agents.values() if p.poll() is None]
+            router_pss = {n: proc_pss_mb(p.pid) for n, p in routers.items()}
+            host_used = used_mb() - used_before
             agent_cpu = [100.0 * (proc_cpu_s(agents[b].pid) - c) / window
                          for b, c in agent_cpu0.items() if agents[b].poll() is None]
             codes = {b: p.wait(timeout=120) for b, p in agents.items()}
@@ -216,8 +242,12 @@ def main() -> int:
          f"{steady[0]} of {steady[1]} ({100.0 * steady[0] / max(steady[1], 1):.3f} %)"),
         ("router CPU, % of one core", ", ".join(f"{n} {v:.1f}" for n, v in router_cpu.items())),
         ("router RSS", ", ".join(f"{n} {v:.0f} MB" for n, v in router_rss.items())),
+        ("router PSS", ", ".join(f"{n} {v:.0f} MB" for n, v in router_pss.items())),
         ("agent RSS median / max / sum", f"{statistics.median(rss):.0f} / {max(rss):.0f} / "
                                          f"{sum(rss) / 1024:.1f} GB"),
+        ("agent PSS median / max / sum", f"{statistics.median(pss):.0f} / {max(pss):.0f} / "
+                                         f"{sum(pss) / 1024:.1f} GB"),
+        ("host memory in use, more than before the start", f"{host_used / 1024:.1f} GB"),
         ("agent CPU median / max, % of one core", f"{statistics.median(agent_cpu):.2f} / "
                                                   f"{max(agent_cpu):.2f}"),
     ]
@@ -229,7 +259,9 @@ def main() -> int:
                       "late_pct": 100.0 * late / max(inputs, 1),
                       "late_after_startup": steady[0], "inputs_after_startup": steady[1],
                       "router_cpu_pct": router_cpu,
-                      "agent_rss_mb_median": statistics.median(rss), "failed": failed}))
+                      "agent_rss_mb_median": statistics.median(rss),
+                      "agent_rss_gb_sum": sum(rss) / 1024, "agent_pss_gb_sum": sum(pss) / 1024,
+                      "host_used_gb": host_used / 1024, "failed": failed}))
     return 0
 
 
