@@ -5,7 +5,7 @@ campus tests sleep most of the time (six simulated agents at 60× use about half
 several at once cut the wall time; too many at once make agents miss their ticks.  So every
 integration test holds its *load*, the cores it uses (measured: ``CAMPUS_DR_TEST_COST``,
 tests/conftest.py), and starts only when the loads running beside it leave room for its own
-within the machine's *capacity* (its cores), or when nothing runs.  A test that asserts on
+within the machine's *capacity* (85 % of its cores), or when nothing runs.  A test that asserts on
 wall-clock timing (a watchdog's timeout, a loop's rate) reserves more than it uses.
 
 The running loads and the tests waiting for room are a small JSON file of this test run
@@ -31,11 +31,15 @@ from typing import Any
 
 POLL_S = 0.2
 PATIENCE_S = 60.0
+# Campus agents tick in bursts: with the machine busy at 90-100 % on average, the loopback
+# campus beside three other tests had 1 574 stale inputs (its bound is 1 188); so the loads
+# fill 85 % of the cores
+HEADROOM = 0.85
 
 
 def capacity() -> float:
-    """The cores the tests share: ``CAMPUS_DR_TEST_CORES`` or the machine's."""
-    return float(os.environ.get("CAMPUS_DR_TEST_CORES") or os.cpu_count() or 1)
+    """The cores the tests share: ``CAMPUS_DR_TEST_CORES``, else HEADROOM of the machine's."""
+    return float(os.environ.get("CAMPUS_DR_TEST_CORES") or HEADROOM * (os.cpu_count() or 1))
 
 
 def _state_dir(run: str | None) -> Path | None:

@@ -37,8 +37,8 @@ def test_the_installed_wheel_runs_on_its_embedded_campus(tmp_path: Path) -> None
     env = tmp_path / "venv"
     venv.create(env, with_pip=True)
     python = env / "bin" / "python"
-    run([str(python), "-m", "pip", "install", "-q", "-c", str(ROOT / "requirements" / "lock.txt"),
-         str(wheel)], tmp_path)
+    run([str(python), "-m", "pip", "install", "-q", "--no-compile", "-c",
+         str(ROOT / "requirements" / "lock.txt"), str(wheel)], tmp_path)
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     bin_dir = env / "bin"
