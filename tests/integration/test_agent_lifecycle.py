@@ -21,7 +21,7 @@ from edge_agent.net.wire import LeaderPlan
 pytestmark = pytest.mark.integration
 
 
-@pytest.mark.timing
+@pytest.mark.exclusive  # asserts on wall-clock timing
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
 def test_agent_stops_within_a_second(tmp_path: Path, campus_config: CampusConfig,
                                      signum: int) -> None:

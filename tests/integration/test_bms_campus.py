@@ -53,9 +53,8 @@ from edge_agent.net.session import free_port
 from leader_console.simulation.kpi import day_of_baseline
 from leader_console.simulation.simulate import LEAD_S, TAIL_S
 
-# twelve processes at 60x, and the watchdog's wall-clock timeout is asserted: it reserves
-# cores (CORES in tests/conftest.py)
-pytestmark = pytest.mark.integration
+# exclusive: twelve processes at 60x, and the watchdog's wall-clock timeout is asserted
+pytestmark = [pytest.mark.integration, pytest.mark.exclusive]
 
 # At 60x a tick has 83 ms; an agent on the virtual BMS needs a few ms of CPU for it (one
 # BACnet ReadPropertyMultiple, the heartbeat and setpoint writes, one Modbus read a tick;

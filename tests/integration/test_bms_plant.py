@@ -249,7 +249,7 @@ def test_override_at_priority_8_releases_and_rejoins(devices: Devices,
         plant.close()
 
 
-@pytest.mark.timing
+@pytest.mark.exclusive  # asserts on wall-clock timing
 def test_unreachable_meter_and_dead_device_are_faults_within_the_timeout(
         devices: Devices, campus_config: CampusConfig) -> None:
     plant = make_plant(devices, campus_config)
@@ -369,7 +369,7 @@ def test_a_point_the_device_does_not_have_is_refused_at_start(
         make_plant(devices, campus_config, heartbeat=beat)
 
 
-@pytest.mark.timing
+@pytest.mark.exclusive  # asserts on wall-clock timing
 def test_metered_power_follows_the_reference_over_the_wire(
         devices: Devices, campus_config: CampusConfig) -> None:
     """The test plays a building whose power follows its effective setpoint like a first-order

@@ -27,7 +27,7 @@ from support import PY, processes, start_router
 
 from edge_agent.config.campus import CampusConfig
 
-pytestmark = pytest.mark.integration  # it reserves cores (CORES in tests/conftest.py)
+pytestmark = [pytest.mark.integration, pytest.mark.exclusive]
 
 STEP_S = 5.0
 RUN_S = 60.0

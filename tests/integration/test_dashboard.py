@@ -169,7 +169,7 @@ def test_two_processes_one_recording_merged(tmp_path: Path) -> None:
 
 
 # (c) -----------------------------------------------------------------------------------------
-@pytest.mark.timing
+@pytest.mark.exclusive  # asserts on wall-clock timing
 def test_no_viewer_keeps_the_loop_rate_and_memory_bounded() -> None:
     port = _free_port()
     assert not port_open("127.0.0.1", port)
@@ -192,7 +192,7 @@ def test_no_viewer_keeps_the_loop_rate_and_memory_bounded() -> None:
     assert time.perf_counter() - started < 1.6
 
 
-@pytest.mark.timing
+@pytest.mark.exclusive  # asserts on wall-clock timing
 def test_viewer_killed_and_restarted_streaming_resumes(tmp_path: Path,
                                                         viewers: list[Viewer]) -> None:
     port = _free_port()

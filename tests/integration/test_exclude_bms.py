@@ -31,8 +31,8 @@ from edge_agent.config.campus import DEFAULT_CAMPUS, load_campus
 from edge_agent.core.modes import DEFAULT_MODE
 from edge_agent.net.session import free_port
 
-# a BMS agent's ticks beside seven processes: it reserves cores (CORES in tests/conftest.py)
-pytestmark = pytest.mark.integration
+# exclusive: a BMS agent's ticks beside seven processes (test_bms_campus.py's reasons)
+pytestmark = [pytest.mark.integration, pytest.mark.exclusive]
 
 SCALE = 60.0
 START, END = at("15:30"), at("16:10")  # 30 s of wall time before the event: the command

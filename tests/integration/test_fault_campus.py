@@ -334,8 +334,9 @@ def loss_free_rms_kw(config: CampusConfig) -> float:
     return commitment_tracking(sim.time, reduction, LOSS_SCHEDULE).rms_error_kw
 
 
-# it reserves cores (CORES in tests/conftest.py): with a second campus test beside it, B3's
-# lost and late inputs pile up and the error measures the machine, not the loss
+# exclusive: with a second campus test on the other core, B3's lost and late inputs pile up
+# (200 late at B3/B4 instead of ~30) and the error measures the machine, not the loss
+@pytest.mark.exclusive
 def test_commitment_met_with_packet_loss(tmp_path: Path, campus_config: CampusConfig,
                                          lossy_link: dict[str, str]) -> None:
     (tmp_path / "lossy").mkdir()

@@ -246,7 +246,7 @@ def wait(procs: Processes, name: str) -> int:
         raise AssertionError(f"{name} did not finish:\n{procs.log(name)[-3000:]}") from None
 
 
-@pytest.fixture  # of the test's own scope, so that the runs hold the test's share
+@pytest.fixture  # of the test's own scope: the runs hold the test's share of the machine
 def runs(tmp_path: Path, campus_config: CampusConfig) -> dict[str, dict[str, Any]]:
     (tmp_path / "quiet").mkdir()
     (tmp_path / "attacked").mkdir()

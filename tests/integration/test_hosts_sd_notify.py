@@ -33,7 +33,7 @@ def _messages(sock: socket.socket, until: float, most: int = 10**6) -> list[str]
     return received
 
 
-@pytest.mark.timing
+@pytest.mark.exclusive  # asserts on wall-clock timing
 def test_agent_notifies_ready_watchdog_per_tick_and_stopping(tmp_path: Path) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     path = tmp_path / "notify"
@@ -59,7 +59,7 @@ def test_agent_notifies_ready_watchdog_per_tick_and_stopping(tmp_path: Path) -> 
     assert (tmp_path / "B5.plant.json").exists()  # --plant-state, as the unit passes it
 
 
-@pytest.mark.timing
+@pytest.mark.exclusive  # asserts on wall-clock timing
 def test_router_notifies_ready_and_watchdog(tmp_path: Path) -> None:
     path = tmp_path / "notify"
     with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) as server:

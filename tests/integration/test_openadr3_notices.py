@@ -30,9 +30,8 @@ from support import PY, processes, wait_for
 from edge_agent.net.session import free_port
 from leader_console.openadr.store import VenStore
 
-# it asserts on wall-clock delays (a notice within 2 s, a reminder before the deadline): it
-# reserves cores (CORES in tests/conftest.py)
-pytestmark = pytest.mark.integration
+# it asserts on wall-clock delays (a notice within 2 s, a reminder before the deadline)
+pytestmark = [pytest.mark.integration, pytest.mark.exclusive]
 NOTIFY = """import json, sys, time
 document = json.load(sys.stdin)
 with open(sys.argv[1], "a") as out:

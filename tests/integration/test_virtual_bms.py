@@ -91,7 +91,7 @@ async def _exercise(bacnet: int, modbus: int) -> dict[str, object]:
     return seen
 
 
-@pytest.mark.timing
+@pytest.mark.exclusive  # asserts on wall-clock timing
 def test_priority_array_meters_and_watchdog(tmp_path: Path) -> None:
     with processes(tmp_path) as procs:
         bacnet, modbus = start_bms(procs, "B3")

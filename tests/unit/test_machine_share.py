@@ -1,5 +1,5 @@
-"""The workers' share of the machine (tests/machine_share.py), with threads of one process
-standing for the workers (they read and write the run's state file as workers do)."""
+"""The workers' readers–writer lock (tests/machine_share.py), with threads of one process
+(``flock`` locks belong to open files, so two threads contend as two workers would)."""
 
 from __future__ import annotations
 
@@ -7,16 +7,13 @@ import threading
 import time
 import uuid
 
-import machine_share
-from machine_share import machine_share as share
-
-Span = tuple[str, float, float]
+from machine_share import machine_share
 
 
-def _hold(run: str, load: float, seconds: float, spans: list[Span], name: str,
-          room: float = 2.0) -> threading.Thread:
+def _hold(run: str, exclusive: bool, seconds: float, spans: list[tuple[str, float, float]],
+          name: str) -> threading.Thread:
     def body() -> None:
-        with share(load, run, room):
+        with machine_share(exclusive, run):
             started = time.monotonic()
             time.sleep(seconds)
             spans.append((name, started, time.monotonic()))
@@ -26,49 +23,31 @@ def _hold(run: str, load: float, seconds: float, spans: list[Span], name: str,
     return thread
 
 
-def _overlap(a: Span, b: Span) -> bool:
+def _overlap(a: tuple[str, float, float], b: tuple[str, float, float]) -> bool:
     return a[1] < b[2] and b[1] < a[2]
 
 
-def _run(*holders: tuple[str, float, float, float]) -> dict[str, Span]:
-    """Start (name, load, seconds, delay before the next) in order; their spans by name."""
-    run, spans, threads = uuid.uuid4().hex, [], []
-    for name, load, seconds, delay in holders:
-        threads.append(_hold(run, load, seconds, spans, name))
-        time.sleep(delay)
+def test_shared_holders_run_together_an_exclusive_one_alone() -> None:
+    run = uuid.uuid4().hex
+    spans: list[tuple[str, float, float]] = []
+    threads = [_hold(run, False, 0.3, spans, "shared-1"), _hold(run, False, 0.3, spans, "shared-2")]
+    time.sleep(0.05)
+    threads.append(_hold(run, True, 0.2, spans, "exclusive"))
+    time.sleep(0.05)  # arrives while the exclusive one waits: must not overtake it
+    threads.append(_hold(run, False, 0.1, spans, "shared-late"))
     for thread in threads:
-        thread.join(10.0)
-    return {name: (name, a, b) for name, a, b in spans}
+        thread.join(5.0)
+    by_name = {name: (name, a, b) for name, a, b in spans}
+    assert _overlap(by_name["shared-1"], by_name["shared-2"])
+    exclusive = by_name["exclusive"]
+    assert not any(_overlap(exclusive, span) for name, span in by_name.items()
+                   if name != "exclusive")
+    assert by_name["shared-late"][1] >= exclusive[2]  # the turnstile: after the exclusive one
 
 
-def test_loads_that_fit_run_together_and_one_that_does_not_waits() -> None:
-    spans = _run(("a", 0.8, 0.6, 0.05), ("b", 0.8, 0.6, 0.05), ("c", 0.8, 0.2, 0.0))
-    assert _overlap(spans["a"], spans["b"])  # 1.6 of 2 cores
-    assert not _overlap(spans["c"], spans["a"]) and not _overlap(spans["c"], spans["b"])
-    assert spans["c"][1] >= min(spans["a"][2], spans["b"][2])
-
-
-def test_a_small_load_fills_the_room_beside_a_waiting_big_one() -> None:
-    spans = _run(("big", 1.5, 0.6, 0.05), ("bigger", 2.0, 0.2, 0.05), ("small", 0.4, 0.2, 0.0))
-    assert _overlap(spans["big"], spans["small"])  # 1.9: it fits, the waiting 2.0 does not
-    assert spans["bigger"][1] >= spans["big"][2]
-
-
-def test_a_whole_machine_load_runs_alone() -> None:
-    spans = _run(("a", 0.3, 0.4, 0.05), ("alone", 2.0, 0.2, 0.05), ("b", 0.3, 0.2, 0.0))
-    assert not any(_overlap(spans["alone"], spans[n]) for n in ("a", "b"))
-
-
-def test_the_oldest_waiter_goes_first_once_it_has_waited_long_enough(monkeypatch) -> None:
-    monkeypatch.setattr(machine_share, "PATIENCE_S", 0.1)
-    spans = _run(("a", 1.0, 0.5, 0.05), ("whole", 2.0, 0.2, 0.2), ("late", 0.5, 0.2, 0.0))
-    # "late" fits beside "a" but arrives after "whole" has waited its patience: it waits
-    assert spans["late"][1] >= spans["whole"][2]
-
-
-def test_without_a_run_nothing_is_held() -> None:
-    spans: list[Span] = []
-    threads = [_hold("", 2.0, 0.2, spans, "a"), _hold("", 2.0, 0.2, spans, "b")]
+def test_without_a_run_nothing_is_locked() -> None:
+    spans: list[tuple[str, float, float]] = []
+    threads = [_hold("", True, 0.2, spans, "a"), _hold("", True, 0.2, spans, "b")]
     for thread in threads:
         thread.join(5.0)
     assert _overlap(spans[0], spans[1])
