@@ -110,13 +110,20 @@ def fit(building: str, trends: Path, campus: Path, out: Path, tolerance: str,
     print(f"commission-campus: {building} fitted ({report})", file=sys.stderr, flush=True)
 
 
+DESCRIPTION = ('description = "six EnergyPlus prototypes in Denver, rows commissioned from '
+               'their trend logs"\n')
+
+
 def with_header(text: str, header: str) -> str:
-    """``text`` with its leading comment block replaced by ``header``."""
+    """``text`` with its leading comment block replaced by ``header`` and its campus
+    description saying that the rows are commissioned."""
     lines = text.splitlines(keepends=True)
     body = 0
     while body < len(lines) and lines[body].startswith("#"):
         body += 1
-    return header + "".join(lines[body:])
+    lines = [DESCRIPTION if line.startswith("description = ") and "rows estimated" in line
+             else line for line in lines[body:]]
+    return header + "".join(lines)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
