@@ -140,10 +140,16 @@ class CampusRun:
     wall_s: float
 
 
+# Wall seconds from starting a campus's processes to its epoch: seven processes import zenoh,
+# numpy and pydantic (about 1 s of CPU each) on two cores, beside another campus test; with 6 s
+# an agent started after the epoch and missed the first ticks of a record that must be complete
+WARMUP_S = 15.0
+
+
 def run_campus(procs: Processes, campus: CampusConfig, record_dir: Path, mode: str,
                time_scale: float, connect_for: Callable[[str], str],
                prefix_for: Callable[[str], list[str] | None] = lambda _: None,
-               scenario: str = "A", warmup_s: float = 6.0, timeout_s: float = 150.0,
+               scenario: str = "A", warmup_s: float = WARMUP_S, timeout_s: float = 150.0,
                campus_file: Path | None = None,
                agent_args: Callable[[str], list[str]] = lambda _: [],
                epoch: float | None = None, killed: Collection[str] = (),

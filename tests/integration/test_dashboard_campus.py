@@ -28,7 +28,7 @@ import pytest
 from campus_time import CALENDAR, scenario_schedule
 from numpy.testing import assert_allclose
 from rerun.chunk import RrdReader
-from support import ROOT, processes, run_campus, start_router
+from support import ROOT, WARMUP_S, processes, run_campus, start_router
 
 from edge_agent.config.campus import CampusConfig
 from edge_agent.core.modes import DEFAULT_MODE
@@ -81,7 +81,7 @@ def test_campus_recording_holds_what_the_agents_used(tmp_path: Path,
     with processes(tmp_path) as procs:
         start_router(procs, [endpoint])
         run = run_campus(procs, campus_config, tmp_path, DEFAULT_MODE, TIME_SCALE,
-                         connect_for=lambda _: endpoint, agent_args=file_sink, warmup_s=8.0)
+                         connect_for=lambda _: endpoint, agent_args=file_sink, warmup_s=WARMUP_S)
     ids = campus_config.ids
     merged = merge_recordings([rrd_dir / f"{b}.rrd" for b in ids], tmp_path / "campus.rrd")
     assert _recording_ids(merged) == {recording_id}
@@ -141,7 +141,7 @@ def test_launcher_serves_the_web_viewer_and_leaves_the_campus_recording(
         # 150x (a 33 ms tick): at 300x, beside another campus test, most ticks' campus points
         # were incomplete
         [sys.executable, "-m", "deploy.launch", "--time-scale", "150",
-         "--warmup", "8", "--progress", "2", "--record-dir", str(record_dir),
+         "--warmup", repr(WARMUP_S), "--progress", "2", "--record-dir", str(record_dir),
          "--rrd-dir", str(rrd_dir), "--open-viewer"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT, env=env)
     lines: list[str] = []
