@@ -138,7 +138,9 @@ def test_agents_started_one_by_one_agree_on_ticks(tmp_path: Path,
     followers = [r for rows in runs.values() for r in rows
                  if RESTARTED in r["neighbour_lag"] and first + 2 <= r["tick"] <= again[-1]["tick"]]
     assert followers, "no neighbour of B3 ticked after it was back"
-    assert all(r["neighbour_lag"][RESTARTED] == 0 and r["alive"][RESTARTED] for r in followers)
+    late = [(r["tick"] - first, r["neighbour_lag"][RESTARTED], r["alive"][RESTARTED])
+            for r in followers if r["neighbour_lag"][RESTARTED] != 0 or not r["alive"][RESTARTED]]
+    assert not late, f"ticks after the restart with B3 late or not alive: {late}"
     assert all(lag == 0 for r in again[1:] for lag in r["neighbour_lag"].values())
 
 
