@@ -29,9 +29,9 @@ from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from deploy.energyplus.campus_plant import ENERGYPLUS_CAMPUS, PLANT
+from deploy.energyplus.campus_plant import ENERGYPLUS_CAMPUS, prototypes_of
 from edge_agent import __version__
-from edge_agent.config.campus import load_campus
+from edge_agent.config.campus import ConfigError, load_campus
 
 PY = sys.executable
 HEADER = """\
@@ -134,11 +134,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         campus = load_campus(args.campus)
-        models = {b: PLANT[b] for b in campus.ids}
-    except KeyError as exc:
-        print(f"commission-campus: no EnergyPlus prototype for building {exc}", file=sys.stderr)
-        return 2
-    except ValueError as exc:
+        models = prototypes_of(campus)
+    except (ConfigError, ValueError) as exc:  # the campus file's, and PlantError
         print(f"commission-campus: {exc}", file=sys.stderr)
         return 2
     work = args.work or Path(tempfile.mkdtemp(prefix="commission-campus-"))

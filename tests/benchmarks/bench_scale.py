@@ -82,24 +82,26 @@ def proc_cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / TICKS_PER_S  # utime, stime
 
 
-def proc_rss_mb(pid: int) -> float:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) / 1024.0
+def proc_mb(pid: int, file: str, field: str) -> float:
+    """``field`` (in kB) of ``/proc/<pid>/<file>``, in MB; NaN if the process is gone."""
+    try:
+        for line in Path(f"/proc/{pid}/{file}").read_text().splitlines():
+            if line.startswith(f"{field}:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
     return float("nan")
+
+
+def proc_rss_mb(pid: int) -> float:
+    return proc_mb(pid, "status", "VmRSS")
 
 
 def proc_pss_mb(pid: int) -> float:
     """Proportional set size: the process's private pages plus its share of the pages it
     shares (libzenoh, numpy, Python's own), so that the sum over processes is the memory
     they take together; RSS counts every shared page once per process."""
-    try:
-        for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
-            if line.startswith("Pss:"):
-                return int(line.split()[1]) / 1024.0
-    except OSError:
-        pass
-    return float("nan")
+    return proc_mb(pid, "smaps_rollup", "Pss")
 
 
 def used_mb() -> float:
