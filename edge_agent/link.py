@@ -72,7 +72,9 @@ class AgentLink:
         self.participation: Participation | None = None
         self.leader_id = leader_id
         self._declared: list[Any] = []
-        self._tokens: dict[str, bool] = {s: True for s in self.neighbours}
+        # the sessions of each in-neighbour that hold a liveliness token (None: none heard of
+        # yet, so assumed held); replaced whole by the callbacks, read by the control thread
+        self._tokens: dict[str, frozenset[str] | None] = {s: None for s in self.neighbours}
 
     # --- callbacks -----------------------------------------------------------------------
     def _on_state(self, expected: str, key: str) -> Any:
@@ -129,12 +131,23 @@ class AgentLink:
 
     def _on_alive(self, source: str) -> Any:
         def callback(sample: zenoh.Sample) -> None:
-            alive = sample.kind == zenoh.SampleKind.PUT
-            if self._tokens.get(source) != alive:
-                self.log.warning("neighbour %s %s", source, "is back" if alive else
+            session = keys.session_of(str(sample.key_expr))
+            if session is None:
+                return
+            before = self._tokens.get(source)
+            held = before or frozenset()
+            held = held | {session} if sample.kind == zenoh.SampleKind.PUT else held - {session}
+            self._tokens[source] = held
+            if (before is None or bool(before)) != bool(held):
+                self.log.warning("neighbour %s %s", source, "is back" if held else
                                  "lost its liveliness token")
-            self._tokens[source] = alive
         return callback
+
+    def _token_held(self, source: str) -> bool:
+        """Any session of ``source`` holds its token (a restarted agent's new session counts
+        even if the old session's DELETE arrives after the new PUT)."""
+        held = self._tokens.get(source)
+        return held is None or bool(held)
 
     def _answer_accepted(self) -> bytes | None:
         accepted = self._accepted  # one reference, replaced whole by the control thread
@@ -172,7 +185,7 @@ class AgentLink:
             if source not in arrivals:  # nothing yet: assumed settled for the first ticks
                 alive.append(ticks_done < 3)
             else:
-                alive.append(self._tokens.get(source, True)
+                alive.append(self._token_held(source)
                              and now - arrivals[source] <= self.stale_after_s)
         return np.array(alive, dtype=bool)
 
@@ -182,7 +195,7 @@ class AgentLink:
         self._state_pub = session.declare_publisher(keys.building_state(campus, self.building))
         self._power_pub = session.declare_publisher(keys.building_power(campus, self.building))
         self._declared.append(session.liveliness().declare_token(
-            keys.building_alive(campus, self.building)))
+            keys.building_alive(campus, self.building, str(session.zid()))))
         if self.leader_id is not None:  # the leader's exclusions (its own, too: one path)
             key = keys.participation(campus, self.leader_id)
             if self.leader:
@@ -193,7 +206,7 @@ class AgentLink:
             key = keys.building_state(campus, source)
             self._declared.append(session.declare_subscriber(key, self._on_state(source, key)))
             self._declared.append(session.liveliness().declare_subscriber(
-                keys.building_alive(campus, source), self._on_alive(source)))
+                keys.building_alive(campus, source), self._on_alive(source), history=True))
         if self.leader:
             # zenoh.ext: the plan cached by a running console also reaches a leader that
             # (re)starts later, and a missed one is recovered (edge_agent/net/plan_channel.py)
@@ -205,10 +218,23 @@ class AgentLink:
             if self.campus_loop:
                 self._declared.append(session.declare_subscriber(keys.campus_meter(campus),
                                                                  self._on_meter))
+        if sources:
+            self._wait_for_router(keys.building_alive(campus, sources[0]))
         self.log.info("subscribed to %s%s", ", ".join(
             keys.building_state(campus, s) for s in sources) or "nothing",
             " + plan (answering leader/accepted)" + (" + campus meter" if self.campus_loop else "")
             if self.leader else "")
+
+    def _wait_for_router(self, key: str, timeout_s: float = 1.0) -> None:
+        """Until the router has the subscriptions just declared: a liveliness query follows
+        them on the same link, so once it is answered the neighbours' next states are routed
+        here.  Without it a restarted agent that declares just before a tick boundary misses
+        that tick's states and runs its second tick without inputs."""
+        try:
+            for _ in self.session.liveliness().get(key, timeout=timeout_s):
+                pass
+        except zenoh.ZError as error:  # no router yet: the first ticks assume settled inputs
+            self.log.info("no answer from the router to a liveliness query: %s", error)
 
     def publish_state(self, tick: int, t: float, shared: Sequence[float], reading: Measurement,
                       ramp: float, measured_comfort: float, result: StepResult | None,

@@ -2,7 +2,8 @@
 
     dr/<campus>/building/<id>/state    BuildingState, once per tick, after the control step
     dr/<campus>/building/<id>/power    PowerReading, once per tick, right after the meter read
-    dr/<campus>/building/<id>/alive    liveliness token, held while the agent runs
+    dr/<campus>/building/<id>/alive/<zid>
+                                       liveliness token, held while the agent's session runs
     dr/<campus>/leader/plan            LeaderPlan, the manager's commitment (console → leader)
     dr/<campus>/leader/accepted        queryable of the leader: AcceptedPlan, the plan it follows
     dr/<campus>/meter/campus           CampusMeter, the campus main meter, once per tick
@@ -35,13 +36,21 @@ def building_power(campus: str, building: str) -> str:
     return f"{PREFIX}/{_check('campus', campus)}/building/{_check('building', building)}/power"
 
 
-def building_alive(campus: str, building: str) -> str:
-    return f"{PREFIX}/{_check('campus', campus)}/building/{_check('building', building)}/alive"
+def building_alive(campus: str, building: str, session_id: str = "*") -> str:
+    """The liveliness token of one session of a building (``*``: any of its sessions).
+
+    The session's id is in the key because a restarted agent's new token and the old
+    session's DELETE may reach a neighbour in either order: with one key per building the
+    late DELETE would undo the new PUT and the building would look dead while it runs.
+    """
+    session = session_id if session_id == "*" else _check("session", session_id)
+    return f"{PREFIX}/{_check('campus', campus)}/building/{_check('building', building)}/" \
+        f"alive/{session}"
 
 
 def all_building_alive(campus: str) -> str:
     """Wildcard for liveliness queries and subscriptions (monitoring only, never data)."""
-    return f"{PREFIX}/{_check('campus', campus)}/building/*/alive"
+    return f"{PREFIX}/{_check('campus', campus)}/building/*/alive/*"
 
 
 def all_building_power(campus: str) -> str:
@@ -76,10 +85,16 @@ def campus_meter(campus: str) -> str:
 
 _BUILDING_KEY = re.compile(
     rf"^{PREFIX}/(?P<campus>[A-Za-z0-9_-]+)/building/(?P<building>[A-Za-z0-9_-]+)/"
-    r"(?P<kind>state|power|alive)$")
+    r"(?P<kind>state|power|alive/(?P<session>[A-Za-z0-9_-]+))$")
 
 
 def building_of(key: str) -> str | None:
     """The building id in a ``dr/<campus>/building/<id>/...`` key, else None."""
     match = _BUILDING_KEY.match(key)
     return match.group("building") if match else None
+
+
+def session_of(key: str) -> str | None:
+    """The session id in a ``dr/<campus>/building/<id>/alive/<zid>`` key, else None."""
+    match = _BUILDING_KEY.match(key)
+    return match.group("session") if match else None

@@ -80,6 +80,7 @@ class CampusLink:
         self.view = CampusView()
         self._state_listeners: list[StateListener] = []
         self._meter_listeners: list[MeterListener] = []
+        self._tokens: dict[str, set[str]] = {}  # building → its sessions holding a token
         name = campus.name
         self._subs: list[Any] = [
             session.declare_subscriber(keys.all_building_state(name), self._on_state),
@@ -115,11 +116,17 @@ class CampusLink:
             listener(message)
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
-        building = keys.building_of(str(sample.key_expr))
-        if building is None:
+        key = str(sample.key_expr)
+        building, session = keys.building_of(key), keys.session_of(key)
+        if building is None or session is None:
             return
-        with self.view.lock:
+        with self.view.lock:  # alive while any of its sessions holds a token (keys.py)
+            held = self._tokens.setdefault(building, set())
             if sample.kind == zenoh.SampleKind.PUT:
+                held.add(session)
+            else:
+                held.discard(session)
+            if held:
                 self.view.alive.add(building)
             else:
                 self.view.alive.discard(building)

@@ -141,7 +141,11 @@ def test_agents_started_one_by_one_agree_on_ticks(tmp_path: Path,
     late = [(r["tick"] - first, r["neighbour_lag"][RESTARTED], r["alive"][RESTARTED])
             for r in followers if r["neighbour_lag"][RESTARTED] != 0 or not r["alive"][RESTARTED]]
     assert not late, f"ticks after the restart with B3 late or not alive: {late}"
-    assert all(lag == 0 for r in again[1:] for lag in r["neighbour_lag"].values())
+    # ... and from its second tick on it has every input of the tick before (its first tick
+    # may lack the states its neighbours published before it had subscribed)
+    missing = [(r["tick"] - first, r["neighbour_lag"]) for r in again[1:]
+               if any(lag != 0 for lag in r["neighbour_lag"].values())]
+    assert not missing, f"the restarted agent's ticks with a late or missing input: {missing}"
 
 
 def check_status(zenoh: list[str]) -> subprocess.CompletedProcess[str]:

@@ -24,7 +24,11 @@ def test_try_multihost_passes(tmp_path: Path) -> None:
                             capture_output=True, text=True, timeout=600, cwd=ROOT, check=False)
     summary = [line for line in result.stdout.splitlines() if line.startswith('{"rms_error')]
     print(summary)
-    assert result.returncode == 0, result.stdout[-4000:] + result.stderr[-2000:]
+    # the failed checks and the results first: a long log's tail may not reach them
+    verdict = [line for line in result.stdout.splitlines()
+               if line.lstrip().startswith(("FAIL", "campus reduction", "host-"))]
+    assert result.returncode == 0, "\n".join([*verdict, *summary, result.stderr[-2000:],
+                                               result.stdout[-3000:]])
     checks = json.loads(summary[-1])["checks"]
     assert checks["plain tcp refused"] and checks["Scenario A within 2 %"]
     assert all(checks[f"host-{h} streamed to the viewer"] for h in "abc")

@@ -208,11 +208,14 @@ def check_delivery(tmp_path: Path, ids: list[str], log_path: Path) -> None:
         when = at(clock_text)
         return [d for d in decisions if d.campus_time_s <= when][-1].schedule
 
+    # one baseline for the day, adjusted over the 10 min before its first event (as a
+    # settlement does): adjusted before E3 instead, it took in the recovery of E1/E2 when E3's
+    # plan came while that still ran (a near-constant 21 kW error, under load)
+    baseline = day_of_baseline(t, record.power, record.counterfactual, plan_at("17:00").start_s)
+    reduction = (baseline - record.power).sum(axis=1)
     for plan_time, window in (("17:00", ("15:15", "17:20")), ("18:40", ("17:20", "18:55"))):
         schedule = plan_at(plan_time)
         inside = (t >= at(window[0])) & (t < at(window[1]))
-        baseline = day_of_baseline(t, record.power, record.counterfactual, schedule.start_s)
-        reduction = (baseline - record.power).sum(axis=1)
         kpis = commitment_tracking(t[inside], reduction[inside], schedule)
         print(window, schedule.describe(), kpis)
         assert kpis.rms_error_pct < 2.0, (window, kpis)
@@ -229,8 +232,7 @@ def check_delivery(tmp_path: Path, ids: list[str], log_path: Path) -> None:
     assert cancelled.changes[-1].level_kw == 0.0
     assert at("19:10") <= cancelled.changes[-1].time_s < at("19:20")
     late = (t >= cancelled.end_s + 60.0) & (t < at("19:45"))
-    baseline = day_of_baseline(t, record.power, record.counterfactual, cancelled.start_s)
-    after = (baseline - record.power).sum(axis=1)[late]
+    after = reduction[late]
     print(f"reduction after the cancellation: {after.min():.1f} to {after.max():.1f} kW")
     assert after.max() < 50.0  # the campus stopped shedding (its recovery may draw more)
 
