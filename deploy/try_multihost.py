@@ -33,7 +33,6 @@ import json
 import os
 import random
 import re
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -238,8 +237,37 @@ def run(args: argparse.Namespace, lab: NetnsLab, work: Path, ids: list[str],
 
 
 # --real-time: a short commitment soon after all are up, within the ramp-limited ceiling (60 kW
-# for a 30 s ramp on the embedded campus: B1 binds)
+# for a 30 s ramp on the embedded campus in the afternoon: B1 binds)
 REAL_TIME_KW, REAL_TIME_LEAD_S, REAL_TIME_RAMP_S, REAL_TIME_FOR_S = 50.0, 25.0, 30.0, 105.0
+LAB_HOUR = 16  # local hour of the lab's campus at real time: the embedded ambient's 30 °C
+
+
+def afternoon_zone(now_s: float, hour: int = LAB_HOUR) -> str:
+    """A fixed-offset zone (``Etc/GMT±N``) where it is ``hour`` o'clock (± 30 min) at ``now_s``.
+
+    At real time the campus's local hour is the wall clock's: in its own zone at night the
+    embedded campus (ambient 21-25 °C) draws next to nothing, so its ceiling is 0 kW and a
+    commitment is refused (seen in CI at 21:41 Pacific).  The lab's copy of the campus file
+    runs where it is afternoon now instead.
+    """
+    offset = round(hour - (now_s % 86_400.0) / 3_600.0)
+    offset = (offset + 12) % 24 - 12  # −12 … +11 h
+    return "Etc/GMT" if offset == 0 else f"Etc/GMT{-offset:+d}"  # POSIX sign: GMT-2 is UTC+2
+
+
+def with_time_zone(campus_toml: str, zone: str) -> str:
+    """The campus file's text with its top-level ``time_zone`` set to ``zone``."""
+    lines = campus_toml.splitlines()
+    first_table = next((i for i, line in enumerate(lines) if line.lstrip().startswith("[")),
+                       len(lines))
+    entry = f"time_zone = {json.dumps(zone)}"
+    for i, line in enumerate(lines[:first_table]):
+        if line.split("=")[0].strip() == "time_zone":
+            lines[i] = entry
+            break
+    else:
+        lines.insert(first_table, entry)
+    return "\n".join(lines) + "\n"
 
 
 def run_real_time(args: argparse.Namespace, lab: NetnsLab, work: Path, ids: list[str],
@@ -250,7 +278,11 @@ def run_real_time(args: argparse.Namespace, lab: NetnsLab, work: Path, ids: list
     tls = etc / "tls"
     step("1. certificates and /etc/campus-dr (docs/deploy.md §2)")
     etc.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(args.campus, etc / "campus.toml")
+    zone = afternoon_zone(time.time())
+    (etc / "campus.toml").write_text(with_time_zone(args.campus.read_text(), zone))
+    calendar = CampusCalendar(zone)
+    print(f"the lab's campus runs in {zone}, where it is {calendar.format(time.time())} now: "
+          "a cooling load to shed whatever the hour this runs at")
     make_certificates(lab, tls, args.campus)
     site = {"CAMPUS": str(etc / "campus.toml"), "MODE": "meter-campus"}
 

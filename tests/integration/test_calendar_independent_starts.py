@@ -135,8 +135,10 @@ def test_agents_started_one_by_one_agree_on_ticks(tmp_path: Path,
     # the restarted agent is on the same ticks: its neighbours use its state of tick k − 1
     first = again[0]["tick"]
     assert first * STEP_S <= again[0]["time_s"] + again[0]["lag_s"] < (first + 1) * STEP_S
+    # ... until its last tick, after which it exits (--duration): there a neighbour may see its
+    # token gone already, rightly
     followers = [r for rows in runs.values() for r in rows
-                 if RESTARTED in r["neighbour_lag"] and first + 2 <= r["tick"] <= again[-1]["tick"]]
+                 if RESTARTED in r["neighbour_lag"] and first + 2 <= r["tick"] < again[-1]["tick"]]
     assert followers, "no neighbour of B3 ticked after it was back"
     late = [(r["tick"] - first, r["neighbour_lag"][RESTARTED], r["alive"][RESTARTED])
             for r in followers if r["neighbour_lag"][RESTARTED] != 0 or not r["alive"][RESTARTED]]
