@@ -5,7 +5,7 @@ and Modbus TCP on loopback, with the Zenoh router and the campus meter as always
    summary and its JSON line, every tick of the launcher's window, RMS error ≤ 3 % of the
    commitment (the simulated plant through the same launcher is test_launcher.py's; the two
    side by side are tests/benchmarks/bench_bms.py's).
-2. One run driven by the test (``run_campus``, time scale 60, campus clock 15:57–16:50 of
+2. One run driven by the test (``run_campus``, time scale 30, campus clock 15:57–16:50 of
    Scenario A), disturbances in disjoint windows, written by a test-side BACnet client as an
    operator's workstation would: an override at priority 8 on B3 16:10–16:16 that holds the
    setpoint where DR had it, and one 16:20–16:34 back to B3's own setpoint — each time B3 stops
@@ -62,10 +62,12 @@ pytestmark = [pytest.mark.integration, pytest.mark.exclusive]
 # docs/integrator.md).  Before that was cut, 60x needed about one core for the twelve
 # processes and agents fell behind on this shared 2-core host.
 SCALE = 60.0
-DISTURB_SCALE = 60.0
+# the disturbance runs at 30x: at 60x beside the other worker's tests the agents ran up to
+# 0.5 s behind their ticks and the override's onset peaked at 16.6-27.3 kW (2026-12-24)
+DISTURB_SCALE = 30.0
 STEP_S = 5.0  # the embedded campus's control step
 WARMUP_S = 20.0  # wall s before the epoch: twelve processes import bacpypes3, zenoh, numpy
-HEARTBEAT_S = 4.0  # the watchdog's timeout, wall seconds (4 campus minutes at 60x)
+HEARTBEAT_S = 4.0  # the watchdog's timeout, wall seconds (2 campus minutes at 30x, 4 at 60x)
 DISTURB_WINDOW = (at("15:57"), at("16:50"))  # the campus clock of run 2
 KILLED, KILL_AT = "B5", at("16:40")
 
@@ -211,7 +213,7 @@ def check_overrides(record: Any, schedule: Any, seen: dict[str, Any]) -> None:
         assert during[7] is not None and during[9] is None  # the agent let go of 10
         rows = sorted(record.rows[o.building], key=lambda r: r["tick"])
         # when the tick read the BMS, in campus time: a tick starts lag_s wall seconds after
-        # its instant (0.3-0.5 s on a busy host, 20-30 campus s at 60x), so a row labelled
+        # its instant (0.3-0.5 s on a busy host: 20-30 campus s at 60x), so a row labelled
         # 16:15:55 may have read the BMS after the release at 16:16
         times = np.array([r["time_s"] + r["lag_s"] * DISTURB_SCALE for r in rows])
         following = np.array([r["following"] for r in rows])
@@ -306,13 +308,13 @@ def test_a_campus_sheds_through_every_kind_of_heartbeat(tmp_path: Path,
         virtual = plan_campus(campus_config, tmp_path, HEARTBEAT_S, heartbeats=HEARTBEATS)
         epoch = time.time() + WARMUP_S
         start_all(virtual, lambda name, command: procs.start(name, command, stdout_pipe=True),
-                  DEFAULT_CAMPUS, DISTURB_SCALE, epoch, iso(SHED_WINDOW[0]))
-        clock = CampusClock(epoch, SHED_WINDOW[0], DISTURB_SCALE)
+                  DEFAULT_CAMPUS, SCALE, epoch, iso(SHED_WINDOW[0]))
+        clock = CampusClock(epoch, SHED_WINDOW[0], SCALE)
         ports = {b: e.bacnet_port for b, e in virtual.endpoints.items()}
         checker = threading.Thread(target=lambda: found.update(
             asyncio.run(_heartbeat_states(clock, ports))), daemon=True)
         checker.start()
-        run = run_campus(procs, campus_config, tmp_path, "meter-campus", DISTURB_SCALE,
+        run = run_campus(procs, campus_config, tmp_path, "meter-campus", SCALE,
                          lambda _: endpoint, epoch=epoch, agent_args=virtual.agent_arguments,
                          timeout_s=200.0, window=SHED_WINDOW)
         checker.join(10.0)

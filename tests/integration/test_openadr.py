@@ -72,6 +72,9 @@ class Utility:
         self.clock.sleep_until(at(text))
 
 
+# exclusive: beside another campus test a console's `status` saw no building state within 20 s
+# (2026-12-24), and its check must come within the 13 s before the policy answers E6
+@pytest.mark.exclusive
 @pytest.mark.filterwarnings("ignore:.*no footer")  # the VEN's live .rrd has no footer
 def test_vtn_events_answered_by_manager_and_policy(tmp_path: Path) -> None:
     campus_file = hot_evening(tmp_path)
