@@ -81,7 +81,7 @@ def test_campus_recording_holds_what_the_agents_used(tmp_path: Path,
     with processes(tmp_path) as procs:
         start_router(procs, [endpoint])
         run = run_campus(procs, campus_config, tmp_path, DEFAULT_MODE, TIME_SCALE,
-                         connect_for=lambda _: endpoint, agent_args=file_sink, warmup_s=WARMUP_S)
+                         connect_for=lambda _: endpoint, agent_args=file_sink)
     ids = campus_config.ids
     merged = merge_recordings([rrd_dir / f"{b}.rrd" for b in ids], tmp_path / "campus.rrd")
     assert _recording_ids(merged) == {recording_id}
