@@ -3,9 +3,10 @@
 The README's test command runs the suite on two workers (``-n 2``).  Most campus tests sleep
 most of the time (six simulated agents at 60× use a few per cent of a core), so two at once
 halve the wall time.  A few need the machine to themselves: the BMS campus (twelve processes at
-60× need about a core) and the tests that assert on wall-clock timing (a watchdog's timeout, a
-loop's rate).  They carry ``@pytest.mark.exclusive``: such a test waits until no other
-integration test runs, and none starts until it ends.
+60× need about a core), the EnergyPlus runs (flat out on a core while they warm up and catch
+up) and the tests that assert on wall-clock timing (a watchdog's timeout, a loop's rate).
+They carry ``@pytest.mark.exclusive``: such a test waits until no other integration test runs,
+and none starts until it ends.
 
 A readers–writer lock over two files with ``fcntl.flock``: every integration test holds the
 *run* lock shared, an exclusive test holds it exclusively; the *turnstile* gives a waiting

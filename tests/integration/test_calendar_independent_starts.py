@@ -144,9 +144,14 @@ def test_agents_started_one_by_one_agree_on_ticks(tmp_path: Path,
             for r in followers if r["neighbour_lag"][RESTARTED] != 0 or not r["alive"][RESTARTED]]
     assert not late, f"ticks after the restart with B3 late or not alive: {late}"
     # ... and from its second tick on it has every input of the tick before (its first tick
-    # may lack the states its neighbours published before it had subscribed)
+    # may lack the states its neighbours published before it had subscribed), until the first
+    # of its neighbours ends its own --duration (B1, started 4 s after B0, may end before the
+    # restarted agent's last tick when the status checks were slow)
+    neighbours_end = min(runs[s][-1]["time_s"] for s in again[0]["neighbour_lag"])
     missing = [(r["tick"] - first, r["neighbour_lag"]) for r in again[1:]
-               if any(lag != 0 for lag in r["neighbour_lag"].values())]
+               if r["time_s"] <= neighbours_end
+               and any(lag != 0 for lag in r["neighbour_lag"].values())]
+    assert len(again) >= 3 and again[2]["time_s"] <= neighbours_end, (again, neighbours_end)
     assert not missing, f"the restarted agent's ticks with a late or missing input: {missing}"
 
 

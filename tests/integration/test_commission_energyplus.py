@@ -26,7 +26,9 @@ from leader_console.commission.fit import fit_building
 from leader_console.commission.holdout import day_span, holdout_report
 from leader_console.commission.trends import read_trends
 
-pytestmark = pytest.mark.integration
+# EnergyPlus runs flat out on a core (its warm-up and catch-up): beside a campus at 200x it
+# made a fifth of the agents' inputs late, and the campus beside it slowed its pacing
+pytestmark = [pytest.mark.integration, pytest.mark.exclusive]
 
 DAY3 = dt.date(2026, 7, 15)
 BUMPS = ["2026-07-14T14:00/30min/+1", "2026-07-15T14:00/1h/+1"]

@@ -24,7 +24,9 @@ from deploy.virtual_bms.campus import VIRTUAL_BMS, free_udp_port, ready
 from deploy.virtual_bms.clients import BacnetClient, read_float32
 from edge_agent.net.session import free_port
 
-pytestmark = pytest.mark.integration
+# EnergyPlus runs flat out on a core (its warm-up and catch-up): beside a campus at 200x it
+# made a fifth of the agents' inputs late, and the campus beside it slowed its pacing
+pytestmark = [pytest.mark.integration, pytest.mark.exclusive]
 
 SCALE = 120.0  # two campus minutes per wall second
 
@@ -92,5 +94,7 @@ def test_energyplus_building_behind_bacnet_and_modbus(tmp_path: Path) -> None:
     assert seen["dr_power"] < seen["power_own"] - 1.0, seen  # cooling sheds
     assert seen["released_effective"] == pytest.approx(seen["default"], abs=0.05)
     lag = float(log.split(" campus s behind")[0].rsplit(", ", 1)[1])
-    assert 0.0 <= lag < 60.0, log  # paced: never ahead, at most the one-minute hold behind
+    # paced: never ahead; behind by at most the one-minute hold and the compute of the step
+    # under way (0.25 wall s at most here: 30 campus s; 64 s was seen on a loaded CI host)
+    assert 0.0 <= lag < 60.0 + 0.25 * SCALE, log
     assert "EnergyPlus office_small in denver, 5 conditioned zones" in log

@@ -21,7 +21,9 @@ from deploy.energyplus.model_file import RunDays
 from deploy.energyplus.runner import RunConfig, Sample
 from deploy.energyplus.trends import COLUMNS, Bump, simulate
 
-pytestmark = pytest.mark.integration
+# EnergyPlus runs flat out on a core (its warm-up and catch-up): beside a campus at 200x it
+# made a fifth of the agents' inputs late, and the campus beside it slowed its pacing
+pytestmark = [pytest.mark.integration, pytest.mark.exclusive]
 
 DAY = dt.date(2026, 7, 15)
 BUMP_START = dt.datetime(2026, 7, 15, 20, 0, tzinfo=dt.UTC).timestamp()  # 14:00 MDT
