@@ -5,7 +5,9 @@ A leader restarted mid-event must not forget the manager's commitment (the conso
 had accepted (version and schedule) and the trajectory generator's state (ε_ref, the campus
 loop's integral correction and its metered baseline, the previous effective commitment), then
 advances the reference over the ticks it missed, open loop (no meter readings of the gap), so
-that its first reference is where the uninterrupted run's would be.
+that its first reference is where the uninterrupted run's would be.  After the event it also
+keeps the recovery leg's cap, resolved once at the event's end: a leader restarted during the
+recovery resumes that recovery.
 
 The file is ``--plant-state FILE`` + ``.leader`` (the systemd unit's StateDirectory), written
 atomically (temporary file + rename: a kill leaves the old or the new checkpoint), validated
@@ -42,6 +44,12 @@ class LeaderCheckpoint(BaseModel):
     previous_effective_kw: float | None
     # the plan's exclusions (edge_agent/core/participation.py); none in an older checkpoint
     exclusions: tuple[Exclusion, ...] = ()
+    # the recovery leg's cap, resolved once when the event ended (edge_agent/core/recovery.py):
+    # a leader restarted during the recovery resumes that recovery, not one planned anew
+    # from the comfort index of its restart (None: not resolved yet, or an older checkpoint)
+    recovery_cap_kw: float | None = None
+    recovery_start_comfort_index: float | None = None
+    recovery_impossible: bool = False
 
 
 def capture(generator: TrajectoryGenerator, plan_version: int, campus_time_s: float, digest: str,
@@ -52,7 +60,10 @@ def capture(generator: TrajectoryGenerator, plan_version: int, campus_time_s: fl
         campus_time_s=campus_time_s, comfort_index=float(generator.comfort_index),
         correction_kw=float(loop.correction_kw), baseline_power_kw=loop.baseline_power_kw,
         baseline_ambient=float(loop.baseline_ambient),
-        previous_effective_kw=generator._previous_effective, exclusions=exclusions)
+        previous_effective_kw=generator._previous_effective, exclusions=exclusions,
+        recovery_cap_kw=generator.recovery.cap_kw,
+        recovery_start_comfort_index=generator.recovery.start_comfort_index,
+        recovery_impossible=generator.recovery.impossible)
 
 
 def resume(generator: TrajectoryGenerator, checkpoint: LeaderCheckpoint, next_tick_s: float,
@@ -65,6 +76,9 @@ def resume(generator: TrajectoryGenerator, checkpoint: LeaderCheckpoint, next_ti
     generator.loop.baseline_power_kw = checkpoint.baseline_power_kw
     generator.loop.baseline_ambient = checkpoint.baseline_ambient
     generator._previous_effective = checkpoint.previous_effective_kw
+    generator.recovery.cap_kw = checkpoint.recovery_cap_kw
+    generator.recovery.start_comfort_index = checkpoint.recovery_start_comfort_index
+    generator.recovery.impossible = checkpoint.recovery_impossible
     missed = max(0, math.ceil((next_tick_s - checkpoint.campus_time_s) / step_s - 1e-9) - 1)
     for j in range(1, missed + 1):
         generator.reference(checkpoint.campus_time_s + j * step_s)
