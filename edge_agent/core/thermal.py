@@ -206,9 +206,12 @@ class TemperatureSensor:
     noise: float = 0.0
     quantization: float = 0.0
 
-    def read(self, temperature: FloatArray, rng: np.random.Generator) -> FloatArray:
+    def read(self, temperature: FloatArray, rng: np.random.Generator | None) -> FloatArray:
+        """``rng``: the noise's generator (None only for a noiseless sensor)."""
+        if self.noise > 0 and rng is None:
+            raise ValueError("a noisy sensor needs a random generator")
         reading = temperature + self.noise * rng.standard_normal(temperature.shape) \
-            if self.noise > 0 else temperature.copy()
+            if self.noise > 0 and rng is not None else temperature.copy()
         if self.quantization > 0:
             reading = np.round(reading / self.quantization) * self.quantization
         return reading

@@ -46,7 +46,10 @@ class SimulatedPlant:
         self.params = params
         self.ambient = ambient
         self.sensor = sensor
-        self.rng = np.random.default_rng(seed)
+        # the sensor noise's generator, made at the first noisy reading: numpy.random costs
+        # an agent 2.6 MB, and most sensors are noiseless (the same draws either way)
+        self._seed = seed
+        self._rng: np.random.Generator | None = None
         self.plant = ThermalPlant.at_setpoint(params, float(ambient(initial_time_s)))
         self.time_s = initial_time_s  # the campus time the plant's state refers to
         self.state_file = state_file
@@ -91,9 +94,14 @@ class SimulatedPlant:
             self.plant.step(hold, self.ambient(self.time_s + 0.5 * step), step)
             self.time_s += step
 
+    def _noise_generator(self) -> np.random.Generator | None:
+        if self.sensor.noise > 0 and self._rng is None:
+            self._rng = np.random.default_rng(self._seed)
+        return self._rng
+
     def read(self, campus_time_s: float) -> Measurement:
         self._advance_to(campus_time_s)
-        measured = self.sensor.read(self.plant.temperature, self.rng)
+        measured = self.sensor.read(self.plant.temperature, self._noise_generator())
         return Measurement(temperature_c=float(measured[0]), power_kw=float(self.plant.power[0]),
                            ambient_c=float(self.ambient(campus_time_s)))
 
