@@ -35,3 +35,23 @@ def test_each_library_comes_with_its_flag() -> None:
     assert loaded_after("import edge_agent.dashboard_feed") == {"rerun", "pyarrow"}  # its own
     assert loaded_after("import edge_agent.bms.open_plant") == {"bacpypes3", "pymodbus"}
     assert loaded_after("import edge_agent.net.metrics") == {"prometheus_client"}
+
+
+def test_a_noiseless_simulated_building_loads_no_random_generator() -> None:
+    """numpy.random (2.6 MB of an agent) comes only with a noisy sensor."""
+    code = """
+import sys
+from edge_agent.config.campus import load_campus
+from edge_agent.core.thermal import AmbientProfile, BuildingParameters, TemperatureSensor
+from edge_agent.plant.simulated import SimulatedPlant
+campus = load_campus()
+params = BuildingParameters.from_config(campus.buildings).subset([1])
+for noise in (0.0, 0.05):
+    plant = SimulatedPlant(params, AmbientProfile.of_campus(campus), TemperatureSensor(noise),
+                           initial_time_s=0.0)
+    plant.read(60.0)
+    print(noise, "numpy.random" in sys.modules)
+"""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True, cwd=ROOT, timeout=120)
+    assert done.stdout.split() == ["0.0", "False", "0.05", "True"], done.stdout + done.stderr
