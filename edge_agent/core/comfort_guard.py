@@ -18,12 +18,16 @@ class ComfortGuard:
         self.high = model.setpoint + model.tolerance
         self.low = model.setpoint - model.tolerance
         self.margin = model.guard
+        self._trip_high, self._trip_low = self.high + self.margin, self.low - self.margin
         self.state = np.zeros(len(model), dtype=np.int8)
 
     def update(self, temperature: FloatArray) -> NDArray[np.int8]:
         state = self.state
-        state = np.where(temperature > self.high + self.margin, 1, state)
-        state = np.where(temperature < self.low - self.margin, -1, state)
+        hot, cold = temperature > self._trip_high, temperature < self._trip_low
+        if not (hot.any() or cold.any() or state.any()):
+            return state  # nobody guarded and nobody trips (nearly every tick): all 0 still
+        state = np.where(hot, 1, state)
+        state = np.where(cold, -1, state)
         state = np.where((state == 1) & (temperature <= self.high), 0, state)
         state = np.where((state == -1) & (temperature >= self.low), 0, state)
         self.state = state.astype(np.int8)

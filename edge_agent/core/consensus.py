@@ -10,6 +10,7 @@ saves and resumes from (docs/design.md, "One implementation, two hosts").
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,8 +21,8 @@ from edge_agent.core.arrays import FloatArray
 from edge_agent.core.comfort_guard import ComfortGuard
 from edge_agent.core.controller import (
     ControllerGains,
+    ImplicitControl,
     control_explicit,
-    control_implicit,
     saturate,
 )
 from edge_agent.core.finite import LastFinite, all_finite
@@ -119,8 +120,10 @@ class ConsensusCore:
         self.observer = ObserverGains.levant(share * bound, control.observer_k1,
                                              control.observer_k2)
         self._sta = sta_implicit if mode.discretization == "implicit" else sta_explicit
-        self._control = control_implicit if mode.discretization == "implicit" \
-            else control_explicit
+        gains, a, h = self.controller, model.a, control.step
+        self._control: Callable[[FloatArray], FloatArray] = ImplicitControl(gains, a, h) \
+            if mode.discretization == "implicit" \
+            else lambda estimate: control_explicit(gains, estimate, a, h)
         self.power_observer = PowerObserver(model, control.step,
                                             control.meter_observer_time_constant,
                                             sensor_quantization)
@@ -215,7 +218,8 @@ class ConsensusCore:
                             self.model.ramp_limit)
             ramp = np.where(not_following, back, ramp)
         guard = self.guard.update(temperature)
-        ramp = np.where(guard != 0, guard * self.model.ramp_limit, ramp)
+        if guard.any():
+            ramp = np.where(guard != 0, guard * self.model.ramp_limit, ramp)
 
         self.previous_power = power
         self.started = True
@@ -279,7 +283,7 @@ class ConsensusCore:
         """eq. (13)–(15) on the current δ̂, plus (modes with ``feedforward``, beyond the paper)
         the neighbours' mean input effect: u_ff = (Σ a_ij b_j u_j + p_i b_0 u_ref)/(d_i b_i),
         which removes the per-hop lag of following a ramping leader."""
-        v = self._control(self.controller, self.estimate, self._a, self.step_s)
+        v = self._control(self.estimate)
         if self.mode.feedforward:
             v = v + edges.neighbour_sum(neighbours[:, INPUT_EFFECT], plan.input_effect) / (
                 edges.degree * self._b)

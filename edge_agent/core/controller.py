@@ -59,10 +59,22 @@ def control_implicit(gains: ControllerGains, estimate: FloatArray, a: FloatArray
                      ) -> FloatArray:
     """eq. (14) with the implicit selection of sgn(Kδ̂), s = clip(σ_free/(h k2 ρ), −1, 1) for
     the predicted σ⁺ (docs/design.md, "Beyond the paper", item 1); not saturated."""
-    sigma = sliding_variable(gains, estimate)
-    k2 = gains.normalized_rate_gain
-    free = (1.0 - step * k2) * sigma + step * (gains.gain[:, 0] + gains.gain[:, 1] * a) \
-        * estimate[:, 1]
-    width = step * k2 * gains.switching
-    selection = np.minimum(np.maximum(free / np.where(width > 0, width, 1.0), -1.0), 1.0)
-    return -sigma - gains.switching * selection
+    return ImplicitControl(gains, a, step)(estimate)
+
+
+class ImplicitControl:
+    """:func:`control_implicit` with its constant terms computed once, for a step loop."""
+
+    def __init__(self, gains: ControllerGains, a: FloatArray, step: float) -> None:
+        k2 = gains.normalized_rate_gain
+        self.gains = gains
+        self._keep = 1.0 - step * k2
+        self._drift = step * (gains.gain[:, 0] + gains.gain[:, 1] * a)
+        width = step * k2 * gains.switching
+        self._width = np.where(width > 0, width, 1.0)
+
+    def __call__(self, estimate: FloatArray) -> FloatArray:
+        sigma = sliding_variable(self.gains, estimate)
+        free = self._keep * sigma + self._drift * estimate[:, 1]
+        selection = np.minimum(np.maximum(free / self._width, -1.0), 1.0)
+        return -sigma - self.gains.switching * selection

@@ -24,6 +24,7 @@ class PowerObserver:
                  sensor_quantization: float = 0.0) -> None:
         """``sensor_quantization``: the temperature sensors' resolution [°C]."""
         self.model = model
+        self._a, self._b = model.a, model.b  # eq. (4)'s coefficients (properties: once here)
         self.step_s = step_s
         omega = 1.0 / time_constant_s
         self.gains = (2.0 * omega, omega * omega)
@@ -44,8 +45,8 @@ class PowerObserver:
     def update(self, comfort: FloatArray, power: FloatArray, ambient: FloatArray | float
                ) -> tuple[FloatArray, FloatArray]:
         """One control period; returns (ε̂, ξ̂)."""
-        a = self.model.a
-        known = self.model.b * power + self.model.r(ambient)
+        a = self._a
+        known = self._b * power + self.model.r(ambient)
         if not self.started:
             self.comfort_estimate = comfort.copy()
             self.bias = -(a * comfort + known)
@@ -71,5 +72,4 @@ class PowerObserver:
 
     def counterfactual_power(self, ambient: FloatArray | float) -> FloatArray:
         """Power that holds the setpoint as the observer sees it: ξ̂ = 0 at ε = ½."""
-        model = self.model
-        return np.asarray(-(model.a * 0.5 + model.r(ambient) + self.bias) / model.b)
+        return np.asarray(-(self._a * 0.5 + self.model.r(ambient) + self.bias) / self._b)

@@ -103,6 +103,7 @@ class TrajectoryGenerator:
         self.settle_s = settle_s
         self.comfort_index = 0.5
         self.loop = CampusLoopState()
+        self._drawn_cache: tuple[float, FloatArray] | None = None
         self._previous_effective: float | None = None
         self._previous_outside_kw = 0.0
         self._rate = 0.0  # ξ_ref of the last reference
@@ -152,7 +153,7 @@ class TrajectoryGenerator:
         # a building at its rated power draws no more as it gets warmer (saturation.py)
         drawn = self._model.drawn_without_dr
         baseline = loop.baseline_power_kw + float(np.sum(drawn(ambient)
-                                                         - drawn(loop.baseline_ambient)))
+                                                         - self._drawn_at(loop.baseline_ambient)))
         delivered = baseline - campus_meter_kw
         change = self.schedule.changes[self.schedule.change_index(t)]
         settling = t < change.time_s + change.ramp_s + self.settle_s
@@ -163,6 +164,13 @@ class TrajectoryGenerator:
             loop.correction_kw += self.step_s * (commitment - delivered) / self.loop_time_constant
             bound = self.loop_authority * abs(commitment)
             loop.correction_kw = min(max(loop.correction_kw, -bound), bound)
+
+    def _drawn_at(self, ambient: float) -> FloatArray:
+        """drawn_without_dr at the baseline's ambient, computed when it changes (it is fixed
+        from the event's start on: one (n,) evaluation less per tick)."""
+        if self._drawn_cache is None or self._drawn_cache[0] != ambient:
+            self._drawn_cache = (ambient, self._model.drawn_without_dr(ambient))
+        return self._drawn_cache[1]
 
     def _update_participation(self, ambient: float | None) -> bool:
         """Who follows after this ambient reading (None: no reading, hold); whether it

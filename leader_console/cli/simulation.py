@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -164,8 +165,9 @@ def run_simulate(args: argparse.Namespace) -> int:
         ambient = float(campus.ambient(schedule.start_s))
         factor = float(campus.params.counterfactual_power(ambient).sum()
                        / reference.params.counterfactual_power(ambient).sum())
-        ceiling = feasibility(schedule.scaled(factor), campus.params, campus.leader,
-                              campus.ambient).ceiling_kw
+        scaled = feasibility(schedule.scaled(factor), campus.params, campus.leader,
+                             campus.ambient, edges=(campus.graph.source, campus.graph.target))
+        ceiling = scaled.ceiling_kw
         if schedule.peak_kw * factor > ceiling:  # random campuses are often less flexible
             factor = 0.8 * ceiling / schedule.peak_kw
             description += " (scaled to 80 % of this campus's ceiling"
@@ -173,10 +175,13 @@ def run_simulate(args: argparse.Namespace) -> int:
             description += " (scaled with the campus baseline"
         schedule = schedule.scaled(factor)
         description += f", ×{factor:.3g}, {args.synthetic} buildings)"
+        # the ceiling is that of the schedule's shape, whatever its scale (feasibility's unit
+        # trajectory): the check of the scaled schedule needs no second pass over a district
+        check = replace(scaled, peak_kw=schedule.peak_kw, feasible=schedule.peak_kw <= ceiling)
     else:
         campus = Campus.from_config(config)
-    check = feasibility(schedule, campus.params, campus.leader, campus.ambient,
-                        edges=(campus.graph.source, campus.graph.target))
+        check = feasibility(schedule, campus.params, campus.leader, campus.ambient,
+                            edges=(campus.graph.source, campus.graph.target))
     if not check.feasible and not args.allow_infeasible:
         note = f"; {check.saturation_note()}" if check.saturated else ""
         print(f"leader-console: infeasible commitment: {schedule.peak_kw:g} kW exceeds the "

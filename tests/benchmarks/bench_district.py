@@ -46,6 +46,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from installed import as_installed
+
 ROOT = Path(__file__).resolve().parents[2]
 PY = sys.executable
 TARGETS = {10_000: (5.0, 1.0), 100_000: (60.0, 4.0)}  # wall s, peak GB
@@ -287,6 +289,7 @@ def main() -> int:
         if not args.no_baseline:
             baseline = args.baseline_src or export_main(Path(scratch))
             print(f"  baseline: {'main (git archive)' if args.baseline_src is None else baseline}")
+        as_installed(ROOT, *([baseline] if baseline is not None else []))
         if not args.skip_district:
             district_table(sizes, ROOT, baseline, args.baseline_max, args.memory_cap_gb,
                            args.repeat)

@@ -19,17 +19,12 @@ publishes at the next tick), and its RSS after 100 ticks (all of them running to
 time scale 25, the RSS read from /proc).  Ratios against the floor are of this run.  No
 assertions: a report (issue 23's targets are printed beside the figures).
 
-Every process runs as installed: from compiled bytecode.  ``pip install`` compiles a wheel's
-modules, and a host's systemd units do not set ``PYTHONDONTWRITEBYTECODE``; a shell that sets
-it (this sandbox does) would have every process compile the project's ~60 modules from source
-at each start (the agent's import took 0.33 s so against 0.26 s, and 0.6 MB more).  So the
-project's bytecode is compiled first and the children run without that variable.
+Every process runs as installed, from compiled bytecode (tests/benchmarks/installed.py).
 """
 
 from __future__ import annotations
 
 import argparse
-import compileall
 import os
 import statistics
 import subprocess
@@ -41,6 +36,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import zenoh
+from installed import as_installed
 
 from deploy.launch import Launcher, wait_ready
 from deploy.router_mesh import RouterMesh
@@ -86,13 +82,6 @@ def rss_mb(pid: int) -> tuple[float, float]:
     fields = dict(line.split(":", 1) for line in
                   Path(f"/proc/{pid}/status").read_text().splitlines() if ":" in line)
     return (int(fields["VmRSS"].split()[0]) / 1024, int(fields["VmHWM"].split()[0]) / 1024)
-
-
-def as_installed() -> None:
-    """Compile the project's bytecode and let the children use it (see the module's doc)."""
-    os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
-    for package in ("edge_agent", "leader_console", "deploy"):
-        compileall.compile_dir(ROOT / package, quiet=1)
 
 
 def import_time(module: str, repeat: int) -> float:
@@ -207,7 +196,7 @@ def main() -> int:
     campus = load_campus()
     print(f"host: {os.cpu_count()} cores, python {sys.version.split()[0]}, load "
           f"{os.getloadavg()[0]:.1f}; logs in {base}")
-    as_installed()
+    as_installed(ROOT)
     imports = {v: import_time(m, args.repeat) for v, m in MODULES.items()}
     mesh = RouterMesh.on_loopback(1)
     endpoint = mesh.endpoints[0]

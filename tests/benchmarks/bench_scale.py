@@ -38,6 +38,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 
+from installed import as_installed  # noqa: E402
+
 from deploy.netns_lab import NetnsLab  # noqa: E402
 from edge_agent.cli.lifecycle import stop_by_pid  # noqa: E402
 from edge_agent.config.campus import DEFAULT_CAMPUS, load_campus  # noqa: E402
@@ -144,6 +146,7 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--keep", type=Path, metavar="DIR")
     args = parser.parse_args()
+    as_installed(ROOT)  # the agents run from bytecode, as installed
     work = args.keep or Path(tempfile.mkdtemp(prefix="bench-scale-"))
     work.mkdir(parents=True, exist_ok=True)
     campus = synthetic_campus(args.agents, seed=args.seed)
