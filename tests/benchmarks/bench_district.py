@@ -14,10 +14,11 @@ Two tables, side by side in one run:
 
 1. District: this tree's code (streamed KPIs: no --plot/--rrd) against the baseline, the code
    of ``--baseline-src`` (default: main's code, exported with ``git archive`` into a temporary
-   directory), which keeps every (T, n) history.  ``--history full`` of this tree would not be
-   an honest baseline: it also plans the recovery once, and its step loop is faster.  The
-   baseline is not run above ``--baseline-max`` buildings (its histories do not fit: the
-   reason is printed).
+   directory; give an older checkout to compare with it).  The code before issue 23 kept
+   every (T, n) history, so the baseline is not run above ``--baseline-max`` buildings (such
+   histories do not fit: the reason is printed; raise it for a baseline that streams too).
+   ``--history full`` of this tree would not be an honest baseline: it also plans the
+   recovery once, and its step loop is faster.
 2. Recovery overhead: the same command with and without ``--no-recovery`` at 6 buildings (the
    campus file) and 1,000, for this tree and the baseline.  The recovery simulates the
    campus's return to comfort, ~2 h more than the run without it (the steps column), so the
@@ -142,10 +143,10 @@ def district_table(sizes: list[int], src: Path, baseline: Path | None, baseline_
             old = best(baseline, ["--synthetic", str(n)], cap_gb, repeat)
         elif baseline is not None:
             need = BASELINE_PEAK_GB_PER_BUILDING * n
-            notes.append(f"baseline at {n}: not run: it keeps every (T, n) history, a peak "
-                         f"of ~{need:.0f} GB ({BASELINE_PEAK_GB_PER_BUILDING * 1e4:.1f} GB "
-                         "per 10,000 buildings, issue 23's measure), above the "
-                         f"{cap_gb:g} GB cap / --baseline-max {baseline_max}")
+            notes.append(f"baseline at {n}: not run (--baseline-max {baseline_max}): code "
+                         f"that keeps every (T, n) history would peak at ~{need:.0f} GB "
+                         f"({BASELINE_PEAK_GB_PER_BUILDING * 1e4:.1f} GB per 10,000 buildings, "
+                         f"issue 23's measure), above the {cap_gb:g} GB cap")
         for case, who in ((new, "this tree"), (old, "baseline")):
             if case is not None and not case.ok:
                 notes.append(f"{who} at {n}: {case.note}")
