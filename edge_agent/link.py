@@ -23,6 +23,7 @@ from edge_agent.core.participation import Exclusions
 from edge_agent.core.schedule import CommitmentSchedule
 from edge_agent.inbox import TickInbox
 from edge_agent.net import keys
+from edge_agent.net.liveliness import LivelinessTable
 from edge_agent.net.plan_channel import declare_accepted_queryable, declare_plan_subscriber
 from edge_agent.net.wire import (
     AcceptedPlan,
@@ -72,9 +73,9 @@ class AgentLink:
         self.participation: Participation | None = None
         self.leader_id = leader_id
         self._declared: list[Any] = []
-        # the sessions of each in-neighbour that hold a liveliness token (None: none heard of
-        # yet, so assumed held); replaced whole by the callbacks, read by the control thread
-        self._tokens: dict[str, frozenset[str] | None] = {s: None for s in self.neighbours}
+        # which in-neighbours hold a liveliness token (edge_agent/net/liveliness.py), written
+        # by the callbacks, read by the control thread
+        self._liveliness = LivelinessTable()
 
     # --- callbacks -----------------------------------------------------------------------
     def _on_state(self, expected: str, key: str) -> Any:
@@ -131,23 +132,18 @@ class AgentLink:
 
     def _on_alive(self, source: str) -> Any:
         def callback(sample: zenoh.Sample) -> None:
-            session = keys.session_of(str(sample.key_expr))
-            if session is None:
+            change = self._liveliness.apply(str(sample.key_expr),
+                                            sample.kind == zenoh.SampleKind.PUT)
+            if change is None or change.building != source:
                 return
-            before = self._tokens.get(source)
-            held = before or frozenset()
-            held = held | {session} if sample.kind == zenoh.SampleKind.PUT else held - {session}
-            self._tokens[source] = held
-            if (before is None or bool(before)) != bool(held):
-                self.log.warning("neighbour %s %s", source, "is back" if held else
+            if (change.was is None or change.was) != change.now:
+                self.log.warning("neighbour %s %s", source, "is back" if change.now else
                                  "lost its liveliness token")
         return callback
 
     def _token_held(self, source: str) -> bool:
-        """Any session of ``source`` holds its token (a restarted agent's new session counts
-        even if the old session's DELETE arrives after the new PUT)."""
-        held = self._tokens.get(source)
-        return held is None or bool(held)
+        """Any session of ``source`` holds its token; one never heard of yet is assumed to."""
+        return self._liveliness.alive(source) is not False
 
     def _answer_accepted(self) -> bytes | None:
         accepted = self._accepted  # one reference, replaced whole by the control thread

@@ -26,6 +26,7 @@ from edge_agent.config.digest import campus_digest
 from edge_agent.core.thermal import AmbientProfile
 from edge_agent.core.weather import LiveReading, WeatherSource
 from edge_agent.net import keys
+from edge_agent.net.liveliness import LivelinessTable
 from edge_agent.net.session import ZenohOptions, close_session, open_session
 from edge_agent.net.wire import BuildingState, CampusMeter, Decoder
 
@@ -80,7 +81,7 @@ class CampusLink:
         self.view = CampusView()
         self._state_listeners: list[StateListener] = []
         self._meter_listeners: list[MeterListener] = []
-        self._tokens: dict[str, set[str]] = {}  # building → its sessions holding a token
+        self._liveliness = LivelinessTable()  # who holds a token (edge_agent/net/liveliness.py)
         name = campus.name
         self._subs: list[Any] = [
             session.declare_subscriber(keys.all_building_state(name), self._on_state),
@@ -116,20 +117,15 @@ class CampusLink:
             listener(message)
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
-        key = str(sample.key_expr)
-        building, session = keys.building_of(key), keys.session_of(key)
-        if building is None or session is None:
-            return
-        with self.view.lock:  # alive while any of its sessions holds a token (keys.py)
-            held = self._tokens.setdefault(building, set())
-            if sample.kind == zenoh.SampleKind.PUT:
-                held.add(session)
+        with self.view.lock:
+            change = self._liveliness.apply(str(sample.key_expr),
+                                            sample.kind == zenoh.SampleKind.PUT)
+            if change is None:
+                return
+            if change.now:
+                self.view.alive.add(change.building)
             else:
-                held.discard(session)
-            if held:
-                self.view.alive.add(building)
-            else:
-                self.view.alive.discard(building)
+                self.view.alive.discard(change.building)
 
     def wait_for_states(self, timeout_s: float, buildings: list[str] | None = None) -> bool:
         """Until a state from each of ``buildings`` (default: the leader) has arrived."""
