@@ -2,7 +2,7 @@
 
 ``simulate(..., history="kpis")`` hands every step to a :class:`KpiStream` instead of keeping
 (T, n) histories.  The stream buffers a chunk of samples (at most ``CHUNK_ELEMENTS`` per
-series, two steps for 100,000 buildings) and reduces each full chunk, vectorized over its
+series, a few steps for 100,000 buildings) and reduces each full chunk, vectorized over its
 samples and buildings, to the totals of :class:`~leader_console.simulation.kpi.EventTotals`:
 per-building sums and maxima, scalar maxima, and the (T,) campus series.  Memory is then
 O(chunk·n + T) instead of O(T·n).
@@ -35,11 +35,10 @@ from leader_console.simulation.kpi import (
 from leader_console.simulation.rebound import RecoveryTotals, first_back, pre_event_window
 from leader_console.simulation.true_consensus import ConsensusError
 
-# floats buffered per (T, n) series: 2 MiB each, 26 samples of 10,000 buildings (measured in
-# one run at 10,000 buildings, the whole simulation: 256 KiB chunks took 1.07-1.10× as long,
-# their per-chunk overhead, and 8 MiB 1.07×, out of the cache); a district of 100,000
-# buildings is reduced two steps at a time
-CHUNK_ELEMENTS = 1 << 18
+# floats buffered per (T, n) series: 256 KiB each, so that a chunk's reductions run in the
+# cache (measured at 10,000 buildings: 1 MiB chunks cost 1.3× as much, and 2 MiB chunks as
+# much, ±5 %, in one run this round); a district of 100,000 buildings is reduced step by step
+CHUNK_ELEMENTS = 1 << 16
 
 
 class KpiStream:
@@ -218,15 +217,12 @@ class KpiStream:
     def _count_reversals(self, ramp: FloatArray) -> None:
         """kpi.sign_reversals over the chunks: each non-zero sign against the previous
         non-zero one of the same building (carried over from the last chunk)."""
-        signs = np.sign(ramp)  # (m, n)
-        # the row of each building's newest non-zero sign up to each row (−1: none in the chunk)
-        rows = np.arange(len(signs))[:, None]
-        newest = np.maximum.accumulate(np.where(signs != 0.0, rows, -1), axis=0)
-        held = np.where(newest >= 0, np.take_along_axis(signs, np.maximum(newest, 0), axis=0),
-                        self._last_sign)
-        before = np.vstack([self._last_sign, held[:-1]])  # the last non-zero sign before each row
-        self.reversals += np.sum(signs * before < 0.0, axis=0)  # −1·+1: a flip; a zero: none
-        self._last_sign = held[-1]
+        last = self._last_sign
+        for row in ramp:
+            signs = np.sign(row)
+            self.reversals += signs * last < 0.0  # −1·+1: a flip; a zero on either side: none
+            last = np.where(signs != 0.0, signs, last)
+        self._last_sign = last
 
     def _settled(self, lo: int, hi: int, power: FloatArray, comfort: FloatArray) -> None:
         mask = self.settled[lo:hi]
