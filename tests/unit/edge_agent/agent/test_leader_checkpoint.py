@@ -31,7 +31,7 @@ def _generator(campus_loop: bool, recover_by_s: float | None = None) -> Trajecto
 
 
 # ticks (from 15:50, 5 s each) of the kill (the checkpoint after the tick before) and restart:
-# mid-event (16:15–16:18), and during the recovery after the event's end at 17:00 (17:20–17:25)
+# mid-event (16:15–16:18), and in the recovery after the ramp to zero at 17:00 (17:18–17:23)
 MID_EVENT, IN_RECOVERY = (300, 340), (1060, 1120)
 
 
