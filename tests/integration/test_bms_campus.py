@@ -277,17 +277,19 @@ SHED_CHECK = at("16:10")
 
 
 async def _heartbeat_states(clock: CampusClock, ports: dict[str, int]) -> dict[str, Any]:
-    """At SHED_CHECK, per building: the setpoint's slot 10 and its heartbeat twice, 0.3 s
-    (3–4 ticks at 60x) apart."""
+    """At SHED_CHECK, per building: the setpoint's slot 10 and its heartbeat six times, at
+    uneven spacings (0.05–0.13 s and a read's own time, about 1–2 ticks at 60x): a binary
+    heartbeat toggles once a tick, and reads an even number of ticks apart see the same value
+    (four reads 0.1 s apart all read "inactive" once, on a loaded host)."""
     await _sleep_until(clock, SHED_CHECK)
     seen: dict[str, Any] = {}
     async with BacnetClient(free_udp_port()) as c:
         for building, port in ports.items():
             beat = "binary-value,2" if HEARTBEATS[building] == "binary" else "analog-value,2"
             values = []
-            for _ in range(4):
+            for pause in (0.05, 0.11, 0.07, 0.13, 0.09, 0.0):
                 values.append(str(await c.read(port, beat)))
-                await asyncio.sleep(0.1)
+                await asyncio.sleep(pause)
             commandable = HEARTBEATS[building] != "plain"
             seen[building] = {"setpoint": (await c.priority_array(port))[9], "beats": values,
                               "beat_slot": (await c.priority_array(port, beat))[9]
