@@ -67,9 +67,9 @@ def _share_the_machine(request: pytest.FixtureRequest) -> Iterator[None]:
 # free worker) the longest start first, so that the two workers end together
 # (longest-processing-time first); a file not listed counts as 10 s.
 FILE_S = {
-    "test_bms_campus.py": 300, "test_openadr.py": 205, "test_hosts_leader_restart.py": 100,
+    "test_bms_campus.py": 300, "test_openadr.py": 205, "test_hosts_leader_restart.py": 170,
     "test_hosts_portfolio.py": 72,
-    "test_console_campus.py": 88, "test_fault_campus.py": 190, "test_agent_campus.py": 83,
+    "test_console_campus.py": 88, "test_fault_campus.py": 190, "test_agent_campus.py": 150,
     "test_hosts_router_failover.py": 82, "test_hosts_try_multihost.py": 230,
     "test_dashboard_campus.py": 110, "test_hosts_campus_and_clock.py": 56,
     "test_fault_fuzz.py": 55, "test_wheel_install.py": 120, "test_openadr3.py": 72,

@@ -20,7 +20,10 @@ from edge_agent.net.session import free_port
 
 pytestmark = pytest.mark.integration
 
-TIME_SCALE = 200.0  # Scenario A (6600 campus s, 1320 ticks of 5 s) in about 33 s
+# Scenario A (6600 campus s, 1320 ticks of 5 s) in about 66 s: a 50 ms period.  At 200x
+# (25 ms) six agents beside another campus test on the 2-core CI machine were late for a
+# fifth of their inputs (19.6 % in a full two-worker run), and more across namespaces
+TIME_SCALE = 100.0
 
 
 def check_agreement(result: dict[str, float]) -> None:
@@ -31,7 +34,7 @@ def check_agreement(result: dict[str, float]) -> None:
     assert result["max_consensus_gap"] < 0.005, result
     assert result["max_consensus_gap"] < result["max_consensus_gap_simulator"] + 1e-3, result
     # late messages happen on a loaded 2-core VM at 25 ms periods, but must stay rare
-    # (10.5 % seen once in a full two-worker run: the bound is 15 %)
+    # (at 200x: 10.5 % and 19.6 % seen in full two-worker runs; at 100x the bound is 15 %)
     assert result["stale_inputs"] < 0.15 * result["ticks"] * 6, result
 
 

@@ -38,13 +38,15 @@ pytestmark = pytest.mark.integration
 T16 = at("16:00")
 SCENARIO_A = scenario_schedule("A")
 # the restart itself takes seconds of wall time (a Python process starting on a loaded 2-core
-# VM: 3-7 s; under systemd RestartSec=2 s more), which the campus clock multiplies: at 20× a
-# 5 s restart is 100 campus s without a leader, its followers isolated meanwhile
-SCALE = 20.0
+# VM: 0.5-4 s; under systemd RestartSec=2 s more), which the campus clock multiplies, and the
+# followers it isolates meanwhile ramp back to baseline and then ramp in again, so the shortfall
+# grows with the square of the outage: at 20x a 4 s restart in a full CI run cost 3.3 % of the
+# plateau; at 10x it is 40 campus s without a leader, about 0.6 %
+SCALE = 10.0
 # the campus window (CI budget): the clock starts 2 min before the event, the leader is killed
-# 2 min into the plateau, the late console asks at 16:18 (its revision ramps over the
-# default 5 min) and the run ends at 16:26
-START_S, KILL_S, LATE_CONSOLE_S, END_S = T16 - 120.0, T16 + 420.0, T16 + 1080.0, T16 + 1560.0
+# 2 min into the plateau, the late console asks at 16:15 (its revision ramps over the
+# default 5 min) and the run ends at 16:23
+START_S, KILL_S, LATE_CONSOLE_S, END_S = T16 - 120.0, T16 + 420.0, T16 + 900.0, T16 + 1380.0
 PLATEAU_S = T16 + 300.0  # Scenario A's ramp has ended
 
 
