@@ -176,6 +176,7 @@ class LeaderReference:
         meter_lag: int | None = None
         not_following: dict[int, float] | None = None
         rejoining: dict[int, float] | None = None
+        unheard: list[int] = []
         stale = 0
         if self.campus_loop:
             meter = self.link.meter_inbox.collect(k, deadline, stop)["meter"]
@@ -184,12 +185,14 @@ class LeaderReference:
                 not_following, rejoining = (
                     {self._index[b]: p for b, p in listed.items() if b in self._index}
                     for listed in (meter.not_following, meter.rejoining))
+                unheard = [self._index[b] for b in meter.unheard if b in self._index]
                 if meter_lag != 0 or not meter.complete:
                     stale += 1
             else:
                 stale += 1
         plan = self.generator.reference(t, campus_meter_kw=meter_kw, ambient=ambient,
-                                        not_following=not_following, rejoining=rejoining)
+                                        not_following=not_following, rejoining=rejoining,
+                                        unheard=unheard)
         self._log_outside(t)
         self._log_participation(t, ambient)
         if self.checkpoint is not None:

@@ -83,7 +83,8 @@ FILE_S = {
     "test_dashboard.py": 10, "test_hosts_sd_notify.py": 10, "test_meter_history.py": 7,
     "test_console_cli.py": 4, "test_exclude_campus.py": 86, "test_exclude_bms.py": 61,
     "test_commission_energyplus.py": 26, "test_bms_discover.py": 25, "test_district_kpis.py": 12,
-    "test_isolation_reported.py": 15, "test_energyplus_run.py": 18, "test_energyplus_bms.py": 18,
+    "test_isolation_reported.py": 15,
+    "test_silent_campus.py": 65, "test_energyplus_run.py": 18, "test_energyplus_bms.py": 18,
 }
 # Light integration tests: one process (or a client and its server) that needs at most one
 # core, asserts no wall-clock timing and starts no campus.  Like the unit tests they run

@@ -241,8 +241,10 @@ class RunningCampus:
                  connect_args: Callable[[str], list[str]],
                  agent_args: Callable[[str], list[str]] = lambda _: [],
                  env_for: Callable[[str], dict[str, str] | None] = lambda _: None,
-                 mode: str | None = None, warmup_s: float = 15.0, prefix: str = "") -> None:
-        """``prefix``: of every process's name (several campuses in one test)."""
+                 mode: str | None = None, warmup_s: float = 15.0, prefix: str = "",
+                 absent: Collection[str] = ()) -> None:
+        """``prefix``: of every process's name (several campuses in one test); ``absent``:
+        buildings whose agent is not started."""
         from edge_agent.clock.campus_clock import CampusClock
         from edge_agent.core.modes import DEFAULT_MODE
 
@@ -261,7 +263,8 @@ class RunningCampus:
                                 *agent_args(b)]
         self.env_for, self.prefix = env_for, prefix
         for name in ["meter", *campus.ids]:
-            self.start(name, name)
+            if name not in absent:
+                self.start(name, name)
 
     def start(self, name: str, as_name: str) -> None:
         import os

@@ -92,7 +92,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         meter = CampusMeterProcess(campus.name, campus.ids, campus.control.step, clock, session,
                                    args.wait_fraction, log, campus_digest(campus),
                                    on_tick=notifier.watchdog,
-                                   metrics=None if metrics is None else metrics.for_meter())
+                                   metrics=None if metrics is None else metrics.for_meter(),
+                                   leader=campus.leader, calendar=campus.calendar)
         meter.history = history
         meter.run(stop, args.duration)
     return run_service(log, body)

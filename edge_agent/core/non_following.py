@@ -5,12 +5,13 @@ cannot trust) says so in its power reading, and the campus meter lists it with i
 power.  The leader then sums S_a, S_b over the buildings that still follow and takes what each
 non-follower j still delivers, D_j, off their commitment, ξ0 = (R_eff − Σ D_j − S_a'(ε0 − ½))/S_b';
 a building that follows again is summed once its D_j is back at its share (docs/design.md,
-"Beyond the paper", item 10).
+"Beyond the paper", item 10).  A building the meter never heard (its controller never started:
+it runs on its own controls) is out of the sum with D_j = 0.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 
 import numpy as np
 
@@ -45,23 +46,27 @@ class NonFollowing:
 
     def update(self, reported: Mapping[int, float] | None, ambient: float, comfort_index: float,
                comfort_rate: float, committing: bool,
-               rejoining: Mapping[int, float] | None = None) -> bool:
+               rejoining: Mapping[int, float] | None = None,
+               unheard: Collection[int] = ()) -> bool:
         """``reported``: building index → metered kW of those not following at this tick
         (None: no meter reading, hold); ``rejoining``: those following again lately, with
-        theirs; whether the set left out changed."""
+        theirs; ``unheard``: those the meter never heard, at their baseline; whether the set
+        left out changed."""
         before = set(self.reductions)
         if not committing:
             self.reductions = {}
         elif reported is not None:
-            self.reductions = self._next(reported, rejoining or {}, ambient, comfort_index,
-                                         comfort_rate)
+            self.reductions = self._next(reported, rejoining or {}, unheard, ambient,
+                                         comfort_index, comfort_rate)
         return set(self.reductions) != before
 
     def _next(self, reported: Mapping[int, float], rejoining: Mapping[int, float],
-              ambient: float, comfort_index: float, comfort_rate: float) -> dict[int, float]:
+              unheard: Collection[int], ambient: float, comfort_index: float,
+              comfort_rate: float) -> dict[int, float]:
         model = self.model
         baseline = model.counterfactual_power(ambient)
         out = {j: float(baseline[j] - p) for j, p in reported.items() if self.base[j]}
+        out |= {j: 0.0 for j in unheard if self.base[j] and j not in out}
         returning = [j for j in self.reductions if j not in out]
         if returning:
             share = model.reduction_for_state(comfort_index, comfort_rate)

@@ -21,7 +21,7 @@ that do not follow (an operator override, bad readings), the others carry their 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -186,12 +186,14 @@ class TrajectoryGenerator:
 
     def reference(self, t: float, campus_meter_kw: float | None = None,
                   ambient: float | None = None, not_following: Mapping[int, float] | None = None,
-                  rejoining: Mapping[int, float] | None = None) -> PlanReference:
+                  rejoining: Mapping[int, float] | None = None,
+                  unheard: Collection[int] = ()) -> PlanReference:
         """The plan at time t; call once per control period, in time order.
         ``ambient``: the leader's reading [°C] (None: none, the participation is held);
         ``not_following``: building index → metered kW of the buildings that said they do not
         follow at this tick (the campus meter's list; None: unknown, as before);
-        ``rejoining``: those that follow again since shortly, with theirs."""
+        ``rejoining``: those that follow again since shortly, with theirs; ``unheard``: those
+        the meter never heard (at their baseline: out of the sums, delivering nothing)."""
         air = 0.0 if ambient is None else ambient
         commitment = self.schedule.level_at(t)
         joined = self._update_participation(ambient)
@@ -200,7 +202,8 @@ class TrajectoryGenerator:
             self._update_loop(t, planned, campus_meter_kw, air)
         effective = planned + self.loop.correction_kw
         changed = self.outside.update(not_following, air, self.comfort_index, self._rate,
-                                      committing=planned != 0.0, rejoining=rejoining) or joined
+                                      committing=planned != 0.0, rejoining=rejoining,
+                                      unheard=unheard) or joined
         if changed:
             self._sum_followers()
         outside_kw = self.outside.delivered_kw  # what the non-followers deliver themselves

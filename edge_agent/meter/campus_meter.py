@@ -8,6 +8,15 @@ newest readings (``complete = false``), with the buildings whose reading says th
 follow and their power (``not_following``: the leader's trajectory counts on the others), and
 for two minutes after such a building follows again its power too (``rejoining``: the leader
 counts it by its meter until it delivers its share again).
+
+Beyond its readings it watches the buildings' liveliness tokens (issue 20 item 5).  A building
+whose token is gone (its agent stopped, crashed, or its host is cut off: the router drops the
+token at once, or when the session's lease ends) is *silent*: it is listed as not following
+with its last reading held, so the leader's sums leave it out at once rather than counting on a
+building nobody controls.  A building never heard (no reading, no token) since the meter's
+first ticks is *unheard* (v3 ``unheard``): its controller has not started, so it runs on its
+own controls, at its baseline, and the leader counts it as delivering nothing.  The leader
+itself is neither: it reads this meter, and a restarted leader's first ticks would list it.
 On a real campus the main meter replaces it (and the agents' power readings still say who
 follows).
 With ``--history FILE`` it also appends one row per completed minute to the campus's meter
@@ -19,22 +28,27 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Collection
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import zenoh
 
+from edge_agent.clock.calendar import UTC, CampusCalendar
 from edge_agent.clock.campus_clock import CampusClock
 from edge_agent.clock.offset import ClockAlarm
 from edge_agent.meter.history import IntervalAccumulator, MeterHistory, MeterReading
 from edge_agent.net import keys
+from edge_agent.net.liveliness import LivelinessTable
 from edge_agent.net.wire import CampusMeter, Decoder, PowerReading
 
 if TYPE_CHECKING:
     from edge_agent.net.metrics import MeterMetrics  # only with --metrics
 
 REJOIN_TICKS = 24  # ticks a building that follows again is listed as rejoining (2 min)
+# ticks from the meter's first before a building with no reading and no token is unheard: the
+# liveliness history of the tokens already declared arrives within them
+UNHEARD_AFTER_TICKS = 3
 
 
 @dataclass(frozen=True)
@@ -60,9 +74,15 @@ class FollowingWatch:
         self.following: dict[str, bool] = {}
         self.rejoined_at: dict[str, int] = {}
 
-    def lists(self, k: int, values: dict[str, Reading | None]
+    def lists(self, k: int, values: dict[str, Reading | None],
+              absent: frozenset[str] = frozenset()
               ) -> tuple[dict[str, float], dict[str, float]]:
-        """(not following, rejoining): building → its power [kW] at tick k."""
+        """(not following, rejoining): building → its power [kW] at tick k; ``absent``:
+        the silent and the unheard, who do not follow whatever their last reading said."""
+        values = {b: v if v is None or b not in absent else replace(v, following=False)
+                  for b, v in values.items()}
+        for b in absent - {b for b, v in values.items() if v is not None}:
+            self.following[b] = False  # unheard: its first reading is a rejoin
         for b, v in values.items():
             if v is None:
                 continue
@@ -78,13 +98,29 @@ class FollowingWatch:
         return out, back
 
 
+def silent_and_unheard(ids: list[str], leader: str | None, heard: Collection[str],
+                       liveliness: LivelinessTable, ticks_run: int
+                       ) -> tuple[frozenset[str], frozenset[str]]:
+    """(silent, unheard): the buildings but ``leader`` whose token is gone although they were
+    ``heard``, and those neither heard nor holding a token once the meter has run
+    UNHEARD_AFTER_TICKS ticks (a token unknown yet is not gone)."""
+    others = [b for b in ids if b != leader]
+    silent = frozenset(b for b in others if b in heard and liveliness.alive(b) is False)
+    if ticks_run < UNHEARD_AFTER_TICKS:
+        return silent, frozenset()
+    return silent, frozenset(b for b in others if b not in heard and not liveliness.alive(b))
+
+
 class CampusMeterProcess:
     def __init__(self, campus_name: str, ids: list[str], step_s: float, clock: CampusClock,
                  session: zenoh.Session, wait_fraction: float, log: logging.Logger,
                  campus_digest: str | None = None,
                  on_tick: Callable[[], object] | None = None,
-                 metrics: MeterMetrics | None = None) -> None:
+                 metrics: MeterMetrics | None = None, leader: str | None = None,
+                 calendar: CampusCalendar = UTC) -> None:
+        """``leader``: the building that reads this meter, never listed silent or unheard."""
         self.campus_name, self.ids, self.step_s, self.clock = campus_name, ids, step_s, clock
+        self.leader, self.calendar = leader, calendar
         self.session, self.wait_fraction, self.log = session, wait_fraction, log
         self.digest = campus_digest
         self.on_tick = on_tick  # after every published tick: the systemd watchdog
@@ -99,6 +135,8 @@ class CampusMeterProcess:
         self.incomplete = 0
         self.history: MeterHistory | None = None  # appends 1-min intervals when set
         self.watch = FollowingWatch()
+        self.liveliness = LivelinessTable()  # who holds a token (edge_agent/net/liveliness.py)
+        self._absent_named: tuple[frozenset[str], frozenset[str]] = (frozenset(), frozenset())
         # its own clock against the buildings': an ERROR while it is off (clock/offset.py)
         self.clock_alarm = ClockAlarm(self.decoder.clock, step_s / clock.time_scale)
 
@@ -113,12 +151,34 @@ class CampusMeterProcess:
             self.latest[building] = reading
             self.cond.notify_all()
 
+    def on_alive(self, sample: zenoh.Sample) -> None:
+        with self.cond:
+            self.liveliness.apply(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+
+    def absent(self, ticks_run: int) -> tuple[frozenset[str], frozenset[str]]:
+        """(silent, unheard) now (:func:`silent_and_unheard`)."""
+        with self.cond:
+            return silent_and_unheard(self.ids, self.leader, self.latest.keys(),
+                                      self.liveliness, ticks_run)
+
+    def _log_absent(self, t: float, silent: frozenset[str], unheard: frozenset[str]) -> None:
+        if (silent, unheard) != self._absent_named:
+            self.log.warning("%s: silent (token gone, last reading held, not following): %s; "
+                             "unheard (no reading, no token, at baseline): %s",
+                             self.calendar.format(t),
+                             ", ".join(sorted(silent)) or "none",
+                             ", ".join(sorted(unheard)) or "none")
+            self._absent_named = (silent, unheard)
+
     def run(self, stop: threading.Event, duration_s: float | None) -> None:
         self._sub = self.session.declare_subscriber(keys.all_building_power(self.campus_name),
                                                     self.on_power)
+        self._alive_sub = self.session.liveliness().declare_subscriber(
+            keys.all_building_alive(self.campus_name), self.on_alive, history=True)
         publisher = self.session.declare_publisher(keys.campus_meter(self.campus_name))
         h = self.step_s
         k = self.clock.tick_at(self.clock.campus_time(), h)
+        first = k
         end = self.clock.run_end(duration_s)
         minutes = IntervalAccumulator(h)
         while not stop.is_set() and (end is None or self.clock.tick_time(k, h) < end):
@@ -132,13 +192,16 @@ class CampusMeterProcess:
             complete = len(tick) == len(self.ids)
             if not complete:
                 self.incomplete += 1
-            out, back = self.watch.lists(k, values)
-            message = CampusMeter(sender="meter", seq=self.seq, tick=k, campus_time_s=t,
+            silent, unheard = self.absent(k - first)
+            self._log_absent(t, silent, unheard)
+            out, back = self.watch.lists(k, values, silent | unheard)
+            message = CampusMeter(schema_version=3 if unheard else 2, sender="meter",
+                                  seq=self.seq, tick=k, campus_time_s=t,
                                   wall_time_s=time.time(),
                                   power_kw=float(sum(v.power_kw for v in present)),
                                   buildings=len(present), complete=complete,
                                   not_following=out, rejoining=back,
-                                  campus_digest=self.digest)
+                                  unheard=tuple(sorted(unheard)), campus_digest=self.digest)
             publisher.put(message.encode())
             reading = self._history_reading(t, message, tick, values)
             if self.history is not None:

@@ -187,26 +187,40 @@ class PowerReading(Envelope):
 class CampusMeter(Envelope):
     """The campus main meter at the start of ``tick`` (sum of ``buildings`` readings)."""
 
-    VERSIONS: ClassVar[tuple[int, ...]] = (1, 2)
-    schema_version: Annotated[int, Field(ge=1, le=2)] = 2
+    VERSIONS: ClassVar[tuple[int, ...]] = (1, 2, 3)
+    OMITTED_AT_DEFAULT: ClassVar[tuple[str, ...]] = ("unheard",)
+    schema_version: Annotated[int, Field(ge=1, le=3)] = 2
     kind: Literal["meter"] = "meter"
     power_kw: float = Field(ge=0)
     buildings: int = Field(ge=0)
     complete: bool  # every building's reading of this tick was included
-    # v2: the buildings whose newest reading says they do not follow, and their power [kW]
-    # (in power_kw too): the leader's trajectory counts on the others (non_following.py)
+    # v2: the buildings whose newest reading says they do not follow, or that went silent
+    # (their liveliness token gone), and their power [kW] (in power_kw too, a silent one's
+    # held): the leader's trajectory counts on the others (non_following.py)
     not_following: dict[SenderId, Annotated[float, Field(ge=0)]] = Field(default_factory=dict)
     # v2: those following again for less than two minutes, and their power [kW]
     rejoining: dict[SenderId, Annotated[float, Field(ge=0)]] = Field(default_factory=dict)
+    # v3: the buildings never heard (no reading, no liveliness token): not in power_kw, and
+    # running on their own controls, i.e. at their baseline.  Sent as v3 only while some
+    # building is unheard, so that a v2 reader hears the meter as before
+    unheard: tuple[SenderId, ...] = ()
 
     RANGES: ClassVar[dict[str, tuple[float, float]]] = {"power_kw": (0.0, 1e8),
                                                          "buildings": (0, 1e5)}
+
+    @model_validator(mode="after")
+    def _unheard_needs_v3(self) -> CampusMeter:
+        if self.unheard and self.schema_version < 3:
+            raise ValueError("unheard: carried from schema_version 3 on")
+        return self
 
     def _collection_violation(self) -> str | None:
         for name, listed in (("not_following", self.not_following),
                              ("rejoining", self.rejoining)):
             if len(listed) > 1024 or any(v > 1e5 for v in listed.values()):
                 return f"{name}: more than 1024 buildings or a power above 1e5 kW"
+        if len(self.unheard) > 1024:
+            return f"unheard: {len(self.unheard)} buildings > 1024"
         return None
 
 

@@ -13,7 +13,15 @@ from numpy.testing import assert_allclose
 
 from edge_agent.core.schedule import CommitmentSchedule
 from edge_agent.core.trajectory import TrajectoryGenerator
-from edge_agent.meter.campus_meter import REJOIN_TICKS, FollowingWatch, Reading
+from edge_agent.meter.campus_meter import (
+    REJOIN_TICKS,
+    UNHEARD_AFTER_TICKS,
+    FollowingWatch,
+    Reading,
+    silent_and_unheard,
+)
+from edge_agent.net import keys
+from edge_agent.net.liveliness import LivelinessTable
 from edge_agent.net.wire import BuildingState, CampusMeter, Decoder, PowerReading
 from leader_console.simulation.simulate import Campus
 
@@ -105,7 +113,7 @@ def test_the_wire_says_who_follows_and_still_reads_v1() -> None:
     old_meter = Decoder().decode(json.dumps(meter).encode(), CampusMeter, "m")
     assert old_meter is not None and old_meter.not_following == {}
     decoder = Decoder()
-    for bad in ({**meter, "schema_version": 3},):
+    for bad in ({**meter, "schema_version": 4},):
         assert decoder.decode(json.dumps(bad).encode(), CampusMeter, "m") is None
     state = json.loads(BuildingState(
         sender="B1", seq=0, tick=0, campus_time_s=0.0, wall_time_s=1.0, comfort_index=0.5,
@@ -158,3 +166,64 @@ def test_the_meter_lists_who_does_not_follow_and_who_rejoined_lately() -> None:
     assert watch.lists(2 + REJOIN_TICKS - 1, follows) == ({}, {"B3": 80.0})
     assert watch.lists(2 + REJOIN_TICKS, follows) == ({}, {})
     assert watch.lists(99, {"B2": None, "B3": reading(80.0, True)}) == ({}, {})
+
+
+def test_a_building_never_heard_is_carried_by_the_others_from_the_first_ramp(
+        campus: Campus) -> None:
+    """Unheard (its controller never started: at its baseline): out of the sums with D = 0
+    from the first tick of the event, the others carry the whole commitment."""
+    model = campus.params
+    generator, t = generator_at(campus, T16 + 60.0)
+    for _ in range(4):
+        ref = generator.reference(t, ambient=AMBIENT, not_following={}, unheard=[B3])
+        assert generator.outside.reductions == {B3: 0.0}
+        followers = np.arange(len(model)) != B3
+        carried = model.reduction_for_state(ref.comfort_index, ref.comfort_rate)[followers]
+        assert_allclose(carried.sum(), SCHEDULE.level_at(t), rtol=1e-9)
+        t += H
+
+
+def test_the_meter_lists_the_silent_as_not_following_and_the_unheard_apart() -> None:
+    def reading(kw: float, following: bool) -> Reading:
+        return Reading(kw, following, "measured", None)
+    watch = FollowingWatch()
+    follows = {"B2": reading(150.0, True), "B3": reading(80.0, True), "B5": None}
+    # B3 silent: its last reading (following) held, listed as not following with its power
+    assert watch.lists(0, follows, frozenset({"B3", "B5"})) == ({"B3": 80.0}, {})
+    # B3's agent back (its token again), B5's first reading: both rejoin, by their meter
+    back = {**follows, "B5": reading(60.0, True)}
+    assert watch.lists(1, back) == ({}, {"B3": 80.0, "B5": 60.0})
+    assert watch.lists(1 + REJOIN_TICKS, back) == ({}, {})
+
+
+def test_silent_is_a_token_gone_and_unheard_is_neither_reading_nor_token() -> None:
+    ids = ["B0", "B1", "B2", "B3"]
+    table = LivelinessTable()
+
+    def token(building: str, session: str) -> str:
+        return keys.building_alive("c", building, session)
+    for b in ("B0", "B1", "B2"):
+        table.apply(token(b, "s" + b), put=True)
+    table.apply(token("B2", "sB2"), put=False)  # B2's agent stopped
+    table.apply(token("B0", "sB0"), put=False)  # the leader restarting: never listed
+    heard = {"B0", "B1", "B2"}
+    assert silent_and_unheard(ids, "B0", heard, table, 0) == ({"B2"}, frozenset())
+    assert silent_and_unheard(ids, "B0", heard, table, UNHEARD_AFTER_TICKS) == \
+        ({"B2"}, {"B3"})
+    table.apply(token("B3", "sB3"), put=True)  # B3 started, no reading yet: counted on
+    assert silent_and_unheard(ids, "B0", heard, table, 9) == ({"B2"}, frozenset())
+    table.apply(token("B2", "new"), put=True)  # B2 restarted
+    assert silent_and_unheard(ids, "B0", heard, table, 9) == (frozenset(), frozenset())
+
+
+def test_the_meter_sends_v3_only_while_some_building_is_unheard() -> None:
+    common = {"sender": "meter", "seq": 0, "tick": 0, "campus_time_s": 0.0,
+              "wall_time_s": 1.0, "power_kw": 900.0, "buildings": 5, "complete": False}
+    plain = CampusMeter(**common)
+    assert "unheard" not in json.loads(plain.encode())  # a v2 reader's message, as before
+    assert json.loads(plain.encode())["schema_version"] == 2
+    listed = CampusMeter(**common, schema_version=3, unheard=("B3",))
+    decoded = Decoder().decode(listed.encode(), CampusMeter, "m", expected_sender="meter")
+    assert decoded is not None and decoded.unheard == ("B3",)
+    with pytest.raises(ValueError, match="unheard: carried from schema_version 3"):
+        CampusMeter(**common, unheard=("B3",))
