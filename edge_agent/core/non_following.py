@@ -19,6 +19,11 @@ from edge_agent.core.arrays import BoolArray
 from edge_agent.core.thermal import BuildingParameters
 
 
+# ticks (of 5 s: one minute) a building following again must stay within one tick's ramp of its
+# share before the leader sums it again
+SETTLE_TICKS = 12
+
+
 class NonFollowing:
     """Who the leader's sum leaves out, and what they deliver [kW], one update per tick."""
 
@@ -27,6 +32,7 @@ class NonFollowing:
         self.model, self.step_s = model, step_s
         self.base: BoolArray = np.ones(len(model), dtype=bool) if base is None else base
         self.reductions: dict[int, float] = {}  # D_j of the buildings out of the sum
+        self._settling: dict[int, int] = {}  # ticks in a row a returning one is at its share
 
     def _left(self) -> BoolArray:
         left = self.base.copy()
@@ -75,6 +81,12 @@ class NonFollowing:
                 d = float(baseline[j] - rejoining[j]) if j in rejoining else \
                     self.reductions[j] + float(np.clip(share[j] - self.reductions[j], -step,
                                                        step))
-                if abs(float(share[j]) - d) > step:
+                # back at its share for SETTLE_TICKS in a row: a building catching up on the
+                # others' comfort overshoots its share on the way, and summed at the crossing
+                # its overshoot would be delivered on top of the others' part
+                near = abs(float(share[j]) - d) <= step
+                self._settling[j] = self._settling.get(j, 0) + 1 if near else 0
+                if self._settling[j] < SETTLE_TICKS:
                     out[j] = d
+        self._settling = {j: n for j, n in self._settling.items() if j in out}
         return out

@@ -6,7 +6,7 @@ feeds no observer) and publishes ``dr/<campus>/meter/campus`` for tick k as soon
 as every building's reading of tick k is in, or at the deadline with the missing buildings'
 newest readings (``complete = false``), with the buildings whose reading says they do not
 follow and their power (``not_following``: the leader's trajectory counts on the others), and
-for two minutes after such a building follows again its power too (``rejoining``: the leader
+for ten minutes after such a building follows again its power too (``rejoining``: the leader
 counts it by its meter until it delivers its share again).
 
 Beyond its readings it watches the buildings' liveliness tokens (issue 20 item 5).  A building
@@ -45,7 +45,9 @@ from edge_agent.net.wire import CampusMeter, Decoder, PowerReading
 if TYPE_CHECKING:
     from edge_agent.net.metrics import MeterMetrics  # only with --metrics
 
-REJOIN_TICKS = 24  # ticks a building that follows again is listed as rejoining (2 min)
+# ticks a building that follows again is listed as rejoining (10 min): one that was back on its
+# own setpoint catches up on the others' comfort, overshooting its share for minutes
+REJOIN_TICKS = 120
 # ticks from the meter's first before a building with no reading and no token is unheard: the
 # liveliness history of the tokens already declared arrives within them
 UNHEARD_AFTER_TICKS = 3

@@ -28,9 +28,17 @@ from pathlib import Path
 
 import numpy as np
 from pymodbus.client import AsyncModbusTcpClient
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/: the shared helpers
 from support import PY, ROOT, Processes, processes, start_router
 
-from deploy.virtual_bms.campus import VIRTUAL_BMS, free_udp_port, plan_campus, ready, start_all
+from deploy.virtual_bms.campus import (
+    VIRTUAL_BMS,
+    free_udp_port,
+    plan_campus,
+    ready,
+    start_all,
+)
 from deploy.virtual_bms.clients import BacnetClient, read_float32
 from edge_agent.config.campus import load_campus
 from edge_agent.net.session import free_port

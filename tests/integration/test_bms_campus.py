@@ -29,7 +29,6 @@ import asyncio
 import json
 import threading
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +36,7 @@ import numpy as np
 import pytest
 from campus_time import at, hhmm, iso, scenario_schedule
 from numpy.typing import NDArray
+from operator_workstation import Override, override, sleep_until
 from pymodbus.client import AsyncModbusTcpClient
 from support import (
     PY,
@@ -106,37 +106,9 @@ def test_scenario_a_over_virtual_bms(tmp_path: Path) -> None:
         assert "watchdog: heartbeat unchanged" not in log and "stopped at" in log
 
 
-@dataclass(frozen=True)
-class Override:
-    """An operator's write at priority 8 on ``building`` from ``on`` to ``off`` (campus s):
-    ``hold`` pins the setpoint where DR had it, else the building's own setpoint."""
-
-    building: str
-    on: float
-    off: float
-    hold: bool
-
-
 ONSET_S, ONSET_BOUND = 60.0, 0.075  # the override's first minute, and its bound there
 OVERRIDES = (Override("B3", at("16:10"), at("16:16"), hold=True),
              Override("B3", at("16:20"), at("16:34"), hold=False))
-
-
-async def _sleep_until(clock: CampusClock, campus_s: float) -> None:
-    await asyncio.sleep(max(0.0, clock.wall_time(campus_s) - time.time()))
-
-
-async def _override(c: BacnetClient, clock: CampusClock, port: int, o: Override,
-                    seen: dict[str, Any]) -> None:
-    await _sleep_until(clock, o.on)
-    seen[f"{o.on}:before"] = await c.priority_array(port)
-    value = await c.read(port, "analog-value,1", "present-value" if o.hold
-                         else "relinquish-default")
-    await c.write(port, "analog-value,1", float(value), 8)
-    await _sleep_until(clock, o.on + 180.0)
-    seen[f"{o.on}:during"] = await c.priority_array(port)
-    await _sleep_until(clock, o.off)
-    await c.write(port, "analog-value,1", None, 8)
 
 
 async def _disturb(clock: CampusClock, procs: Processes, ports: dict[str, tuple[int, int]],
@@ -144,8 +116,8 @@ async def _disturb(clock: CampusClock, procs: Processes, ports: dict[str, tuple[
     """The operator's overrides, then the SIGKILL of B5's agent."""
     async with BacnetClient(free_udp_port()) as c:
         for o in OVERRIDES:
-            await _override(c, clock, ports[o.building][0], o, seen)
-        await _sleep_until(clock, KILL_AT)
+            await override(c, clock, ports[o.building][0], o, seen)
+        await sleep_until(clock, KILL_AT)
         bacnet, modbus = ports[KILLED]
         meter = AsyncModbusTcpClient("127.0.0.1", port=modbus)
         await meter.connect()
@@ -281,7 +253,7 @@ async def _heartbeat_states(clock: CampusClock, ports: dict[str, int]) -> dict[s
     uneven spacings (0.05–0.13 s and a read's own time, about 1–2 ticks at 60x): a binary
     heartbeat toggles once a tick, and reads an even number of ticks apart see the same value
     (four reads 0.1 s apart all read "inactive" once, on a loaded host)."""
-    await _sleep_until(clock, SHED_CHECK)
+    await sleep_until(clock, SHED_CHECK)
     seen: dict[str, Any] = {}
     async with BacnetClient(free_udp_port()) as c:
         for building, port in ports.items():

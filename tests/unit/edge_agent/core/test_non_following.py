@@ -11,6 +11,7 @@ import pytest
 from campus_time import at
 from numpy.testing import assert_allclose
 
+from edge_agent.core.non_following import SETTLE_TICKS
 from edge_agent.core.schedule import CommitmentSchedule
 from edge_agent.core.trajectory import TrajectoryGenerator
 from edge_agent.meter.campus_meter import (
@@ -86,9 +87,14 @@ def test_a_rejoining_building_takes_its_share_back_at_its_ramp_limit(campus: Cam
         steps += 1
         assert steps < 100
     step_kw = float(model.ramp_limit[B3]) * H
-    assert_allclose(np.diff(seen), step_kw, rtol=1e-9)  # ū·h a tick, from 0 up to its share
+    diffs = np.diff(seen)
+    up = int(np.argmax(diffs < 0.999 * step_kw))  # ū·h a tick, from 0 up to its share
+    assert up >= 5
+    assert_allclose(diffs[:up], step_kw, rtol=1e-9)
+    assert np.all(np.abs(diffs[up:]) < step_kw)  # then with its share
     share = float(model.reduction_for_state(generator.comfort_index, generator._rate)[B3])
-    assert steps == pytest.approx(share / step_kw, abs=1.5)
+    # up at ū, then SETTLE_TICKS at its share before it is summed again
+    assert steps == pytest.approx(share / step_kw + SETTLE_TICKS - 1, abs=1.5)
     assert generator.aggregate.slope_capacity == pytest.approx(model.flexibility.sum())
 
 
@@ -150,9 +156,36 @@ def test_a_rejoining_building_is_counted_by_its_meter_until_its_share_is_back(
         carried = model.reduction_for_state(ref.comfort_index, ref.comfort_rate)[followers]
         assert_allclose(carried.sum() + delivered, 300.0, rtol=1e-9)
     share = float(model.reduction_for_state(generator.comfort_index, generator._rate)[B3])
-    generator.reference(t, ambient=AMBIENT, not_following={},
-                        rejoining={B3: baseline - share})
-    assert not generator.outside.reductions  # its share is back: summed again
+    for _ in range(SETTLE_TICKS):  # its share is back: summed again after SETTLE_TICKS
+        assert generator.outside.reductions
+        generator.reference(t, ambient=AMBIENT, not_following={},
+                            rejoining={B3: baseline - share})
+        t += H
+    assert not generator.outside.reductions
+
+
+def test_a_rejoining_building_overshooting_its_share_stays_counted_by_its_meter(
+        campus: Campus) -> None:
+    """Catching up on the others' comfort it passes its share on the way: counted by its
+    meter while it overshoots (the others give back what it delivers too much), summed only
+    once it has been back at its share for SETTLE_TICKS."""
+    model = campus.params
+    generator, t = generator_at(campus, T16 + 1200.0)
+    baseline = float(model.counterfactual_power(AMBIENT)[B3])
+    generator.reference(t, ambient=AMBIENT, not_following={B3: baseline})
+    t += H
+    share = float(model.reduction_for_state(generator.comfort_index, generator._rate)[B3])
+    step = float(model.ramp_limit[B3]) * H
+    path = [*np.arange(0.0, share, step), *np.arange(share, 2.0 * share, step),
+            *np.arange(2.0 * share, share, -step)]
+    for delivered in path:
+        ref = generator.reference(t, ambient=AMBIENT, not_following={},
+                                  rejoining={B3: baseline - delivered})
+        t += H
+        assert generator.outside.reductions == {B3: pytest.approx(delivered)}
+        followers = np.arange(len(model)) != B3
+        carried = model.reduction_for_state(ref.comfort_index, ref.comfort_rate)[followers]
+        assert_allclose(carried.sum() + delivered, 300.0, rtol=1e-9)
 
 
 def test_the_meter_lists_who_does_not_follow_and_who_rejoined_lately() -> None:
