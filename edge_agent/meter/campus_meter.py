@@ -6,7 +6,7 @@ feeds no observer) and publishes ``dr/<campus>/meter/campus`` for tick k as soon
 as every building's reading of tick k is in, or at the deadline with the missing buildings'
 newest readings (``complete = false``), with the buildings whose reading says they do not
 follow and their power (``not_following``: the leader's trajectory counts on the others), and
-for ten minutes after such a building follows again its power too (``rejoining``: the leader
+for thirty minutes after such a building follows again its power too (``rejoining``: the leader
 counts it by its meter until it delivers its share again).
 
 Beyond its readings it watches the buildings' liveliness tokens (issue 20 item 5).  A building
@@ -45,9 +45,12 @@ from edge_agent.net.wire import CampusMeter, Decoder, PowerReading
 if TYPE_CHECKING:
     from edge_agent.net.metrics import MeterMetrics  # only with --metrics
 
-# ticks a building that follows again is listed as rejoining (10 min): one that was back on its
-# own setpoint catches up on the others' comfort, overshooting its share for minutes
-REJOIN_TICKS = 120
+# ticks a building that follows again is listed as rejoining (30 min): one that was back on its
+# own setpoint catches up on the others' comfort, overshooting its share for ten minutes and
+# more, and the leader sums it again once it has settled at its share (non_following.py);
+# listed for 10 min only, B1 was still 36 kW over its share when the list ended and the
+# leader's model of its return took over: the campus over-delivered by 49 kW
+REJOIN_TICKS = 360
 # ticks from the meter's first before a building with no reading and no token is unheard: the
 # liveliness history of the tokens already declared arrives within them
 UNHEARD_AFTER_TICKS = 3

@@ -198,7 +198,7 @@ class CampusMeter(Envelope):
     # (their liveliness token gone), and their power [kW] (in power_kw too, a silent one's
     # held): the leader's trajectory counts on the others (non_following.py)
     not_following: dict[SenderId, Annotated[float, Field(ge=0)]] = Field(default_factory=dict)
-    # v2: those following again for less than ten minutes, and their power [kW]
+    # v2: those following again for less than thirty minutes, and their power [kW]
     rejoining: dict[SenderId, Annotated[float, Field(ge=0)]] = Field(default_factory=dict)
     # v3: the buildings never heard (no reading, no liveliness token): not in power_kw, and
     # running on their own controls, i.e. at their baseline.  Sent as v3 only while some

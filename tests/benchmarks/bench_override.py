@@ -4,7 +4,7 @@
     python tests/benchmarks/bench_override.py --building B3 --hold
 
 Router, campus meter, six virtual BMSes (BACnet/IP and Modbus TCP on loopback) and six agents
-(``--plant bms``, mode meter-campus), Scenario A at 30x, campus 15:57-16:45.  An operator's
+(``--plant bms``, mode meter-campus), Scenario A at 30x, campus 15:57-16:59.  An operator's
 workstation (a BACnet client) writes priority 8 on one building's setpoint from 16:20 to 16:34:
 its own setpoint (default; the building returns to its baseline) or, with ``--hold``, where DR
 had it.  Overriding B1 also cuts B3 off (B1 is its only in-neighbour): both stop following, the
@@ -40,7 +40,7 @@ from edge_agent.config.campus import DEFAULT_CAMPUS, load_campus
 from edge_agent.net.session import free_port
 
 SCALE = 30.0
-WINDOW = (at("15:57"), at("16:45"))
+WINDOW = (at("15:57"), at("16:59"))
 ON, OFF = at("16:20"), at("16:34")
 WARMUP_S = 20.0
 HEARTBEAT_S = 4.0
