@@ -1,5 +1,5 @@
-"""An operator's workstation on the virtual BMS: a write at priority 8 over an agent's setpoint
-for a while, then its release (tests/integration/test_bms_campus.py and
+"""The campus of virtual BMSes and an operator's workstation on it: a write at priority 8 over
+an agent's setpoint for a while, then its release (tests/integration/test_bms_campus.py and
 tests/benchmarks/bench_override.py)."""
 
 from __future__ import annotations
@@ -7,10 +7,39 @@ from __future__ import annotations
 import asyncio
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
+from campus_time import iso
+from support import Processes, start_router
+
+from deploy.virtual_bms.campus import VirtualCampus, plan_campus, start_all
 from deploy.virtual_bms.clients import BacnetClient
 from edge_agent.clock.campus_clock import CampusClock
+from edge_agent.config.campus import DEFAULT_CAMPUS, CampusConfig
+from edge_agent.net.session import free_port
+
+
+@dataclass(frozen=True)
+class BmsCampus:
+    """A router and one running virtual BMS per building, the campus clock starting at the
+    epoch: the agents are the caller's (``virtual.agent_arguments``)."""
+
+    endpoint: str
+    virtual: VirtualCampus
+    epoch: float
+    clock: CampusClock
+
+
+def start_bms_campus(procs: Processes, campus: CampusConfig, run_dir: Path, scale: float,
+                     start_s: float, heartbeat_s: float, warmup_s: float) -> BmsCampus:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    start_router(procs, [endpoint])
+    virtual = plan_campus(campus, run_dir, heartbeat_s)
+    epoch = time.time() + warmup_s
+    start_all(virtual, lambda name, command: procs.start(name, command, stdout_pipe=True),
+              DEFAULT_CAMPUS, scale, epoch, iso(start_s))
+    return BmsCampus(endpoint, virtual, epoch, CampusClock(epoch, start_s, scale))
 
 
 @dataclass(frozen=True)

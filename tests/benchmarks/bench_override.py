@@ -29,15 +29,13 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/: the shared helpers
-from campus_time import at, iso, scenario_schedule
-from operator_workstation import Override, override
-from support import processes, run_campus, start_router
+from campus_time import at, scenario_schedule
+from operator_workstation import Override, override, start_bms_campus
+from support import processes, run_campus
 
-from deploy.virtual_bms.campus import free_udp_port, plan_campus, start_all
+from deploy.virtual_bms.campus import free_udp_port
 from deploy.virtual_bms.clients import BacnetClient
-from edge_agent.clock.campus_clock import CampusClock
-from edge_agent.config.campus import DEFAULT_CAMPUS, load_campus
-from edge_agent.net.session import free_port
+from edge_agent.config.campus import load_campus
 
 SCALE = 30.0
 WINDOW = (at("15:57"), at("16:59"))
@@ -52,13 +50,8 @@ def run(building: str, hold: bool, work: Path) -> Any:
     seen: dict[str, Any] = {}
     errors: list[BaseException] = []
     with processes(work) as procs:
-        endpoint = f"tcp/127.0.0.1:{free_port()}"
-        start_router(procs, [endpoint])
-        virtual = plan_campus(campus, work, HEARTBEAT_S)
-        epoch = time.time() + WARMUP_S
-        start_all(virtual, lambda name, command: procs.start(name, command, stdout_pipe=True),
-                  DEFAULT_CAMPUS, SCALE, epoch, iso(WINDOW[0]))
-        clock = CampusClock(epoch, WINDOW[0], SCALE)
+        bms = start_bms_campus(procs, campus, work, SCALE, WINDOW[0], HEARTBEAT_S, WARMUP_S)
+        clock, virtual = bms.clock, bms.virtual
         port = virtual.endpoints[building].bacnet_port
 
         async def operator() -> None:
@@ -73,8 +66,8 @@ def run(building: str, hold: bool, work: Path) -> Any:
 
         thread = threading.Thread(target=script, daemon=True)
         thread.start()
-        result = run_campus(procs, campus, work, "meter-campus", SCALE, lambda _: endpoint,
-                            epoch=epoch, agent_args=virtual.agent_arguments, timeout_s=300.0,
+        result = run_campus(procs, campus, work, "meter-campus", SCALE, lambda _: bms.endpoint,
+                            epoch=bms.epoch, agent_args=virtual.agent_arguments, timeout_s=300.0,
                             window=WINDOW)
         thread.join(30.0)
     if errors:

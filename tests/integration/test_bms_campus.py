@@ -36,7 +36,7 @@ import numpy as np
 import pytest
 from campus_time import at, hhmm, iso, scenario_schedule
 from numpy.typing import NDArray
-from operator_workstation import Override, override, sleep_until
+from operator_workstation import Override, override, sleep_until, start_bms_campus
 from pymodbus.client import AsyncModbusTcpClient
 from support import (
     PY,
@@ -149,14 +149,10 @@ def test_operator_override_and_sigkill_over_virtual_bms(tmp_path: Path,
     seen: dict[str, Any] = {}
     errors: list[BaseException] = []
     with processes(tmp_path) as procs:
-        endpoint = f"tcp/127.0.0.1:{free_port()}"
-        start_router(procs, [endpoint])
-        virtual = plan_campus(campus_config, tmp_path, HEARTBEAT_S)
-        epoch = time.time() + WARMUP_S
-        start_all(virtual, lambda name, command: procs.start(name, command, stdout_pipe=True),
-                  DEFAULT_CAMPUS, DISTURB_SCALE, epoch, iso(start))
+        bms = start_bms_campus(procs, campus_config, tmp_path, DISTURB_SCALE, start,
+                               HEARTBEAT_S, WARMUP_S)
+        endpoint, virtual, epoch, clock = bms.endpoint, bms.virtual, bms.epoch, bms.clock
         ports = {b: (e.bacnet_port, e.modbus_port) for b, e in virtual.endpoints.items()}
-        clock = CampusClock(epoch, start, DISTURB_SCALE)
 
         def script() -> None:
             try:

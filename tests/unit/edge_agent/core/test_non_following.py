@@ -5,6 +5,7 @@ share at once, without a jump, and takes it back at the building's ramp limit wh
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 
 import numpy as np
 import pytest
@@ -140,6 +141,22 @@ def test_the_wire_says_who_follows_and_still_reads_v1() -> None:
     assert decoded.commitment_kw is None
 
 
+def rejoin_along(generator: TrajectoryGenerator, t: float, baseline: float,
+                 path: Sequence[float]) -> float:
+    """B3 following again, its meter saying it delivers each of ``path`` [kW] in turn: it
+    stays counted by its meter, the followers carry the rest of the 300 kW; the next time."""
+    model = generator.outside.model
+    followers = np.arange(len(model)) != B3
+    for delivered in path:
+        ref = generator.reference(t, ambient=AMBIENT, not_following={},
+                                  rejoining={B3: baseline - delivered})
+        t += H
+        assert generator.outside.reductions == {B3: pytest.approx(delivered)}
+        carried = model.reduction_for_state(ref.comfort_index, ref.comfort_rate)[followers]
+        assert_allclose(carried.sum() + delivered, 300.0, rtol=1e-9)
+    return t
+
+
 def test_a_rejoining_building_is_counted_by_its_meter_until_its_share_is_back(
         campus: Campus) -> None:
     model = campus.params
@@ -147,14 +164,7 @@ def test_a_rejoining_building_is_counted_by_its_meter_until_its_share_is_back(
     baseline = float(model.counterfactual_power(AMBIENT)[B3])
     generator.reference(t, ambient=AMBIENT, not_following={B3: baseline})
     t += H
-    for delivered in (-17.0, -5.0, 10.0):  # following again, rebounding first
-        ref = generator.reference(t, ambient=AMBIENT, not_following={},
-                                  rejoining={B3: baseline - delivered})
-        t += H
-        assert generator.outside.reductions == {B3: pytest.approx(delivered)}
-        followers = np.arange(len(model)) != B3
-        carried = model.reduction_for_state(ref.comfort_index, ref.comfort_rate)[followers]
-        assert_allclose(carried.sum() + delivered, 300.0, rtol=1e-9)
+    t = rejoin_along(generator, t, baseline, (-17.0, -5.0, 10.0))  # rebounding first
     share = float(model.reduction_for_state(generator.comfort_index, generator._rate)[B3])
     for _ in range(SETTLE_TICKS):  # its share is back: summed again after SETTLE_TICKS
         assert generator.outside.reductions
@@ -178,14 +188,7 @@ def test_a_rejoining_building_overshooting_its_share_stays_counted_by_its_meter(
     step = float(model.ramp_limit[B3]) * H
     path = [*np.arange(0.0, share, step), *np.arange(share, 2.0 * share, step),
             *np.arange(2.0 * share, share, -step)]
-    for delivered in path:
-        ref = generator.reference(t, ambient=AMBIENT, not_following={},
-                                  rejoining={B3: baseline - delivered})
-        t += H
-        assert generator.outside.reductions == {B3: pytest.approx(delivered)}
-        followers = np.arange(len(model)) != B3
-        carried = model.reduction_for_state(ref.comfort_index, ref.comfort_rate)[followers]
-        assert_allclose(carried.sum() + delivered, 300.0, rtol=1e-9)
+    rejoin_along(generator, t, baseline, path)
 
 
 def test_the_meter_lists_who_does_not_follow_and_who_rejoined_lately() -> None:
