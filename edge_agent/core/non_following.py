@@ -18,7 +18,6 @@ import numpy as np
 from edge_agent.core.arrays import BoolArray
 from edge_agent.core.thermal import BuildingParameters
 
-
 # ticks (of 5 s: one minute) a building following again must stay within one tick's ramp of its
 # share before the leader sums it again
 SETTLE_TICKS = 12
@@ -60,7 +59,7 @@ class NonFollowing:
         left out changed."""
         before = set(self.reductions)
         if not committing:
-            self.reductions = {}
+            self.reductions, self._settling = {}, {}
         elif reported is not None:
             self.reductions = self._next(reported, rejoining or {}, unheard, ambient,
                                          comfort_index, comfort_rate)

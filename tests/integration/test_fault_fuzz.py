@@ -43,6 +43,7 @@ T16 = at("16:00")
 # stays 600 s: the attacker's messages stamped in the agents' future must stay in it.
 SCALE = 25.0
 START, DURATION = T16 - 60.0, 600.0  # 120 ticks, 24 s of wall time
+WARMUP_S = 8.0  # wall s from the router's start to the epoch: two agents import and connect
 SCHEDULE = CommitmentSchedule.request(150.0, T16, 240.0, ramp_s=60.0)
 ATTACK_MESSAGES = 100_000
 
@@ -197,15 +198,17 @@ def run_pair(tmp: Path, campus: CampusConfig, attack: bool) -> dict[str, Any]:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     schedule_file = tmp / "schedule.json"
     schedule_file.write_text(SCHEDULE.model_dump_json())
-    clock = CampusClock(epoch=time.time() + 4.0, origin_s=START, time_scale=SCALE)
-    common = ["--mode", "meter", "--time-scale", repr(SCALE), "--epoch", repr(clock.epoch),
-              "--start", iso(START), "--duration", repr(DURATION),
-              "--zenoh-mode", "client", "--connect", endpoint]
     plan = LeaderPlan(sender="console", seq=0, tick=-1, campus_time_s=START,
                       wall_time_s=time.time(), plan_version=1, schedule=SCHEDULE)
     result: dict[str, Any] = {}
     with processes(tmp) as procs:
         start_router(procs, [endpoint])
+        # the epoch once the router runs, WARMUP_S ahead: with 4 s from before the router's
+        # start, a loaded full run started B0 after the epoch (it joined 7 ticks late)
+        clock = CampusClock(epoch=time.time() + WARMUP_S, origin_s=START, time_scale=SCALE)
+        common = ["--mode", "meter", "--time-scale", repr(SCALE), "--epoch", repr(clock.epoch),
+                  "--start", iso(START), "--duration", repr(DURATION),
+                  "--zenoh-mode", "client", "--connect", endpoint]
         for building in ("B0", "B1"):
             extra = ["--schedule", str(schedule_file)] if building == "B0" else []
             procs.start(building, [PY, "-m", "edge_agent.cli.agent", "--building", building,
