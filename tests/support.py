@@ -7,7 +7,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Collection, Iterator
+from collections.abc import Callable, Collection, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -68,6 +68,18 @@ class Processes:
 
     def stop_all(self, grace_s: float = 3.0) -> None:
         stop_by_pid(list(self.children.items()), grace_s)
+
+
+def held_record(path: Path, rows: list[dict[str, Any]], upto_tick: int,
+                then: Sequence[dict[str, Any]] = (), step_s: float = 5.0) -> Path:
+    """Write ``rows`` to ``path`` with their last row held over every tick before
+    ``upto_tick`` it does not reach (a killed agent's building: its power held, as the meter
+    holds it), then ``then`` (the restarted agent's rows); the path."""
+    last = rows[-1]
+    held = [dict(last, tick=k, time_s=last["time_s"] + (k - last["tick"]) * step_s)
+            for k in range(last["tick"] + 1, upto_tick)]
+    path.write_text("".join(json.dumps(r) + "\n" for r in [*rows, *held, *then]))
+    return path
 
 
 def console_runner(log_path: Path, zenoh: list[str]

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 import pytest
 from campus_time import CALENDAR, at, hhmm, iso, scenario_schedule
-from support import PY, ROOT, RunningCampus, processes, start_router
+from support import PY, ROOT, RunningCampus, held_record, processes, start_router
 
 from edge_agent.config.campus import CampusConfig
 from edge_agent.net.session import free_port
@@ -53,14 +53,9 @@ PLATEAU_S = T16 + 300.0  # Scenario A's ramp has ended
 def merged_leader(tmp: Path, before: str, after: str) -> Path:
     """The leader's record across the restart; the ticks it was down hold its last power (as
     its building did: the plant runs on with its power held, docs/failsafe.md)."""
-    first = read_record(tmp / f"{before}.jsonl")
     second = read_record(tmp / f"{after}.jsonl")
-    last = first[-1]
-    gap = [dict(last, tick=k, time_s=last["time_s"] + (k - last["tick"]) * 5.0)
-           for k in range(last["tick"] + 1, second[0]["tick"])]
-    path = tmp / "B0-merged.jsonl"
-    path.write_text("".join(json.dumps(r) + "\n" for r in [*first, *gap, *second]))
-    return path
+    return held_record(tmp / "B0-merged.jsonl", read_record(tmp / f"{before}.jsonl"),
+                       second[0]["tick"], then=second)
 
 
 def plateau_delivery(paths: dict[str, Path], until_s: float) -> dict[str, float]:

@@ -17,14 +17,13 @@ simulated building does), B5's none (at its baseline).
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 from campus_time import at, hhmm, scenario_schedule
-from support import RunningCampus, processes, start_router
+from support import RunningCampus, held_record, processes, start_router
 
 from edge_agent.config.campus import CampusConfig
 from edge_agent.net.session import free_port
@@ -36,19 +35,6 @@ pytestmark = pytest.mark.integration
 SCALE = 60.0  # 83 ms a tick
 START, KILL, END = at("15:50"), at("16:02"), at("16:40")
 SCENARIO_A = scenario_schedule("A")
-
-
-def held_after_kill(tmp: Path, building: str, end_s: float) -> Path:
-    """``building``'s record to ``end_s``, its last row held after it was killed (the meter's
-    view of a silent building)."""
-    rows = read_record(tmp / f"{building}.jsonl")
-    last = rows[-1]
-    step = rows[-1]["time_s"] - rows[-2]["time_s"]
-    held = [dict(last, tick=last["tick"] + n, time_s=last["time_s"] + n * step)
-            for n in range(1, int((end_s - last["time_s"]) / step) + 1)]
-    path = tmp / f"{building}-held.jsonl"
-    path.write_text("".join(json.dumps(r) + "\n" for r in [*rows, *held]))
-    return path
 
 
 def test_the_others_carry_an_absent_and_a_silent_building_from_the_first_ramp(
@@ -75,7 +61,11 @@ def test_the_others_carry_an_absent_and_a_silent_building_from_the_first_ramp(
     assert "not following, counted by their meter: B3, B5" in leader_log, leader_log[-3000:]
 
     paths = {b: tmp_path / f"{b}.jsonl" for b in ids if b not in ("B3", "B5")}
-    paths["B3"] = held_after_kill(tmp_path, "B3", END)
+    h = campus_config.control.step
+    killed = read_record(tmp_path / "B3.jsonl")  # held after the kill, as the meter holds it
+    paths["B3"] = held_record(tmp_path / "B3-held.jsonl", killed,
+                              killed[-1]["tick"] + round((END - killed[-1]["time_s"]) / h) + 1,
+                              step_s=h)
     record = assemble(paths)
     reduction = record.reduction(SCENARIO_A.start_s)
     commitment = np.array([SCENARIO_A.level_at(float(t)) for t in record.time])
