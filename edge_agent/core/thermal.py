@@ -12,6 +12,7 @@ and ξ_i = dε_i/dt = a_i ε_i + b_i P_i + r_i.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import cached_property
 from typing import Self
 
 import numpy as np
@@ -78,23 +79,42 @@ class BuildingParameters:
     def guard(self) -> FloatArray:
         return np.full(len(self.ids), 1.0) if self.comfort_guard is None else self.comfort_guard
 
-    # eq. (4) coefficients
-    @property
+    # eq. (4) coefficients.  The per-building factors below are computed once per parameter
+    # set (cached_property: a frozen dataclass's __dict__), as the simulator of a district
+    # evaluates these every step for every building
+    @cached_property
     def a(self) -> FloatArray:
         return -1.0 / (self.resistance * self.capacitance)
 
-    @property
+    @cached_property
     def b(self) -> FloatArray:
         return -self.cop / (2.0 * self.tolerance * self.capacitance * self.tcl_count)
 
     def r(self, ambient: FloatArray | float) -> FloatArray:
-        return (np.asarray(ambient) - self.setpoint + self.tolerance) / (
-            2.0 * self.tolerance * self.capacitance * self.resistance
-        )
+        """eq. (4): r = (θamb − θset + Δθ)/(2Δθ C R)."""
+        return (np.asarray(ambient) + self._band_floor) * self._r_scale
 
     def comfort_index(self, temperature: FloatArray) -> FloatArray:
         """eq. (2): ε = (θ − θset + Δθ)/(2Δθ); ε = ½ at the setpoint, [0, 1] is the band."""
-        return (temperature - self.setpoint + self.tolerance) / (2.0 * self.tolerance)
+        return (temperature + self._band_floor) * self._comfort_scale
+
+    @cached_property
+    def _band_floor(self) -> FloatArray:
+        """Δθ − θset: θ + this is θ's distance above the band's floor."""
+        return self.tolerance - self.setpoint
+
+    @cached_property
+    def _comfort_scale(self) -> FloatArray:
+        return 1.0 / (2.0 * self.tolerance)
+
+    @cached_property
+    def _r_scale(self) -> FloatArray:
+        return 1.0 / (2.0 * self.tolerance * self.capacitance * self.resistance)
+
+    @cached_property
+    def _baseline_gain(self) -> FloatArray:
+        """n/(ηR): kW of the setpoint-holding power per K of ambient above the setpoint."""
+        return self.tcl_count / (self.cop * self.resistance)
 
     def temperature(self, comfort_index: FloatArray) -> FloatArray:
         return self.setpoint + (comfort_index - 0.5) * 2.0 * self.tolerance
@@ -106,7 +126,7 @@ class BuildingParameters:
 
     def counterfactual_power(self, ambient: FloatArray | float) -> FloatArray:
         """Power that holds θ = θset at this ambient (ξ = 0 at ε = ½): n(θamb − θset)/(ηR)."""
-        return self.tcl_count * (np.asarray(ambient) - self.setpoint) / (self.cop * self.resistance)
+        return (np.asarray(ambient) - self.setpoint) * self._baseline_gain
 
     def drawn_without_dr(self, ambient: FloatArray | float) -> FloatArray:
         """What the building draws with no DR event: its counterfactual power, but never more

@@ -16,6 +16,7 @@ Exit codes follow one table (``edge_agent/cli/exit_codes.py``, README "Exit code
 from __future__ import annotations
 
 import argparse
+import importlib
 import signal
 import sys
 from collections.abc import Sequence
@@ -24,35 +25,46 @@ from edge_agent.cli.args import add_version_argument
 from edge_agent.cli.exit_codes import EXIT_NO_CAMPUS, EXIT_USAGE
 from edge_agent.config.campus import ConfigError
 from edge_agent.net.session import SessionError
-from leader_console.cli import (
-    commission,
-    events,
-    openadr,
-    participation,
-    settlement,
-    simulation,
-    status,
-)
 
-GROUPS = (events, participation, status, openadr, settlement, simulation, commission)
+# group module (leader_console.cli.<group>) → the commands it registers, in --help's order.
+# A command line loads only its command's group: `simulate` never imports the OpenADR VEN,
+# the decision log or the commissioning fit (~0.2 s of a one-shot command's start).
+# tests/unit/leader_console/cli/test_groups.py holds this table to what each group registers.
+GROUPS: dict[str, tuple[str, ...]] = {
+    "events": ("plan", "start", "revise", "extend", "stop", "resend", "history"),
+    "participation": ("exclude", "include"),
+    "status": ("status",),
+    "openadr": ("ven", "respond"),
+    "settlement": ("baseline", "settle"),
+    "simulation": ("simulate", "certify", "merge"),
+    "commission": ("commission",),
+}
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The console's parser; with ``command``, only the group that registers it."""
     parser = argparse.ArgumentParser(
         prog="leader-console",
         description="The facility manager's console for campus demand response: plan, "
                     "commit and follow DR events, answer the utility, settle, simulate.")
     add_version_argument(parser)
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for group in GROUPS:
-        group.register(commands)
+    wanted = [g for g, names in GROUPS.items() if command in names] or list(GROUPS)
+    for group in wanted:
+        importlib.import_module(f"leader_console.cli.{group}").register(commands)
     return parser
+
+
+def command_of(argv: Sequence[str]) -> str | None:
+    """The command word of a command line (its first word that is not an option)."""
+    return next((word for word in argv if not word.startswith("-")), None)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     # behave like a Unix filter when piped into `head`
     signal.signal(signal.SIGPIPE, signal.SIG_DFL)
-    args = build_parser().parse_args(argv)
+    words = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser(command_of(words)).parse_args(words)
     try:
         return int(args.run(args))
     except ConfigError as exc:

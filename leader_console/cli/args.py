@@ -13,7 +13,7 @@ import datetime as dt
 import math
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from edge_agent.cli.args import (
     add_campus_argument,
@@ -35,9 +35,11 @@ from edge_agent.core.schedule import (
 )
 from edge_agent.core.weather import WeatherSource
 from edge_agent.meter.history import default_history_path
-from leader_console.decisions.decide import ChangeRequest, DecisionSettings
 from leader_console.settlement.baseline import DEFAULT_METHOD, METHODS
-from leader_console.settlement.predicted_credit import CreditChoice
+
+if TYPE_CHECKING:  # the decision and credit modules load with the commands that build them
+    from leader_console.decisions.decide import ChangeRequest, DecisionSettings
+    from leader_console.settlement.predicted_credit import CreditChoice
 
 __all__ = ["add_campus_argument", "add_zenoh_arguments", "typed"]
 
@@ -183,6 +185,9 @@ def add_change_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def change_request(args: argparse.Namespace) -> ChangeRequest:
+    # lazy import: loaded by the commands that decide or credit, not by `simulate`
+    from leader_console.decisions.decide import ChangeRequest
+
     return ChangeRequest(at=args.at, to=getattr(args, "to", None), add=getattr(args, "add", None),
                          until=getattr(args, "until", None), ramp_s=args.ramp)
 
@@ -217,6 +222,9 @@ def add_credit_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def credit_choice(args: argparse.Namespace, campus: CampusConfig) -> CreditChoice:
+    # lazy import: loaded by the commands that decide or credit, not by `simulate`
+    from leader_console.settlement.predicted_credit import CreditChoice
+
     return CreditChoice(history=history_path(args, campus), method=args.method)
 
 
@@ -260,6 +268,9 @@ def campus_weather(args: argparse.Namespace, campus: CampusConfig) -> WeatherSou
 
 
 def decision_settings(args: argparse.Namespace, campus: CampusConfig) -> DecisionSettings:
+    # lazy import: loaded by the commands that decide or credit, not by `simulate`
+    from leader_console.decisions.decide import DecisionSettings
+
     return DecisionSettings(
         zenoh=zenoh_options(args), log_path=args.log, wait_s=args.wait,
         ack_timeout_s=getattr(args, "ack_timeout", 10.0), yes=getattr(args, "yes", False),

@@ -38,7 +38,6 @@ from leader_console.decisions.log import (
     logged_commitment,
     logged_event_days,
 )
-from leader_console.openadr.settlement import ven_event, ven_event_days
 from leader_console.planning.feasibility import feasibility
 from leader_console.settlement.baseline import BaselineError, EventWindow, lookback, window_baseline
 from leader_console.settlement.history_sim import (
@@ -71,6 +70,9 @@ def known_event_days(args: argparse.Namespace, campus: CampusConfig, store: Path
     """Days never similar days, beside those the meter history knows the leader followed a
     plan on: the utility's event dates (the VEN's store) and the decision log's plans."""
     log = DecisionLog(args.log or default_log_path(campus.name))
+    # lazy import: the VEN's store (sqlite) only for the commands that read it
+    from leader_console.openadr.settlement import ven_event_days
+
     return ven_event_days(store, campus.calendar) | logged_event_days(log, campus.name,
                                                                        campus.calendar)
 
@@ -198,6 +200,9 @@ def run_settle(args: argparse.Namespace) -> int:
                     schedule, source = logged_commitment(log, campus.name, window)
                     commitment = None if schedule is None else schedule.level
             elif len(args.event) == 1 and not _DATE.match(args.event[0]):
+                # lazy import: the VEN's store (sqlite) only for an OpenADR event id
+                from leader_console.openadr.settlement import ven_event
+
                 window, commitment, source = ven_event(store, args.event[0], campus.calendar)
             else:
                 return _fail("EVENT is an OpenADR event id or DATE HH:MM-HH:MM (e.g. "
