@@ -6,7 +6,9 @@
 Side by side in one run, against one router on loopback:
 
 - the floor: a process that imports zenoh, numpy and pydantic and opens one client session
-  (and the floor + rerun, the reference of the agent with a dashboard);
+  (and the floor + rerun, the reference of the agent with a dashboard); and both floors with
+  their packages in use: one pydantic model validating one message, one Rerun recording
+  saved to a file with 100 scalars (what any program of these packages pays);
 - the agent without a dashboard (``edge-agent``, the simulated building);
 - the agent with a dashboard (``--rrd``: Rerun loaded, a recording written);
 - the BMS agent (``--plant bms`` against a virtual BMS over BACnet/IP and Modbus TCP);
@@ -52,9 +54,20 @@ FLOOR = """
 import sys, time
 t = time.perf_counter()
 import zenoh, numpy, pydantic
-if sys.argv[2] == "rerun":
+if "rerun" in sys.argv[2]:
     import rerun
 imported = time.perf_counter() - t
+if "in use" in sys.argv[2]:  # one model validates one message; one recording gets 100 scalars
+    class Message(pydantic.BaseModel):
+        version: int
+        value: float
+    Message.model_validate_json('{"version": 1, "value": 0.5}')
+    if "rerun" in sys.argv[2]:
+        stream = rerun.RecordingStream("floor")
+        stream.save(sys.argv[3])
+        for k in range(100):
+            stream.set_time("campus_time", timestamp=1.7e9 + 5.0 * k)
+            stream.log("floor/value", rerun.Scalars(float(k)))
 conf = zenoh.Config()
 conf.insert_json5("mode", '"client"')
 conf.insert_json5("connect/endpoints", '["%s"]')
@@ -68,9 +81,17 @@ try:
 finally:
     session.close()
 """
+# the floors: the issue's (its packages imported, one session open), and the same with the
+# packages in use, as any program of them uses them: pydantic builds its validators (and
+# imports most of itself) at the first model, Rerun starts its batcher and file sink at the
+# first recording.  What those cost is the packages', not the agent's: the ratios are printed
+# against both.
+FLOORS = ("floor", "floor + rerun", "floor, in use", "floor + rerun, in use")
 # what each variant's process imports before it runs (the dashboard and the BMS clients load
 # lazily, with their flags)
 MODULES = {"floor": "zenoh, numpy, pydantic", "floor + rerun": "zenoh, numpy, pydantic, rerun",
+           "floor, in use": "zenoh, numpy, pydantic",
+           "floor + rerun, in use": "zenoh, numpy, pydantic, rerun",
            "agent": "edge_agent.cli.agent",
            "agent + dashboard": "edge_agent.cli.agent, edge_agent.dashboard_feed",
            "BMS agent": "edge_agent.cli.agent, edge_agent.bms.open_plant",
@@ -171,8 +192,9 @@ def memory_after_ticks(session: zenoh.Session, campus: str, procs: Launcher, end
     seen = FirstMessage(session, campus)
     try:
         floors = {name: procs.start(name, [PY, "-c", FLOOR % (endpoint, campus),
-                                           repr(6.0 + (TICKS + 20) * 5.0 / SCALE), extra])
-                  for name, extra in (("floor", "-"), ("floor + rerun", "rerun"))}
+                                           repr(6.0 + (TICKS + 20) * 5.0 / SCALE), name,
+                                           str(directory / f"floor-{index}.rrd")])
+                  for index, name in enumerate(FLOORS)}
         running = {v: (s, procs.start(f"{v}-ticks", c))
                    for v, (s, c) in commands(endpoint, directory, bms_args, clock).items()}
         for variant, (sender, _) in running.items():
@@ -229,13 +251,15 @@ def main() -> int:
     for variant in MODULES:
         rss, peak = memory[variant]
         first = starts.get(variant)
-        first_text = "—" if variant.startswith("floor") else (
+        first_text = "—" if variant in FLOORS else (
             "none" if not first else f"{min(first):.2f} (median {statistics.median(first):.2f})")
         print(f"{variant:<20}{imports[variant]:>9.3f}{imports[variant] / imports['floor']:>8.2f}"
               f"{first_text:>21}{rss:>25.1f}{rss / floor_rss:>8.2f}{peak:>9.1f}")
-    with_rerun = memory["floor + rerun"][0]
-    print(f"\nthe agent with a dashboard: {memory['agent + dashboard'][0] / with_rerun:.2f} × "
-          f"(floor + rerun)")
+    with_rerun, in_use, rerun_in_use = (memory[f][0] for f in FLOORS[1:])
+    agent, dashboard = memory["agent"][0], memory["agent + dashboard"][0]
+    print(f"\nthe agent: {agent / floor_rss:.2f} × floor, {agent / in_use:.2f} × (floor, in use)"
+          f"\nthe agent with a dashboard: {dashboard / with_rerun:.2f} × (floor + rerun), "
+          f"{dashboard / rerun_in_use:.2f} × (floor + rerun, in use)")
     print("targets (issue 23): agent RSS ≤ 1.4 × floor and import < 0.4 s; with a dashboard "
           "≤ 1.15 × (floor + rerun); start to first state ≤ 1.5 s at real time")
     return 0
