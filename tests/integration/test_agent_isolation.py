@@ -44,10 +44,11 @@ def test_agent_uses_only_valid_in_neighbour_messages(tmp_path: Path,
     campus, h = campus_config.name, campus_config.control.step
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     start = at("15:00")
-    clock = CampusClock(epoch=time.time() + 4.0, origin_s=start, time_scale=SCALE)
     record = tmp_path / "B3.jsonl"
     with processes(tmp_path) as procs:
         start_router(procs, [endpoint])
+        # the epoch once the router runs: on a loaded machine its start took seconds of the 4
+        clock = CampusClock(epoch=time.time() + 4.0, origin_s=start, time_scale=SCALE)
         procs.start("B3", [PY, "-m", "edge_agent.cli.agent", "--building", "B3", "--mode", "meter",
                            "--time-scale", repr(SCALE), "--epoch", repr(clock.epoch),
                            "--start", iso(start), "--duration", repr(TICKS * h),

@@ -63,10 +63,11 @@ def test_leader_follows_the_plan_it_receives(tmp_path: Path, campus_config: Camp
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     schedule = scenario_schedule("A")
     scale, start, duration = 100.0, schedule.start_s - 120.0, 900.0
-    epoch = time.time() + 4.0
     record = tmp_path / "B0.jsonl"
     with processes(tmp_path) as procs:
         start_router(procs, [endpoint])
+        # the epoch once the router runs: on a loaded machine its start took seconds of the 4
+        epoch = time.time() + 4.0
         leader = procs.start("B0", [PY, "-m", "edge_agent.cli.agent", "--building", "B0",
                                     "--mode", "meter", "--connect", endpoint,
                                     "--time-scale", repr(scale), "--epoch", repr(epoch),

@@ -107,12 +107,13 @@ def test_the_ceiling_follows_a_forecast_or_an_outdoor_air_point(tmp_path: Path) 
         assert got["ceiling_kw"] == pytest.approx(hotter["ceiling_kw"], rel=1e-6), forecast
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    clock = CampusClock(epoch=time.time() + 4.0, origin_s=at("14:00"), time_scale=30.0)
-    common = ["--time-scale", "30", "--epoch", repr(clock.epoch), "--start", iso(at("14:00")),
-              "--duration", "3600", "--replay", str(trend_log(tmp_path)),
-              "--zenoh-mode", "client", "--connect", endpoint]
     with processes(tmp_path) as procs:
         start_router(procs, [endpoint])
+        # the epoch once the router runs: on a loaded machine its start took seconds of the 4
+        clock = CampusClock(epoch=time.time() + 4.0, origin_s=at("14:00"), time_scale=30.0)
+        common = ["--time-scale", "30", "--epoch", repr(clock.epoch), "--start",
+                  iso(at("14:00")), "--duration", "3600", "--replay", str(trend_log(tmp_path)),
+                  "--zenoh-mode", "client", "--connect", endpoint]
         for building in ("B0", "B3"):
             procs.start(building, [PY, "-m", "edge_agent.cli.agent", "--building", building,
                                    *common])

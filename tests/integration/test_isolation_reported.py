@@ -44,7 +44,6 @@ def test_an_isolated_building_reports_it_does_not_follow(tmp_path: Path,
     campus, h = campus_config.name, campus_config.control.step
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     start = at("15:00")
-    clock = CampusClock(epoch=time.time() + 5.0, origin_s=start, time_scale=SCALE)
     record = tmp_path / "B3.jsonl"
     heard: dict[int, bool] = {}
     lock = threading.Lock()
@@ -68,6 +67,8 @@ def test_an_isolated_building_reports_it_does_not_follow(tmp_path: Path,
 
     with processes(tmp_path) as procs:
         start_router(procs, [endpoint])
+        # the epoch once the router runs: on a loaded machine its start took seconds of the 5
+        clock = CampusClock(epoch=time.time() + 5.0, origin_s=start, time_scale=SCALE)
         procs.start("B3", [PY, "-m", "edge_agent.cli.agent", "--building", "B3", "--mode",
                            "meter", "--time-scale", repr(SCALE), "--epoch", repr(clock.epoch),
                            "--start", iso(start), "--duration", repr(TICKS * h),
