@@ -40,7 +40,7 @@ from deploy.virtual_bms.campus import (
 from edge_agent.cli.args import add_version_argument
 from edge_agent.cli.lifecycle import install_stop_handlers, stop_by_pid
 from edge_agent.config.campus import DEFAULT_CAMPUS, CampusConfig, load_campus
-from edge_agent.core.modes import DEFAULT_MODE, MODES, get_mode
+from edge_agent.core.modes import AGENT_MODES, DEFAULT_MODE, get_mode
 from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule
 from edge_agent.dashboard.schema import APPLICATION_ID
 from edge_agent.dashboard.stream import DashboardStream
@@ -195,8 +195,9 @@ def build_parser() -> argparse.ArgumentParser:
                              "--plant energyplus deploy/energyplus/campus-energyplus.toml, "
                              "estimated rows until commissioning replaces them)")
     parser.add_argument("--scenario", choices=sorted(SCENARIOS), default="A")
-    parser.add_argument("--mode", choices=list(MODES), default=DEFAULT_MODE,
-                        help="estimation mode of every agent")
+    parser.add_argument("--mode", choices=AGENT_MODES, default=DEFAULT_MODE,
+                        help="estimation mode of every agent (the baselines are "
+                             "leader-console simulate's)")
     parser.add_argument("--time-scale", type=float, default=60.0, metavar="K")
     parser.add_argument("--plan-via", choices=["console", "agent"], default="console",
                         help="console (default): commit the scenario with `leader-console "

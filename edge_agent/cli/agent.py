@@ -52,7 +52,7 @@ from edge_agent.cli.lifecycle import (
 from edge_agent.clock.campus_clock import CampusClock
 from edge_agent.clock.offset import apply_injected_offset
 from edge_agent.config.campus import DEFAULT_CAMPUS, CampusConfig, ConfigError, load_campus
-from edge_agent.core.modes import DEFAULT_MODE, MODES
+from edge_agent.core.modes import AGENT_MODES, DEFAULT_MODE
 from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule
 from edge_agent.core.thermal import AmbientProfile, BuildingParameters, TemperatureSensor
 from edge_agent.core.weather import WeatherSource
@@ -78,9 +78,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--campus", type=Path, default=DEFAULT_CAMPUS, metavar="FILE",
                         help=f"campus file (default {DEFAULT_CAMPUS})")
     parser.add_argument("--building", required=True, metavar="ID", help="this building's id")
-    parser.add_argument("--mode", choices=list(MODES), default=DEFAULT_MODE,
-                        help=f"estimation mode, as leader-console simulate --mode "
-                             f"(default {DEFAULT_MODE}); NOT the zenoh mode (--zenoh-mode)")
+    parser.add_argument("--mode", choices=AGENT_MODES, default=DEFAULT_MODE,
+                        help=f"estimation mode, as leader-console simulate --mode (default "
+                             f"{DEFAULT_MODE}; the baselines open-loop and fixed-offset are the "
+                             f"simulator's); NOT the zenoh mode (--zenoh-mode)")
     plan = parser.add_mutually_exclusive_group()
     plan.add_argument("--scenario", choices=sorted(SCENARIOS),
                       help="leader only: the plan to follow until the console sends one")

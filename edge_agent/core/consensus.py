@@ -26,6 +26,7 @@ from edge_agent.core.controller import (
     saturate,
 )
 from edge_agent.core.finite import LastFinite, all_finite
+from edge_agent.core.fixed_offset import FixedOffsetThermostat
 from edge_agent.core.graph import InEdges
 from edge_agent.core.modes import EstimationMode
 from edge_agent.core.observer import ObserverGains, sta_explicit, sta_implicit
@@ -57,7 +58,7 @@ class PlanReference:
     comfort_index: float = 0.5  # ε_ref
     comfort_rate: float = 0.0  # ξ_ref [1/s]
     input_effect: float = 0.0  # dξ_ref/dt − a_0 ξ_ref: the plan's b·u as if it were B0 [1/s²]
-    commitment_kw: float = 0.0  # R*(t), used only by the open-loop baseline
+    commitment_kw: float = 0.0  # R*(t), used only by the baselines (open loop, fixed offset)
 
 
 @dataclass
@@ -129,6 +130,7 @@ class ConsensusCore:
                                             sensor_quantization)
         self.guard = ComfortGuard(model)
         self.open_loop = OpenLoopBaseline(model, campus_size, control.step)
+        self.fixed_offset = FixedOffsetThermostat(model, control.step)
         self._lowpass = control.step / (control.lowpass_time_constant + control.step)
         # state
         self.estimate = np.zeros((n, 2))
@@ -201,6 +203,9 @@ class ConsensusCore:
 
         if self.mode.estimator == "open-loop":
             ramp = self.open_loop.ramp(power, ambient, plan.commitment_kw)
+            estimate[:] = 0.0
+        elif self.mode.estimator == "fixed-offset":
+            ramp = self.fixed_offset.ramp(temperature, power, ambient, plan.commitment_kw > 0.0)
             estimate[:] = 0.0
         elif self.mode.estimator == "meter":
             comfort, own_rate = self.power_observer.update(comfort, power, ambient)

@@ -10,8 +10,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-Estimator = Literal["sta", "finite-difference", "meter", "open-loop"]
+Estimator = Literal["sta", "finite-difference", "meter", "open-loop", "fixed-offset"]
 Discretization = Literal["explicit", "implicit"]
+# the baselines for comparison: they integrate nothing and follow no trajectory (no recovery)
+BASELINE_ESTIMATORS: tuple[Estimator, ...] = ("open-loop", "fixed-offset")
 
 
 @dataclass(frozen=True)
@@ -83,10 +85,20 @@ MODES: dict[str, EstimationMode] = {
             "own baseline, no feedback",
             "open-loop", "explicit", shares="nothing (the commitment is broadcast)",
         ),
+        EstimationMode(
+            "fixed-offset",
+            "baseline, common practice: every building's thermostat +1.1 °C while a "
+            "reduction is committed, whatever its size, no feedback",
+            "fixed-offset", "explicit", shares="nothing (the event's start and end are broadcast)",
+        ),
     )
 }
 
 DEFAULT_MODE = "meter-campus"
+# what an edge agent runs: a baseline's followers would need the commitment, which only the
+# leader hears (the simulator gives it to every building), so the baselines are the simulator's
+AGENT_MODES = tuple(name for name, mode in MODES.items()
+                    if mode.estimator not in BASELINE_ESTIMATORS)
 
 
 def get_mode(name: str) -> EstimationMode:

@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 
 from edge_agent.core import saturation
 from edge_agent.core.arrays import FloatArray
+from edge_agent.core.modes import BASELINE_ESTIMATORS
 from edge_agent.core.recovery import (
     TRACKING_MARGIN,
     Aggregate,
@@ -242,8 +243,9 @@ def recovery_block(result: Any, totals: RecoveryTotals) -> dict[str, Any]:
         campus = result.campus
         plan = plan_recovery(schedule, result.model, campus.leader, campus.ambient,
                              following=recovery_following(result))
-    # the open-loop baseline cuts R*/N each and follows no trajectory: it has no recovery
-    followed = plan.enabled and result.mode.estimator != "open-loop"
+    # the baselines (open loop: R*/N each; fixed offset: +1.1 °C each) follow no
+    # trajectory: they have no recovery
+    followed = plan.enabled and result.mode.estimator not in BASELINE_ESTIMATORS
     return {
         "enabled": followed,
         "cap_kw": plan.cap_kw if followed else None,

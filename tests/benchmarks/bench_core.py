@@ -8,7 +8,7 @@
 peak commitment) outside the settling windows (``leader_console.simulation.kpi``) under five sensor
 / model conditions, then the comfort spread max and the input sign reversals per hour under the
 reference condition (noise 0.01 °C).  Explicit modes (forward Euler on the sign terms or a finite
-difference: ``discretization == "explicit"``, except ``open-loop``, which integrates nothing) run
+difference: ``discretization == "explicit"``, except the baselines, which integrate nothing) run
 at step 1 s, since they are inaccurate at the campus's 5 s; the others at the campus file's step.
 Each cell is the mean over ``--seeds`` seeds (default 3; 1 with ``--quick``) of the noise and
 model-error draws; a deterministic condition (no noise, no model error) runs once.
@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from edge_agent.config.campus import load_campus
-from edge_agent.core.modes import DEFAULT_MODE, MODES, EstimationMode
+from edge_agent.core.modes import BASELINE_ESTIMATORS, DEFAULT_MODE, MODES, EstimationMode
 from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule
 from leader_console.simulation.kpi import commitment_tracking, event_kpis
 from leader_console.simulation.simulate import Campus, SimulationOptions, simulate
@@ -67,7 +67,7 @@ QUICK_CONDITIONS = (REFERENCE, CONDITIONS[-1])
 
 def needs_fine_step(mode: EstimationMode) -> bool:
     """Explicit sign terms or a finite difference: accurate only at 1 s."""
-    return mode.discretization == "explicit" and mode.estimator != "open-loop"
+    return mode.discretization == "explicit" and mode.estimator not in BASELINE_ESTIMATORS
 
 
 def step_for(mode: EstimationMode) -> float | None:
