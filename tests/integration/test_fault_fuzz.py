@@ -220,7 +220,9 @@ def run_pair(tmp: Path, campus: CampusConfig, attack: bool) -> dict[str, Any]:
             console.put(keys.leader_plan(campus.name), plan.encode())
             clock.sleep_until(START + 40.0)
             if attacker is not None:
-                wall = (DURATION - 100.0) / SCALE
+                # paced to end 100 campus s before the agents stop: on a loaded run the
+                # bursts fell 40 campus s behind a schedule that left 40 s (it ended at 580.8)
+                wall = (DURATION - 160.0) / SCALE
                 batches = 200
                 for b in range(batches):
                     attacker.burst(-(-ATTACK_MESSAGES // batches) + 5)
