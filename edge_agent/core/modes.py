@@ -89,7 +89,7 @@ MODES: dict[str, EstimationMode] = {
             "fixed-offset",
             "baseline, common practice: every building's thermostat +1.1 °C while a "
             "reduction is committed, whatever its size, no feedback",
-            "fixed-offset", "explicit", shares="nothing (the event's start and end are broadcast)",
+            "fixed-offset", "explicit", shares="nothing (it needs only the event's start and end)",
         ),
     )
 }
