@@ -29,8 +29,8 @@ class FixedOffsetThermostat:
         self.model = model
         self.step_s = step_s
         self.offset_c = offset_c
-        self._decay = np.exp(-step_s / (model.resistance * model.capacitance))
-        self._gain = model.cop * model.resistance / model.tcl_count  # g [K/kW]
+        self._decay = np.exp(-step_s / model.time_constant)
+        self._gain = model.kelvin_per_kw
 
     def ramp(self, temperature: FloatArray, power: FloatArray, ambient: FloatArray | float,
              active: bool) -> FloatArray:

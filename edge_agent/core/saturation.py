@@ -41,7 +41,7 @@ def saturated(model: BuildingParameters, ambient: FloatArray | float) -> BoolArr
 def thresholds(model: BuildingParameters) -> tuple[FloatArray, FloatArray]:
     """Ambients [°C] at which each building saturates, and below which it is released: the
     baseline is linear in the ambient, n(θamb − θset)/(ηR) = P ⇔ θamb = θset + ηR·P/n."""
-    per_kw = model.cop * model.resistance / model.tcl_count
+    per_kw = model.kelvin_per_kw
     return (model.setpoint + per_kw * model.max_power,
             model.setpoint + per_kw * RELEASE_FRACTION * model.max_power)
 

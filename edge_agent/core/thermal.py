@@ -99,6 +99,16 @@ class BuildingParameters:
         return (temperature + self._band_floor) * self._comfort_scale
 
     @cached_property
+    def time_constant(self) -> FloatArray:
+        """τ = R·C [s]: eq. (1)'s time constant."""
+        return self.resistance * self.capacitance
+
+    @cached_property
+    def kelvin_per_kw(self) -> FloatArray:
+        """g = η·R/n [K/kW]: the steady temperature drop per kW of HVAC power."""
+        return self.cop * self.resistance / self.tcl_count
+
+    @cached_property
     def _band_floor(self) -> FloatArray:
         """Δθ − θset: θ + this is θ's distance above the band's floor."""
         return self.tolerance - self.setpoint
@@ -191,8 +201,8 @@ class ThermalPlant:
         self.params = params
         self.temperature = np.array(temperature, dtype=np.float64)
         self.power = np.array(power, dtype=np.float64)
-        self._tau = params.resistance * params.capacitance
-        self._gain = params.cop * params.resistance / params.tcl_count
+        self._tau = params.time_constant
+        self._gain = params.kelvin_per_kw
         self._decay: tuple[float, FloatArray] = (0.0, np.ones(len(params)))
 
     @classmethod
