@@ -29,6 +29,7 @@ from leader_console.planning.counterfactual import CampusCounterfactual
 
 LATE_TICKS = 8  # a tick still missing buildings this many ticks later is shown as it is
 LATE_REPORT_S = 300.0  # campus s between text events about lost or late states
+MAX_GAP_TICKS = 720  # ticks logged at most as gaps between two states (an hour at 5 s)
 
 
 class CampusRecorder:
@@ -47,6 +48,8 @@ class CampusRecorder:
         self._latest: dict[str, BuildingState] = {}
         self._lock = threading.Lock()
         self._shown_tick = -2  # newest tick logged
+        self._shown_time: float | None = None  # campus time of the newest tick logged
+        self._shown_time_tick = -2
         self._plan_version: int | None = None
         self._started = False  # the first snapshot carries the run's description
         self._next_change = 0  # index of the schedule's next change to announce
@@ -77,22 +80,37 @@ class CampusRecorder:
             due = [tick for tick, states in self._ticks.items()
                    if len(states) == len(self.ids) or tick <= newest - LATE_TICKS]
             if due:
-                self._shown_tick = max(due)
-                for tick in sorted(t for t in self._ticks if t <= self._shown_tick):
-                    ready.append((tick, self._ticks.pop(tick)))
-                for tick in [t for t in self._meter if t < ready[0][0]]:
-                    del self._meter[tick]
+                ready = self._take_through(max(due))
             snapshots = [self._snapshot(tick, states) for tick, states in ready]
         for snapshot in snapshots:
             if snapshot is not None:
                 self.stream.log(snapshot)
                 self.logged += 1
 
+    def _take_through(self, last: int) -> list[tuple[int, dict[str, BuildingState]]]:
+        """Every tick up to ``last`` not yet logged, in order.  A tick none of whose states
+        arrived (all lost on the way, or all later than ``LATE_TICKS``) comes out empty, so it is
+        logged as a gap rather than left out of the series."""
+        first = min(self._ticks) if self._shown_tick == -2 else self._shown_tick + 1
+        if last - first < MAX_GAP_TICKS:
+            ticks: list[int] = list(range(first, last + 1))
+        else:  # a console back after a long silence, or a bogus tick: no gap that long
+            ticks = sorted(t for t in self._ticks if t <= last)
+        ready = [(tick, self._ticks.pop(tick, {})) for tick in ticks]
+        for tick in [t for t in self._meter if t < first]:
+            del self._meter[tick]
+        self._shown_tick = last
+        return ready
+
     def _snapshot(self, tick: int, states: dict[str, BuildingState]) -> CampusSnapshot | None:
-        if not states:
+        if states:
+            t = max(s.campus_time_s for s in states.values())
+        elif self._shown_time is not None:  # a tick nobody's state reached: h after the last
+            t = self._shown_time + (tick - self._shown_time_tick) * self.campus.control.step
+        else:
             return None
+        self._shown_time, self._shown_time_tick = t, tick
         self._latest.update(states)
-        t = max(s.campus_time_s for s in states.values())
         meter = self._meter.pop(tick, None)
         if len(states) == len(self.ids):
             power = sum(s.power_kw for s in states.values())

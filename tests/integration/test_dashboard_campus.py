@@ -245,12 +245,14 @@ def _state(building: str, tick: int, power: float, **extra: Any) -> BuildingStat
 def test_campus_recorder_logs_exact_totals_or_gaps(tmp_path: Path,
                                                    campus_config: CampusConfig) -> None:
     """Campus power: the sum of a tick's states; with one lost, the campus meter's complete
-    reading of that tick; with neither, NaN (a gap, never a guess)."""
+    reading of that tick; with neither, NaN (a gap, never a guess), also for a tick none of whose
+    states arrived."""
     ids, leader = campus_config.ids, campus_config.leader
     path = tmp_path / "console.rrd"
     recorder = CampusRecorder(campus_config, DashboardStream(recording_id="r", file_path=path),
                               scenario_schedule("A"), label="Scenario A: ")
     lost = {(3, ids[1]), (5, ids[2])}  # tick 3: the meter has it; tick 5: nobody has it
+    lost |= {(7, building) for building in ids}  # tick 7: every state lost on the way
     recorder.on_meter(CampusMeter(sender="meter", seq=0, tick=3, campus_time_s=57015.0,
                                   wall_time_s=time.time(), power_kw=777.0, buildings=6,
                                   complete=True))
@@ -264,7 +266,7 @@ def test_campus_recorder_logs_exact_totals_or_gaps(tmp_path: Path,
     recorder.close()
     times, power = read_scalar_series(path)[d.CAMPUS_POWER]
     expected = [sum(100.0 + i + tick for i in range(6)) for tick in range(20)]
-    expected[3], expected[5] = 777.0, np.nan
+    expected[3], expected[5], expected[7] = 777.0, np.nan, np.nan
     # ticks 12..19 are complete; the last ones are logged as they complete
     assert_allclose(times, 57000.0 + 5 * np.arange(20), atol=TIMES_ATOL)
     assert_allclose(power, expected, equal_nan=True)
