@@ -26,7 +26,7 @@ class OpenLoopBaseline:
         if not self.calibrated:
             self.calibration = np.stack([power, np.broadcast_to(ambient, power.shape)], axis=1)
             self.calibrated = True
-        sensitivity = self.model.tcl_count / (self.model.cop * self.model.resistance)
-        baseline = self.calibration[:, 0] + sensitivity * (ambient - self.calibration[:, 1])
+        baseline = self.calibration[:, 0] + self.model.kw_per_kelvin * (
+            ambient - self.calibration[:, 1])
         target = baseline - commitment_kw / self.campus_size
         return saturate((target - power) / self.step_s, self.model.ramp_limit)

@@ -84,7 +84,7 @@ class BuildingParameters:
     # evaluates these every step for every building
     @cached_property
     def a(self) -> FloatArray:
-        return -1.0 / (self.resistance * self.capacitance)
+        return -1.0 / self.time_constant
 
     @cached_property
     def b(self) -> FloatArray:
@@ -109,6 +109,11 @@ class BuildingParameters:
         return self.cop * self.resistance / self.tcl_count
 
     @cached_property
+    def kw_per_kelvin(self) -> FloatArray:
+        """n/(ηR): kW of the setpoint-holding power per K of ambient above the setpoint."""
+        return self.tcl_count / (self.cop * self.resistance)
+
+    @cached_property
     def _band_floor(self) -> FloatArray:
         """Δθ − θset: θ + this is θ's distance above the band's floor."""
         return self.tolerance - self.setpoint
@@ -121,11 +126,6 @@ class BuildingParameters:
     def _r_scale(self) -> FloatArray:
         return 1.0 / (2.0 * self.tolerance * self.capacitance * self.resistance)
 
-    @cached_property
-    def _baseline_gain(self) -> FloatArray:
-        """n/(ηR): kW of the setpoint-holding power per K of ambient above the setpoint."""
-        return self.tcl_count / (self.cop * self.resistance)
-
     def temperature(self, comfort_index: FloatArray) -> FloatArray:
         return self.setpoint + (comfort_index - 0.5) * 2.0 * self.tolerance
 
@@ -136,7 +136,7 @@ class BuildingParameters:
 
     def counterfactual_power(self, ambient: FloatArray | float) -> FloatArray:
         """Power that holds θ = θset at this ambient (ξ = 0 at ε = ½): n(θamb − θset)/(ηR)."""
-        return (np.asarray(ambient) - self.setpoint) * self._baseline_gain
+        return (np.asarray(ambient) - self.setpoint) * self.kw_per_kelvin
 
     def drawn_without_dr(self, ambient: FloatArray | float) -> FloatArray:
         """What the building draws with no DR event: its counterfactual power, but never more
