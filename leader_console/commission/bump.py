@@ -2,7 +2,10 @@
 
 A bump is a rise of BUMP_MIN_C … BUMP_MAX_C that returns to within SETTLE_C of the value
 before it after BUMP_MIN_S … BUMP_MAX_S.  A schedule's night setup (a rise that stays up for
-the night) and its morning steps are not bumps.
+the night) and its morning steps are not bumps.  An integrator's bump tests are alike (the same
+rise each time): where the log holds rises of different sizes, the largest ones are the tests
+and the smaller ones a schedule's own (a hotel's guest-room programme raises the weighted
+setpoint by about 0.5 °C for an hour every evening), :func:`bump_tests`.
 """
 
 from __future__ import annotations
@@ -48,3 +51,11 @@ def find_bumps(setpoint: FloatArray) -> list[Bump]:
             continue
         bumps.append(Bump(int(k + 1), int(end), float(raised - before)))
     return bumps
+
+
+def bump_tests(bumps: list[Bump]) -> list[Bump]:
+    """The bumps of the largest size (within SETTLE_C): the deliberate tests among them."""
+    if not bumps:
+        return []
+    largest = max(b.size_c for b in bumps)
+    return [b for b in bumps if b.size_c >= largest - SETTLE_C]

@@ -2,9 +2,13 @@
 
 Two stages, because the two halves of the meter are seen on different time scales:
 
-1. The dynamics (τ = R·C and g = η·R/n) by ``scipy.optimize.least_squares`` on the discretised
-   eq. (1) under the BMS's thermostat (:mod:`leader_console.commission.model`), on the
-   response windows: each setpoint step and the RESPONSE_S after it.  In each, the meter less
+1. The dynamics (τ = R·C, g = η·R/n and the participation f) by
+   ``scipy.optimize.least_squares`` on the discretised eq. (1) under the BMS's thermostat
+   (:mod:`leader_console.commission.model`), on the response windows: each setpoint step and
+   the RESPONSE_S after it.  In each, the thermostat holds the zone temperature the building
+   held over the LEAD_MINUTES before the step, moved by f times the setpoint's change (beyond a
+   single-schedule building: where some zones float in setback, the weighted temperature sits
+   below the weighted setpoint and follows only part of a step); the meter less
    its own trend over the LEAD_MINUTES before the step is compared with the model's power less
    its own trajectory with the step left out (ambient drift cancels on both sides), and the
    zone temperature with the model's, started from the measured one.  With a bump test in the
@@ -13,7 +17,8 @@ Two stages, because the two halves of the meter are seen on different time scale
    start and stop, which eq. (1) does not have.  This is the DR time scale, the one the
    controller acts on.
 2. The base load by linear least squares on every other valid minute: what the meter draws
-   beyond the model's HVAC power, an hourly weekday/weekend profile plus an outdoor-air term
+   beyond the HVAC power eq. (1) needs to follow the measured zone temperature, an hourly
+   weekday/weekend profile plus an outdoor-air term
    β·(θamb − θset).  β is usually negative: eq. (1)'s single node sees the outdoor air directly,
    so the conductance that sets the response within the hour also sets its ambient
    sensitivity, which a real building's envelope makes much smaller.
@@ -29,8 +34,8 @@ import numpy as np
 
 from edge_agent.clock.calendar import CampusCalendar
 from edge_agent.core.arrays import FloatArray
-from leader_console.commission.bump import Bump, find_bumps
-from leader_console.commission.model import Dynamics, thermostat_response
+from leader_console.commission.bump import Bump, bump_tests, find_bumps
+from leader_console.commission.model import Dynamics, measured_hvac_power, thermostat_response
 from leader_console.commission.trends import STEP_S, Trends
 
 RESPONSE_S = 1800.0  # the window after a step (and after a bump's end)
@@ -41,7 +46,13 @@ TEMPERATURE_SCALE_C = 0.3
 DESIGN_MARGIN_C = 5.0
 TAU_BOUNDS_S = (60.0, 48 * 3600.0)
 GAIN_BOUNDS = (1e-4, 10.0)  # °C/kW
-STARTS = [(tau, g) for tau in (300.0, 7200.0) for g in (0.01, 0.1, 1.0)]  # τ [s], g [°C/kW]
+PARTICIPATION_BOUNDS = (0.05, 1.0)
+# τ [s], g [°C/kW], f
+STARTS = [(tau, g, f) for tau in (300.0, 7200.0) for g in (0.01, 0.1, 1.0) for f in (1.0, 0.3)]
+HELD_HOURS = (10, 18)  # local hours whose zone temperature is the row's setpoint (DR's hours)
+# a building whose weighted zone temperature sits further than this from its usual setpoint
+# over HELD_HOURS holds zones in setback beside occupied ones: a multi-schedule building
+HELD_OFFSET_C = 0.3
 
 
 class FitError(ValueError):
@@ -76,6 +87,8 @@ class Fit:
     bumps: list[Bump]
     rows_fitted: int
     cost: float
+    held_c: float  # the weighted zone temperature the building holds (HELD_HOURS): ε = ½
+    multi_schedule: bool  # held_c is more than HELD_OFFSET_C from the usual setpoint
 
 
 def local_hours(trends: Trends, calendar: CampusCalendar) -> tuple[FloatArray, FloatArray]:
@@ -102,14 +115,22 @@ def response_windows(trends: Trends, bumps: list[Bump]) -> list[Window]:
                   key=lambda w: w.start)
 
 
+def window_setpoints(trends: Trends, k0: int, k1: int, participation: float
+                     ) -> tuple[FloatArray, FloatArray]:
+    """(stepped, held) over minutes k0 … k1 − 1: what eq. (1)'s thermostat holds, the zone
+    temperature of the LEAD_MINUTES before k0 moved by f times the setpoint's change since."""
+    held_c = float(np.median(trends.temperature[k0 - LEAD_MINUTES:k0]))
+    change = trends.setpoint[k0:k1] - trends.setpoint[k0 - 1]
+    return held_c + participation * change, np.full(k1 - k0, held_c)
+
+
 def window_residuals(trends: Trends, window: Window, dynamics: Dynamics) -> FloatArray:
     k0, k1 = window.start, window.end
-    setpoint = trends.setpoint[k0:k1]
     outdoor = trends.outdoor[k0:k1]
     theta0 = float(trends.temperature[k0 - 1])
-    stepped = thermostat_response(dynamics, setpoint, outdoor, theta0)
-    held = thermostat_response(dynamics, np.full(k1 - k0, trends.setpoint[k0 - 1]), outdoor,
-                               theta0)
+    moved, kept = window_setpoints(trends, k0, k1, dynamics.participation)
+    stepped = thermostat_response(dynamics, moved, outdoor, theta0)
+    held = thermostat_response(dynamics, kept, outdoor, theta0)
     # the meter's own drift (occupancy, sun) over the window: the line through the LEAD_S before
     lead = np.arange(k0 - LEAD_MINUTES, k0)
     slope, level = np.polyfit(lead - k0, trends.power[lead], 1)
@@ -122,8 +143,9 @@ def window_residuals(trends: Trends, window: Window, dynamics: Dynamics) -> Floa
 
 def fit_dynamics(trends: Trends, windows: list[Window], max_power_kw: float,
                  progress: Callable[[float], None] | None = None,
-                 starts: list[tuple[float, float]] | None = None) -> tuple[Dynamics, float]:
-    """(τ, g) from ``starts`` (default STARTS), the best of their least-squares fits."""
+                 starts: list[tuple[float, float, float]] | None = None
+                 ) -> tuple[Dynamics, float]:
+    """(τ, g, f) from ``starts`` (default STARTS), the best of their least-squares fits."""
     if not windows:
         raise FitError(f"{trends.source}: no setpoint step or bump test in the fitted span: "
                        "the dynamics (R·C, η·R/n) cannot be identified; add a bump test "
@@ -132,36 +154,46 @@ def fit_dynamics(trends: Trends, windows: list[Window], max_power_kw: float,
     from scipy.optimize import least_squares
 
     def residuals(x: FloatArray) -> FloatArray:
-        dynamics = Dynamics(math.exp(x[0]), math.exp(x[1]), max_power_kw)
+        dynamics = Dynamics(math.exp(x[0]), math.exp(x[1]), max_power_kw, float(x[2]))
         return np.concatenate([window_residuals(trends, w, dynamics) for w in windows])
 
-    bounds = ([math.log(TAU_BOUNDS_S[0]), math.log(GAIN_BOUNDS[0])],
-              [math.log(TAU_BOUNDS_S[1]), math.log(GAIN_BOUNDS[1])])
+    bounds = ([math.log(TAU_BOUNDS_S[0]), math.log(GAIN_BOUNDS[0]), PARTICIPATION_BOUNDS[0]],
+              [math.log(TAU_BOUNDS_S[1]), math.log(GAIN_BOUNDS[1]), PARTICIPATION_BOUNDS[1]])
     best = None
     starts = STARTS if starts is None else starts
-    for i, (tau, gain) in enumerate(starts):  # the cost has local minima: a few starts
-        result = least_squares(residuals, [math.log(tau), math.log(gain)], bounds=bounds,
-                               diff_step=1e-3, loss="soft_l1")
+    for i, (tau, gain, share) in enumerate(starts):  # the cost has local minima: a few starts
+        start = [math.log(tau), math.log(gain), min(share, PARTICIPATION_BOUNDS[1] - 1e-9)]
+        result = least_squares(residuals, start, bounds=bounds, diff_step=1e-3,
+                               loss="soft_l1")
         if best is None or result.cost < best.cost:
             best = result
         if progress is not None:
             progress((i + 1) / len(starts))
     assert best is not None
-    return Dynamics(math.exp(best.x[0]), math.exp(best.x[1]), max_power_kw), float(best.cost)
+    return (Dynamics(math.exp(best.x[0]), math.exp(best.x[1]), max_power_kw, float(best.x[2])),
+            float(best.cost))
 
 
-def simulate_runs(trends: Trends, dynamics: Dynamics) -> FloatArray:
+def simulate_runs(trends: Trends, dynamics: Dynamics, follow_measured: bool = False
+                  ) -> FloatArray:
     """The model's HVAC power over every run of valid minutes, each started from the measured
-    zone temperature at its start (NaN outside the runs)."""
+    zone temperature at its start (NaN outside the runs): under the thermostat on the setpoint
+    trend, or (``follow_measured``: a multi-schedule building, whose weighted temperature sits
+    below its weighted setpoint, where that thermostat would draw nothing) the power eq. (1)
+    needs to follow the measured zone temperature."""
     power = np.full(len(trends.time), np.nan)
     for a, b in valid_runs(trends.valid):
         if a == 0:
             a = 1
         if b <= a:
             continue
-        response = thermostat_response(dynamics, trends.setpoint[a:b], trends.outdoor[a:b],
-                                       float(trends.temperature[a - 1]))
-        power[a:b] = response.hvac_power
+        theta0 = float(trends.temperature[a - 1])
+        if follow_measured:
+            power[a:b] = measured_hvac_power(dynamics, trends.temperature[a:b],
+                                             trends.outdoor[a:b], theta0)
+        else:
+            power[a:b] = thermostat_response(dynamics, trends.setpoint[a:b],
+                                             trends.outdoor[a:b], theta0).hvac_power
     return power
 
 
@@ -221,7 +253,7 @@ def filled(table: FloatArray) -> tuple[FloatArray, bool]:
 def rated_power(trends: Trends, hvac_power: FloatArray, dynamics: Dynamics,
                 setpoint_c: float) -> float:
     """P̄ = n·rated: the larger of the peak HVAC power seen (meter less base load) and what
-    eq. (1) draws to hold the setpoint at the hottest outdoor air in the log plus
+    eq. (1) draws to hold ``setpoint_c`` (the row's) at the hottest outdoor air in the log plus
     DESIGN_MARGIN_C (a convention: a hotter day than the log's must not saturate the model)."""
     seen = float(np.nanmax(np.where(trends.valid, hvac_power, np.nan)))
     hottest = float(np.nanmax(trends.outdoor[trends.valid])) + DESIGN_MARGIN_C
@@ -240,9 +272,23 @@ def usual_setpoint(trends: Trends) -> float:
     return float(levels[np.argmax(counts)])
 
 
+def held_temperature(trends: Trends, calendar: CampusCalendar, excluded: np.ndarray,
+                     setpoint_c: float) -> float:
+    """The weighted zone temperature the building holds over HELD_HOURS local (the hours of
+    DR), outside the bump windows: the row's setpoint, so that ε = ½ where the building is.
+    Within HELD_OFFSET_C of the usual setpoint it is the setpoint (the building holds it);
+    beyond, a multi-schedule building's, below its weighted setpoint."""
+    _, hour = local_hours(trends, calendar)
+    use = trends.valid & ~excluded & (hour >= HELD_HOURS[0]) & (hour < HELD_HOURS[1])
+    if not np.any(use):
+        return setpoint_c
+    held = float(np.median(trends.temperature[use]))
+    return held if abs(held - setpoint_c) > HELD_OFFSET_C else setpoint_c
+
+
 def fit_building(trends: Trends, calendar: CampusCalendar,
                  progress: Callable[[float], None] | None = None) -> Fit:
-    bumps = find_bumps(trends.setpoint)
+    bumps = bump_tests(find_bumps(trends.setpoint))
     windows = response_windows(trends, bumps)
     setpoint = usual_setpoint(trends)
     excluded = np.zeros(len(trends.time), dtype=bool)
@@ -252,13 +298,18 @@ def fit_building(trends: Trends, calendar: CampusCalendar,
     # base load needs the dynamics, so first with no upper limit (10× the meter's peak), then
     # once more with P̄
     meter_peak = float(np.nanmax(trends.power[trends.valid]))
+    held = held_temperature(trends, calendar, excluded, setpoint)
+    multi = held != setpoint
     dynamics, _ = fit_dynamics(trends, windows, 10.0 * meter_peak, progress)
-    base = fit_base_load(trends, simulate_runs(trends, dynamics), calendar, setpoint, excluded)
+    base = fit_base_load(trends, simulate_runs(trends, dynamics, multi), calendar, setpoint,
+                         excluded)
     day_type, hour = local_hours(trends, calendar)
     hvac = trends.power - base.at(day_type, hour, trends.outdoor)
-    max_power = rated_power(trends, hvac, dynamics, setpoint)
+    max_power = rated_power(trends, hvac, dynamics, held)
     # P̄ moves the optimum a little: once more from the first fit's
-    dynamics, cost = fit_dynamics(trends, windows, max_power,
-                                  starts=[(dynamics.time_constant_s, dynamics.gain)])
-    base = fit_base_load(trends, simulate_runs(trends, dynamics), calendar, setpoint, excluded)
-    return Fit(dynamics, base, windows, bumps, int(np.sum(trends.valid)), cost)
+    dynamics, cost = fit_dynamics(
+        trends, windows, max_power,
+        starts=[(dynamics.time_constant_s, dynamics.gain, dynamics.participation)])
+    base = fit_base_load(trends, simulate_runs(trends, dynamics, multi), calendar, setpoint,
+                         excluded)
+    return Fit(dynamics, base, windows, bumps, int(np.sum(trends.valid)), cost, held, multi)

@@ -10,8 +10,8 @@ import numpy as np
 
 from edge_agent.clock.calendar import CampusCalendar
 from edge_agent.core.arrays import FloatArray
-from leader_console.commission.bump import Bump, find_bumps
-from leader_console.commission.fit import LEAD_MINUTES, Fit, local_hours
+from leader_console.commission.bump import Bump, bump_tests, find_bumps
+from leader_console.commission.fit import LEAD_MINUTES, Fit, local_hours, window_setpoints
 from leader_console.commission.model import thermostat_response
 from leader_console.commission.trends import STEP_S, Trends
 
@@ -74,17 +74,14 @@ def day_span(calendar: CampusCalendar, day: dt.date) -> tuple[float, float]:
 
 def predict_meter(fit: Fit, trends: Trends, calendar: CampusCalendar, setpoint: FloatArray,
                   start_temperature: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """(θ, meter, HVAC power) the row predicts over ``trends`` for this setpoint trend."""
-    response = thermostat_response(fit.dynamics, setpoint, trends.outdoor, start_temperature)
+    """(θ, meter, HVAC power) the row predicts over ``trends`` for this setpoint trend: its
+    thermostat holds the row's temperature at the usual setpoint, moved by f times the
+    setpoint's departures from it (as the fit models a step)."""
+    target = fit.held_c + fit.dynamics.participation * (setpoint - fit.base.setpoint_c)
+    response = thermostat_response(fit.dynamics, target, trends.outdoor, start_temperature)
     day_type, hour = local_hours(trends, calendar)
     base = fit.base.at(day_type, hour, trends.outdoor)
     return response.temperature, response.hvac_power + base, response.hvac_power
-
-
-def without_bump(setpoint: FloatArray, bump: Bump) -> FloatArray:
-    held = setpoint.copy()
-    held[bump.start:bump.end] = setpoint[bump.start - 1]
-    return held
 
 
 def holdout_report(fit: Fit, trends: Trends, calendar: CampusCalendar, day: dt.date,
@@ -102,12 +99,12 @@ def holdout_report(fit: Fit, trends: Trends, calendar: CampusCalendar, day: dt.d
     if not np.all(np.isfinite(held.setpoint) & np.isfinite(held.outdoor)):
         # the model needs an input every minute: hold the last valid one over gaps
         held = _inputs_held(held)
-    theta, meter, hvac = predict_meter(fit, held, calendar, held.setpoint, theta0)
+    theta, meter, _ = predict_meter(fit, held, calendar, held.setpoint, theta0)
     ok = held.valid
     t_err = theta[ok] - held.temperature[ok]
     p_err = meter[ok] - held.power[ok]
-    responses = [_bump_response(fit, held, calendar, b, theta0, hvac, reference)
-                 for b in find_bumps(held.setpoint)]
+    responses = [_bump_response(fit, held, b, reference)
+                 for b in bump_tests(find_bumps(held.setpoint))]
     occupied = (np.abs(held.setpoint - fit.base.setpoint_c) < 0.05)[ok]
     if not np.any(occupied):
         occupied = np.ones(len(t_err), dtype=bool)
@@ -131,14 +128,25 @@ def _inputs_held(trends: Trends) -> Trends:
                   trends.power, hold(trends.outdoor), trends.rows, trends.notes)
 
 
-def _bump_response(fit: Fit, held: Trends, calendar: CampusCalendar, bump: Bump,
-                   theta0: float, hvac: FloatArray, reference: Trends | None
+def predicted_response(fit: Fit, trends: Trends, k0: int, k1: int) -> FloatArray:
+    """The HVAC power the row does not draw over minutes k0 … k1 − 1 because of the setpoint
+    change from k0 on, as the fit models a step (fit.window_setpoints), from the measured zone
+    temperature at k0 (the base load cancels)."""
+    moved, kept = window_setpoints(trends, k0, k1, fit.dynamics.participation)
+    outdoor, theta0 = trends.outdoor[k0:k1], float(trends.temperature[k0 - 1])
+    return (thermostat_response(fit.dynamics, kept, outdoor, theta0).hvac_power
+            - thermostat_response(fit.dynamics, moved, outdoor, theta0).hvac_power)
+
+
+def _bump_response(fit: Fit, held: Trends, bump: Bump, reference: Trends | None
                    ) -> BumpResponse | None:
     hour_end = min(bump.start + HOUR_MINUTES, len(held.time))
     hour_end = max(hour_end, bump.end)
-    _, _, hvac_held = predict_meter(fit, held, calendar, without_bump(held.setpoint, bump),
-                                    theta0)
-    predicted = hvac_held - hvac  # the base load cancels
+    if bump.start < LEAD_MINUTES or not np.all(
+            np.isfinite(held.temperature[bump.start - LEAD_MINUTES:bump.start])):
+        return None
+    predicted = np.full(len(held.time), np.nan)
+    predicted[bump.start:hour_end] = predicted_response(fit, held, bump.start, hour_end)
     if reference is not None:
         ref = reference.window(float(held.time[0]), float(held.time[-1]) + STEP_S)
         if len(ref.time) != len(held.time) or not np.all(ref.time == held.time):

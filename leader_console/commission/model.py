@@ -29,6 +29,12 @@ class Dynamics:
     time_constant_s: float  # τ = R·C
     gain: float  # g = η·R/n [°C/kW]: the steady temperature drop per kW of HVAC power
     max_power_kw: float  # P̄ = n·rated
+    # f: the share of a setpoint step that the floor-area-weighted zone temperature follows.
+    # 1 when every zone is held on the setpoint that moves (an office); less in a building
+    # whose zones run different schedules (a hotel's guest rooms, a school in summer), where
+    # the zones in setback float whatever the setpoint.  The controller does not need it (it
+    # commands power, eq. (1) relates power to the weighted temperature); the fit does.
+    participation: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -56,3 +62,14 @@ def thermostat_response(dynamics: Dynamics, setpoint: FloatArray, outdoor: Float
         temperature.append(theta)
         power.append(p)
     return Response(np.array(temperature), np.array(power))
+
+
+def measured_hvac_power(dynamics: Dynamics, temperature: FloatArray, outdoor: FloatArray,
+                        start_temperature: float) -> FloatArray:
+    """The power eq. (1) must have drawn, minute by minute, for θ to go from each minute's
+    start to the measured θ at its end (the exact inverse of the step above), within 0 … P̄:
+    the HVAC power of a building that holds what it held, whatever its setpoint trend says."""
+    decay = math.exp(-STEP_S / dynamics.time_constant_s)
+    start = np.concatenate([[start_temperature], temperature[:-1]])
+    steady = (temperature - decay * start) / (1.0 - decay)
+    return np.asarray(np.clip((outdoor - steady) / dynamics.gain, 0.0, dynamics.max_power_kw))

@@ -64,7 +64,7 @@ def build_row(building: str, fit: Fit, trends: Trends, hour: FloatArray,
     n = max(1, round(dynamics.max_power_kw / conventions.unit_kw))
     resistance = dynamics.gain * n / conventions.cop
     table, assumed = fit.base.table, fit.base.weekend_assumed
-    return Row(building, conventions.cop, conventions.tolerance_c, fit.base.setpoint_c,
+    return Row(building, conventions.cop, conventions.tolerance_c, fit.held_c,
                resistance, dynamics.time_constant_s / resistance, n, dynamics.max_power_kw / n,
                max(ramp_limit(trends, hour), 1e-6), table, fit.base.outdoor_kw_per_c, assumed,
                conventions.unit_kw)
@@ -101,13 +101,14 @@ def row_toml(row: Row, fit: Fit, trends: Trends, held_out: str = "") -> str:
 # Dynamics FITTED (scipy least_squares, discretised eq. (1) under the BMS thermostat) on the
 # responses to: {bumps}.
 # Identified: tau = R*C = {tau / 60:.3g} min, g = cop*R/tcl_count = {_g(gain)} degC/kW
-# (1/g = {_g(1 / gain)} kW per degC of setpoint); cop and tcl_count are conventions.
+# (1/g = {_g(1 / gain)} kW per degC of zone temperature); the weighted zone temperature follows
+# {fit.dynamics.participation:.2f} of a setpoint step; cop and tcl_count are conventions.
 [[buildings]]
 id = "{row.building}"
 description = "commissioned from {trends.source.split('/')[-1]}"
 cop = {row.cop:g}  # ASSUMED (--cop): not identifiable, only cop*R/tcl_count is
 comfort_tolerance = "{row.tolerance_c:g} degC"  # ASSUMED (--tolerance): the manager's choice
-setpoint = "{row.setpoint_c:.1f} degC"  # FITTED: the usual occupied setpoint of the log
+setpoint = "{row.setpoint_c:.1f} degC"  # FITTED: the zone temperature held 10-18 h local
 thermal_resistance = "{_g(row.resistance, 5)} degC/kW"  # FITTED: g*tcl_count/cop
 thermal_capacitance = "{_g(row.capacitance / 3600.0, 5)} kWh/degC"  # FITTED: tau/R
 tcl_count = {row.tcl_count}  # ASSUMED: capacity / {row.unit_kw:g} kW units (--unit-size)

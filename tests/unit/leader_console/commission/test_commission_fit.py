@@ -13,6 +13,7 @@ from numpy.testing import assert_allclose
 from edge_agent.clock.calendar import CampusCalendar
 from edge_agent.core.arrays import FloatArray
 from edge_agent.core.thermal import BuildingParameters, ThermalPlant
+from leader_console.commission.bump import bump_tests, find_bumps
 from leader_console.commission.fit import Fit, fit_building, usual_setpoint
 from leader_console.commission.holdout import holdout_report
 from leader_console.commission.row import Conventions, build_row
@@ -117,3 +118,51 @@ def test_holdout_predicts_the_bump_response() -> None:
     # without the twin, the meter's own trend before the bump is the reference: rougher
     (rough,) = holdout_report(fit, three_days(), CALENDAR, HELD_OUT).bumps
     assert abs(rough.bump_error) < 0.25, rough
+
+
+HELD_SHARE = 0.4  # of the floor area: the zones held on the setpoint; the rest in setback
+SETBACK_C, FLOATING_C = 29.4, 21.5
+
+
+def multi_schedule(trends: Trends) -> Trends:
+    """The synthetic building as 40 % of a floor whose other 60 % floats at 21.5 °C below a
+    29.4 °C setback setpoint (a school in summer): weighted means, as a BMS trend shows them;
+    the bumps raise every zone's setpoint, the meter is the held zones'."""
+    w = HELD_SHARE
+    bump = trends.setpoint - SETPOINT
+    return Trends(trends.source, trends.time, w * trends.temperature + (1 - w) * FLOATING_C,
+                  w * trends.setpoint + (1 - w) * (SETBACK_C + bump), trends.power,
+                  trends.outdoor, trends.rows)
+
+
+def test_a_multi_schedule_building_fits_its_participation_and_held_temperature() -> None:
+    start = CALENDAR.midnight(HELD_OUT)
+    training = multi_schedule(three_days()).without(start, start + 86400.0)
+    fit = fit_building(training, CALENDAR)
+    # the weighted temperature follows 40 % of a step; per °C of it, 1/0.4 of the held zones'
+    # power: g = 0.4·g_zone.  (τ is not the zones': eq. (1)'s node sees the outdoor air with
+    # the weighted temperature, 1.5 °C below the held zones', so its own power level and the
+    # time its thermostat sits at zero after a step differ; the fit trades τ for them.)
+    assert fit.multi_schedule
+    assert_allclose(fit.dynamics.participation, HELD_SHARE, atol=0.05)
+    assert_allclose(fit.dynamics.gain, HELD_SHARE * GAIN, rtol=0.15)
+    held = HELD_SHARE * SETPOINT + (1 - HELD_SHARE) * FLOATING_C
+    assert abs(fit.held_c - held) < 0.05  # the row's setpoint: where the building is
+    twin = multi_schedule(synthetic(days=3, bumps=[(1, 14 * 60)]))
+    (bump,) = holdout_report(fit, multi_schedule(three_days()), CALENDAR, HELD_OUT, twin).bumps
+    # the response within the hour, what DR uses, to 20 %; over the bump itself the model's
+    # thermostat leaves zero sooner than the held zones' (the τ above): 30 % short here, as on
+    # the EnergyPlus hotel (docs/commissioning.md).  Before f, the prediction was nothing.
+    assert bump.observed_bump_kwh > 5.0
+    assert abs(bump.hour_error) < 0.20, bump
+    assert -0.40 < bump.bump_error < 0.0, bump
+
+
+def test_only_the_largest_rises_are_bump_tests() -> None:
+    setpoint = np.full(600, 24.0)
+    setpoint[100:130] += 1.0  # the integrator's tests
+    setpoint[400:430] += 1.0
+    setpoint[250:320] += 0.55  # the building's own evening programme
+    tests = bump_tests(find_bumps(setpoint))
+    assert [(b.start, b.end) for b in tests] == [(100, 130), (400, 430)]
+    assert len(find_bumps(setpoint)) == 3
