@@ -47,6 +47,7 @@ from edge_agent.dashboard.stream import DashboardStream
 from edge_agent.net.session import ZenohOptions, close_session, free_port, open_session, port_open
 from leader_console.campus.link import CampusLink
 from leader_console.campus.recorder import CampusRecorder
+from leader_console.cli.args import scale_factor, typed
 from leader_console.decisions.log import DecisionLog
 from leader_console.planning.counterfactual import CampusCounterfactual
 from leader_console.simulation.recording import campus_blueprint, merge_recordings
@@ -175,10 +176,12 @@ def commit_via_console(args: argparse.Namespace, campus_args: list[str], endpoin
     if stop.is_set():
         return
     wait_s = max(0.0, epoch - time.time()) + 30.0
+    scale = [] if args.scale is None else ["--scale", repr(args.scale)]
     command = [sys.executable, "-m", "leader_console.cli", "start", "--scenario", args.scenario,
-               "--yes", "--operator", "launcher", "--log", str(log), *campus_args,
+               *scale, "--yes", "--operator", "launcher", "--log", str(log), *campus_args,
                "--wait", f"{wait_s:.0f}", "--zenoh-mode", "client", "--connect", endpoint]
-    print("$ leader-console start --scenario " + args.scenario + " --yes", flush=True)
+    print(" ".join(["$ leader-console start --scenario", args.scenario, *scale, "--yes"]),
+          flush=True)
     # the console waits up to wait_s for the leader, then commits: its own timeout is longer
     result = subprocess.run(command, stdin=subprocess.DEVNULL, timeout=wait_s + 120.0,
                             check=False)
@@ -195,6 +198,9 @@ def build_parser() -> argparse.ArgumentParser:
                              "--plant energyplus deploy/energyplus/campus-energyplus.toml, "
                              "estimated rows until commissioning replaces them)")
     parser.add_argument("--scenario", choices=sorted(SCENARIOS), default="A")
+    parser.add_argument("--scale", type=typed(scale_factor, "--scale"), default=None, metavar="F",
+                        help="the scenario's levels × F (a campus smaller than the paper's, "
+                             "e.g. 0.6: Scenario A at 180 kW); with --plan-via console")
     parser.add_argument("--mode", choices=AGENT_MODES, default=DEFAULT_MODE,
                         help="estimation mode of every agent (the baselines are "
                              "leader-console simulate's)")
@@ -280,6 +286,9 @@ def plan_run(args: argparse.Namespace) -> Run:
     description = scenario.description
     day = args.date if args.plant == "energyplus" else calendar.day_of(time.time())
     schedule = scenario.on(calendar, day)
+    if args.scale is not None:
+        schedule = schedule.scaled(args.scale)
+        description += f", scaled ×{args.scale:g} (peak {schedule.peak_kw:g} kW)"
     start_s = schedule.start_s - LEAD_S
     record_dir = args.record_dir or Path(tempfile.mkdtemp(prefix="campus-"))
     record_dir.mkdir(parents=True, exist_ok=True)
@@ -453,7 +462,10 @@ def run_campus(args: argparse.Namespace, run: Run, launcher: Launcher, viewers: 
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.scale is not None and args.plan_via != "console":
+        parser.error("--scale needs --plan-via console (the leader's --scenario is unscaled)")
     run = plan_run(args)
     stop = install_stop_handlers(threading.Event())
     launcher = Launcher(run.record_dir)

@@ -51,6 +51,16 @@ def non_negative(text: str) -> float:
     return value
 
 
+MAX_SCALE = 10.0
+
+
+def scale_factor(text: str) -> float:
+    value = float(text)
+    if not 0.0 < value <= MAX_SCALE:  # NaN fails too
+        raise ValueError(f"must be above 0 and at most {MAX_SCALE:g}, got {text!r}")
+    return value
+
+
 def fraction(text: str) -> float:
     value = non_negative(text)
     if value >= 1:
@@ -83,6 +93,10 @@ def add_schedule_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--scenario", choices=sorted(SCENARIOS), default=None,
                        help="A: 300 kW for 1 h; B: 300 kW revised to 100 kW after 120 s; "
                             "C: 300 kW, then 500 kW from 17:00 to 18:00 (default: A)")
+    group.add_argument("--scale", type=typed(scale_factor, "--scale"), default=None,
+                       metavar="F", help="the scenario's levels × F, its times as they are: "
+                                         "a campus smaller than the paper's, e.g. 0.6 for "
+                                         "Scenario A at 180 kW")
     group.add_argument("--reduce", type=typed(parse_power, "--reduce"),
                        metavar="POWER", help="commit to shed POWER, e.g. 300kW")
     group.add_argument("--start", default=None, metavar="HH:MM|DATE",
@@ -136,6 +150,9 @@ def schedule_from_args(parser: argparse.ArgumentParser, args: argparse.Namespace
     offline (the wall clock, or the start of ``--date``; the next 16:00)."""
     if args.reduce is not None and args.scenario is not None:
         parser.error("give either --scenario or --reduce, not both")
+    scale = getattr(args, "scale", None)
+    if scale is not None and args.reduce is not None:
+        parser.error("--scale is for --scenario; --reduce says its own level")
     day = args.date or getattr(args, "event_date", None)
     clock_now = now if now is not None else \
         calendar.midnight(day) if day is not None else time.time()
@@ -152,6 +169,10 @@ def schedule_from_args(parser: argparse.ArgumentParser, args: argparse.Namespace
         except ValueError as exc:
             parser.error(f"--scenario {label}: {exc}")
         description = scenario.description
+        if scale is not None:
+            schedule = schedule.scaled(scale)
+            label, description = f"{label}×{scale:g}", \
+                f"{description}, scaled ×{scale:g} (peak {schedule.peak_kw:g} kW)"
     else:
         if args.reduce <= 0:
             parser.error("--reduce must be positive")
