@@ -138,10 +138,12 @@ def weather_path(name: str) -> Path:
 
 @dataclass(frozen=True)
 class Thermostat:
-    """One conditioned zone: the zone's name and its own cooling-setpoint schedule's."""
+    """One conditioned zone: the zone's name, its own cooling-setpoint schedule's and (a dual
+    setpoint) its heating-setpoint schedule's."""
 
     zone: str
     cooling_schedule: str
+    heating_schedule: str | None = None
 
 
 def thermostats(text: str) -> list[Thermostat]:
@@ -156,16 +158,18 @@ def thermostats(text: str) -> list[Thermostat]:
                   for o in idf.of_kind(objects, "ThermostatSetpoint:DualSetpoint")}
     cooling_of |= {("thermostatsetpoint:singlecooling", o.field(0).lower()): o.field(1)
                    for o in idf.of_kind(objects, "ThermostatSetpoint:SingleCooling")}
+    heating_of = {("thermostatsetpoint:dualsetpoint", o.field(0).lower()): o.field(1)
+                  for o in idf.of_kind(objects, "ThermostatSetpoint:DualSetpoint")}
     found: list[Thermostat] = []
     for control in idf.of_kind(objects, "ZoneControl:Thermostat"):
         target = control.field(1)
         pairs = list(zip(control.fields[3::2], control.fields[4::2], strict=False))
-        cooling = next((cooling_of[(kind.lower(), name.lower())] for kind, name in pairs
-                        if (kind.lower(), name.lower()) in cooling_of), None)
-        if cooling is None:
+        key = next(((kind.lower(), name.lower()) for kind, name in pairs
+                    if (kind.lower(), name.lower()) in cooling_of), None)
+        if key is None:
             continue  # heating only (stairs, vestibules): not a cooled zone
         for zone in lists.get(target.lower(), [target]):
-            found.append(Thermostat(zone, cooling))
+            found.append(Thermostat(zone, cooling_of[key], heating_of.get(key)))
     if not found:
         raise CatalogueError("the model has no cooling thermostat: no conditioned zone")
     return found

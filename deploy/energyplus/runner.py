@@ -49,6 +49,10 @@ POWER_VARIABLE = ("Facility Total Purchased Electricity Energy", "WHOLE BUILDING
 OUTDOOR_VARIABLE = ("Site Outdoor Air Drybulb Temperature", "ENVIRONMENT")
 ZONE_VARIABLE = "Zone Air Temperature"
 SCHEDULE_VARIABLE = "Schedule Value"
+# a BMS keeps a dual-setpoint zone's deadband: a commanded cooling setpoint never goes below its
+# heating setpoint plus this (EnergyPlus stops the run on a cooling setpoint below the heating
+# one: a hotel zone at 20.6 °C against 21.1 °C, commanded −3 K by a controller, 2026-12-24)
+MIN_DEADBAND_C = 1.0
 ACTUATOR = ("Zone Temperature Control", "Cooling Setpoint")
 
 _API: Any = None
@@ -143,6 +147,14 @@ class _Handles:
     power: int
     outdoor: int
     weights: list[float]
+    heating: list[int | None]  # each zone's heating-setpoint schedule (None: cooling only)
+
+
+def deadband_kept(target: float | None, floor: float | None) -> float | None:
+    """A commanded cooling setpoint, never below ``floor`` (heating + MIN_DEADBAND_C)."""
+    if target is None or floor is None:
+        return target
+    return max(target, floor)
 
 
 def weighted_mean(values: list[float], weights: list[float]) -> float:
@@ -199,6 +211,8 @@ class PrototypeRun:
         for t in self.thermostats:
             api.exchange.request_variable(self._state, ZONE_VARIABLE, t.zone)
             api.exchange.request_variable(self._state, SCHEDULE_VARIABLE, t.cooling_schedule)
+            if t.heating_schedule is not None:
+                api.exchange.request_variable(self._state, SCHEDULE_VARIABLE, t.heating_schedule)
         api.runtime.callback_begin_zone_timestep_after_init_heat_balance(self._state,
                                                                          self._hook)
         arguments = ["-w", str(epw), "-d", str(self.run_dir), str(idf_path)]
@@ -276,7 +290,10 @@ class PrototypeRun:
         temperatures = [ex.get_variable_value(state, z) for z in h.zones]
         own = [ex.get_variable_value(state, s) for s in h.schedules]
         command = self._command
-        targets = [command.zone_setpoint(o) for o in own]
+        floors = [None if s is None else ex.get_variable_value(state, s) + MIN_DEADBAND_C
+                  for s in h.heating]
+        targets = [deadband_kept(command.zone_setpoint(o), f) for o, f in zip(own, floors,
+                                                                               strict=True)]
         if command.none:
             if self._overriding:
                 for a in h.actuators:
@@ -326,6 +343,8 @@ class PrototypeRun:
 
         zones = [variable(ZONE_VARIABLE, z) for z in self.zone_names]
         schedules = [variable(SCHEDULE_VARIABLE, t.cooling_schedule) for t in self.thermostats]
+        heating = [None if t.heating_schedule is None else
+                   variable(SCHEDULE_VARIABLE, t.heating_schedule) for t in self.thermostats]
         actuators = []
         for z in self.zone_names:
             handle = int(ex.get_actuator_handle(state, *ACTUATOR, z))
@@ -339,7 +358,7 @@ class PrototypeRun:
             raise EnergyPlusError(f"{self.config.model}: EnergyPlus has no "
                                   f"{'; '.join(missing[:5])}")
         self.floor_areas_m2 = weights
-        return _Handles(zones, schedules, actuators, power, outdoor, weights)
+        return _Handles(zones, schedules, actuators, power, outdoor, weights, heating)
 
 
 def run_offline(config: RunConfig, run_dir: Path, on_sample: Callable[[Sample], None],

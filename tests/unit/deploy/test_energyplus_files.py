@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from deploy.energyplus import catalogue, idf, model_file, sizing, trends
+from deploy.energyplus import catalogue, idf, model_file, runner, sizing, trends
 from deploy.energyplus.model_file import RunDays
 from deploy.energyplus.runner import NO_COMMAND, Command, standard_offset_s
 
@@ -52,6 +52,7 @@ def test_thermostats_expand_zone_lists_and_skip_heating_only() -> None:
     found = catalogue.thermostats(SMALL)
     assert [(t.zone, t.cooling_schedule) for t in found] == [
         ("Core_ZN", "CLG_SCH"), ("East_ZN", "CLG_SCH"), ("West_ZN", "CLG_SCH")]
+    assert {t.heating_schedule for t in found} == {"HTG_SCH"}  # the dual setpoint's
     with pytest.raises(catalogue.CatalogueError, match="no cooling thermostat"):
         catalogue.thermostats("Zone, A;")
 
@@ -141,3 +142,13 @@ def test_design_cooling_of_an_eio(tmp_path: Path) -> None:
     assert sizing.design_cooling_kw(eio) == pytest.approx(620.0)
     eio.write_text("nothing\n")
     assert sizing.design_cooling_kw(eio) is None
+
+
+def test_a_commanded_cooling_setpoint_keeps_the_deadband() -> None:
+    """EnergyPlus stops on a cooling setpoint below the heating one: a BMS never writes it."""
+    heating = 21.11
+    floor = heating + runner.MIN_DEADBAND_C
+    assert runner.deadband_kept(20.57, floor) == floor
+    assert runner.deadband_kept(25.0, floor) == 25.0
+    assert runner.deadband_kept(20.57, None) == 20.57  # a cooling-only zone: as commanded
+    assert runner.deadband_kept(None, floor) is None  # no command: the building's own
