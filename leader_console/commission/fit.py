@@ -17,10 +17,10 @@ Two stages, because the two halves of the meter are seen on different time scale
    start and stop, which eq. (1) does not have.  This is the DR time scale, the one the
    controller acts on.
 2. The base load by linear least squares on every other valid minute: what the meter draws
-   beyond the HVAC power eq. (1) needs to follow the measured zone temperature, an hourly
-   weekday/weekend profile plus an outdoor-air term
-   β·(θamb − θset).  β is usually negative: eq. (1)'s single node sees the outdoor air directly,
-   so the conductance that sets the response within the hour also sets its ambient
+   beyond the model's HVAC power (a multi-schedule building's: the power eq. (1) needs to
+   follow the measured zone temperature), an hourly weekday/weekend profile plus an outdoor-air
+   term β·(θamb − θset).  β is usually negative: eq. (1)'s single node sees the outdoor air
+   directly, so the conductance that sets the response within the hour also sets its ambient
    sensitivity, which a real building's envelope makes much smaller.
 """
 
