@@ -131,6 +131,10 @@ def _proc_gone(pid: int) -> bool:
         return True
 
 
+# exclusive: six agents, the meter, a router, the web viewer and the launcher's console at 200×;
+# beside another campus test the console got a complete tick for 41 % of the ticks (2026-12-24;
+# the campus series then has a NaN gap there, by design), against more than 90 % alone
+@pytest.mark.exclusive
 def test_launcher_serves_the_web_viewer_and_leaves_the_campus_recording(
         tmp_path: Path, campus_config: CampusConfig) -> None:
     rrd_dir, record_dir = tmp_path / "rrd", tmp_path / "records"
