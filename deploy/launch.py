@@ -283,12 +283,11 @@ def plan_run(args: argparse.Namespace) -> Run:
     # the virtual clock starts LEAD_S before
     calendar = campus.calendar
     scenario = SCENARIOS[args.scenario]
+    if args.scale is not None:
+        scenario = scenario.scaled(args.scale)
     description = scenario.description
     day = args.date if args.plant == "energyplus" else calendar.day_of(time.time())
     schedule = scenario.on(calendar, day)
-    if args.scale is not None:
-        schedule = schedule.scaled(args.scale)
-        description += f", scaled ×{args.scale:g} (peak {schedule.peak_kw:g} kW)"
     start_s = schedule.start_s - LEAD_S
     record_dir = args.record_dir or Path(tempfile.mkdtemp(prefix="campus-"))
     record_dir.mkdir(parents=True, exist_ok=True)

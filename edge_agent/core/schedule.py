@@ -158,6 +158,13 @@ class Scenario:
             Change(time_s=calendar.local_instant(day, parse_clock(hhmm)), level_kw=kw)
             for hhmm, kw in self.changes))
 
+    def scaled(self, factor: float) -> Scenario:
+        """The scenario with every level × ``factor``, its description saying so."""
+        changes = tuple((hhmm, kw * factor) for hhmm, kw in self.changes)
+        peak_kw = max(kw for _, kw in changes)
+        return Scenario(f"{self.description}, scaled ×{factor:g} (peak {peak_kw:g} kW)",
+                        changes)
+
 
 SCENARIOS: dict[str, Scenario] = {
     "A": Scenario("baseline DR: 300 kW for one hour", (("16:00", 300.0), ("17:00", 0.0))),

@@ -48,8 +48,7 @@ class CampusRecorder:
         self._latest: dict[str, BuildingState] = {}
         self._lock = threading.Lock()
         self._shown_tick = -2  # newest tick logged
-        self._shown_time: float | None = None  # campus time of the newest tick logged
-        self._shown_time_tick = -2
+        self._last_point: tuple[int, float] | None = None  # (tick, campus time) last logged
         self._plan_version: int | None = None
         self._started = False  # the first snapshot carries the run's description
         self._next_change = 0  # index of the schedule's next change to announce
@@ -105,11 +104,12 @@ class CampusRecorder:
     def _snapshot(self, tick: int, states: dict[str, BuildingState]) -> CampusSnapshot | None:
         if states:
             t = max(s.campus_time_s for s in states.values())
-        elif self._shown_time is not None:  # a tick nobody's state reached: h after the last
-            t = self._shown_time + (tick - self._shown_time_tick) * self.campus.control.step
+        elif self._last_point is not None:  # a tick nobody's state reached: h after the last
+            last_tick, last_t = self._last_point
+            t = last_t + (tick - last_tick) * self.campus.control.step
         else:
             return None
-        self._shown_time, self._shown_time_tick = t, tick
+        self._last_point = (tick, t)
         self._latest.update(states)
         meter = self._meter.pop(tick, None)
         if len(states) == len(self.ids):

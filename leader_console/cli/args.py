@@ -164,15 +164,13 @@ def schedule_from_args(parser: argparse.ArgumentParser, args: argparse.Namespace
                          "(--date: its day)")
         label = args.scenario or "A"
         scenario = SCENARIOS[label]
+        if scale is not None:
+            scenario, label = scenario.scaled(scale), f"{label}×{scale:g}"
         try:
             schedule = scenario.on(calendar, calendar.day_of(clock_now) if day is None else day)
         except ValueError as exc:
             parser.error(f"--scenario {label}: {exc}")
         description = scenario.description
-        if scale is not None:
-            schedule = schedule.scaled(scale)
-            label, description = f"{label}×{scale:g}", \
-                f"{description}, scaled ×{scale:g} (peak {schedule.peak_kw:g} kW)"
     else:
         if args.reduce <= 0:
             parser.error("--reduce must be positive")

@@ -128,11 +128,17 @@ class Outcome:
     rebound_kwh: float
 
 
-def outcome(series: Series, schedule: CommitmentSchedule, band_top_c: float) -> Outcome:
-    t, shed = series.t, series.shed_kw
-    step_h = float(np.median(np.diff(t))) / 3600.0
+def event_and_rebound(t: np.ndarray, schedule: CommitmentSchedule
+                      ) -> tuple[np.ndarray, np.ndarray, float]:
+    """The samples of the event, those of the rebound window after it, and a sample's hours."""
     event = (t >= schedule.start_s) & (t <= schedule.end_s)
     after = (t > schedule.end_s) & (t <= schedule.end_s + REBOUND_S)
+    return event, after, float(np.median(np.diff(t))) / 3600.0
+
+
+def outcome(series: Series, schedule: CommitmentSchedule, band_top_c: float) -> Outcome:
+    t, shed = series.t, series.shed_kw
+    event, after, step_h = event_and_rebound(t, schedule)
     watched = event | after
     return Outcome(float(shed[event].mean()), float(shed[event].sum() * step_h),
                    float(series.zone_c[watched].max() - band_top_c),
@@ -143,11 +149,9 @@ def outcome(series: Series, schedule: CommitmentSchedule, band_top_c: float) -> 
 def campus_line(label: str, series: list[Series], schedule: CommitmentSchedule) -> str:
     t = series[0].t
     shed = np.sum([np.interp(t, s.t, s.shed_kw) for s in series], axis=0)
-    event = (t >= schedule.start_s) & (t <= schedule.end_s)
-    after = (t > schedule.end_s) & (t <= schedule.end_s + REBOUND_S)
+    event, after, step_h = event_and_rebound(t, schedule)
     committed = schedule.level(t)
     error = shed[event] - committed[event]
-    step_h = float(np.median(np.diff(t))) / 3600.0
     rms, worst, peak = float(np.sqrt(np.mean(error ** 2))), float(np.abs(error).max()), \
         schedule.peak_kw
     rebound, cap = float(max(0.0, -shed[after].min())), DEFAULT_CAP_FRACTION * peak

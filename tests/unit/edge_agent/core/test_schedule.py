@@ -47,3 +47,14 @@ def test_a_scenario_is_a_pattern_by_local_time_for_any_day() -> None:
     assert winter.end_s - winter.start_s == summer.end_s - summer.start_s == 3900.0
     assert summer.describe(CALENDAR) == ("2026-07-15 16:00 PDT → 300 kW (ramp 300 s); "
                                          "17:00 → 0 kW (ramp 300 s)")
+
+
+def test_a_scaled_scenario_says_its_scale_and_peak() -> None:
+    import datetime as dt
+
+    from edge_agent.core.schedule import SCENARIOS
+    scaled = SCENARIOS["C"].scaled(0.6)
+    assert scaled.description == ("delayed commitment: 300 kW at 16:00, 500 kW from 17:00, "
+                                  "end at 18:00, scaled ×0.6 (peak 300 kW)")
+    day = dt.date(2026, 7, 15)
+    assert scaled.on(CALENDAR, day) == SCENARIOS["C"].on(CALENDAR, day).scaled(0.6)
