@@ -3,7 +3,8 @@
 A thermostat would snap back to setpoint at full power after the event, a rebound peak that
 utilities penalise.  Instead the leader's commitment continues as
 R(s) = max(−cap·min(1, s/T), (S_a − S_b/T)(ε0 − ½)), the campus drawing at most ``cap`` kW above
-its baseline, until its comfort index is back where it was before the event.  Each leg of the
+its baseline, until its comfort index is back where it was before the event (a campus whose
+own time constant S_b/S_a is shorter than T needs no rebound: there the gain is 0).  Each leg of the
 leader's aggregate of eq. (3)–(4) under this law has a closed form (docs/design.md, "Beyond the
 paper", item 8).  Everything here is pure and vectorized over caps where it says so.
 """
@@ -57,6 +58,17 @@ class Aggregate:
     def tau(self) -> float:
         return self.slope / self.decay
 
+    def recovers_unaided(self, ramp_s: float) -> bool:
+        """The campus's own time constant S_b/S_a is no longer than T: at its baseline power
+        (R = 0) comfort already comes back faster than the terminal leg's e^(−s/T), so the law
+        draws nothing above the baseline (campuses fitted on the DR time scale, minutes)."""
+        return self.tau <= ramp_s
+
+
+def terminal_gain(ramp_s: float, agg: Aggregate) -> float:
+    """k of the terminal leg R = k·x: x decays as e^(−s/T); never a shed (k ≤ 0)."""
+    return min(0.0, agg.decay - agg.slope / ramp_s)
+
 
 def after_ramp_in(x0: float, cap: FloatArray | float, ramp_s: float, agg: Aggregate
                   ) -> FloatArray:
@@ -88,6 +100,8 @@ def time_to_comfort(x0: float, cap: FloatArray | float, ramp_s: float, tolerance
     """
     if x0 <= tolerance:
         return np.zeros(np.shape(cap))
+    if agg.recovers_unaided(ramp_s):  # R = 0 throughout: x = x0·e^(−s/τ)
+        return np.full(np.shape(cap), agg.tau * math.log(x0 / tolerance))
     x_r = after_ramp_in(x0, cap, ramp_s, agg)
     x_s = terminal_switch(cap, ramp_s, agg)
     stop = np.maximum(x_s, tolerance)
@@ -101,7 +115,7 @@ def time_to_comfort(x0: float, cap: FloatArray | float, ramp_s: float, tolerance
 def time_to_baseline(x0: float, cap: float, ramp_s: float, agg: Aggregate) -> float:
     """Seconds after the event until the recovery leg has all but ended (x at 5 % of x_s,
     three terminal time constants): when the campus is back at its baseline power."""
-    if x0 <= 0.0 or cap <= 0.0:
+    if x0 <= 0.0 or cap <= 0.0 or agg.recovers_unaided(ramp_s):
         return 0.0
     x_s = float(terminal_switch(cap, ramp_s, agg))
     return float(time_to_comfort(x0, cap, ramp_s, 0.05 * x_s, agg))
@@ -109,7 +123,7 @@ def time_to_baseline(x0: float, cap: float, ramp_s: float, agg: Aggregate) -> fl
 
 def energy_paid_back_kj(x0: float, cap: float, ramp_s: float, agg: Aggregate) -> float:
     """∫ −R dt over the whole recovery [kJ]: ramp-in, hold to x_s, terminal leg to the end."""
-    if x0 <= 0.0 or cap <= 0.0:
+    if x0 <= 0.0 or cap <= 0.0 or agg.recovers_unaided(ramp_s):
         return 0.0
     x_s = float(terminal_switch(cap, ramp_s, agg))
     hold = float(hold_time(after_ramp_in(x0, cap, ramp_s, agg), x_s, cap, agg))
@@ -123,6 +137,9 @@ def cap_for_time(x0: float, within_s: float, ramp_s: float, tolerance: float,
     ``upper_kw`` does), by bisection: the time to comfort decreases strictly with the cap."""
     if x0 <= tolerance:
         return 0.0
+    if agg.recovers_unaided(ramp_s):  # no cap changes the time: it is the campus's own
+        return 0.0 if float(time_to_comfort(x0, 0.0, ramp_s, tolerance, agg)) <= within_s \
+            else math.inf
     if float(time_to_comfort(x0, upper_kw, ramp_s, tolerance, agg)) > within_s:
         return math.inf
     low, high = 0.0, upper_kw
@@ -139,7 +156,7 @@ def recovery_commitment(x: float, since_s: float, cap: float, ramp_s: float, agg
                         ) -> float:
     """The recovery law R [kW] (negative: above baseline) at x, ``since_s`` after the event."""
     ramp_in = -cap * min(1.0, max(since_s, 0.0) / ramp_s)
-    return max(ramp_in, (agg.decay - agg.slope / ramp_s) * x)
+    return max(ramp_in, terminal_gain(ramp_s, agg) * x)
 
 
 def resolve_cap(choice: RecoveryChoice, x0: float, peak_kw: float, ramp_s: float,

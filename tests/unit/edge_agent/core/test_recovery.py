@@ -19,6 +19,7 @@ from edge_agent.core.recovery import (
     hold_time,
     recovery_commitment,
     terminal_switch,
+    time_to_baseline,
     time_to_comfort,
 )
 from edge_agent.core.schedule import CommitmentSchedule
@@ -29,10 +30,11 @@ RAMP = 300.0
 
 
 def integrate(x0: float, cap: float, until: float, h: float = 0.5,
-              tolerance: float | None = None) -> tuple[float, float, float]:
+              tolerance: float | None = None, agg: Aggregate = AGG
+              ) -> tuple[float, float, float]:
     """RK4 of dx/dt = (R − S_a x)/S_b under the recovery law; (x, time reached, energy kJ)."""
     def rate(s: float, x: float) -> float:
-        return (recovery_commitment(x, s, cap, RAMP, AGG) - AGG.decay * x) / AGG.slope
+        return (recovery_commitment(x, s, cap, RAMP, agg) - agg.decay * x) / agg.slope
 
     x, s, energy = x0, 0.0, 0.0
     while s < until:
@@ -42,7 +44,7 @@ def integrate(x0: float, cap: float, until: float, h: float = 0.5,
         k2 = rate(s + h / 2, x + h / 2 * k1)
         k3 = rate(s + h / 2, x + h / 2 * k2)
         k4 = rate(s + h, x + h * k3)
-        energy -= h * recovery_commitment(x, s, cap, RAMP, AGG)
+        energy -= h * recovery_commitment(x, s, cap, RAMP, agg)
         x += h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         s += h
     return x, s, energy
@@ -88,6 +90,22 @@ def test_cap_for_time_inverts_time_to_comfort_and_refuses_the_impossible() -> No
     assert np.all(np.diff(times) < 0)  # more cap, faster
     assert cap_for_time(0.082, 200.0, RAMP, 0.01, AGG, upper_kw=1e4) == math.inf
     assert cap_for_time(0.005, 60.0, RAMP, 0.01, AGG) == 0.0  # already within tolerance
+
+
+def test_a_campus_faster_than_the_ramp_recovers_at_its_baseline() -> None:
+    """τ = S_b/S_a = 150 s < T: the terminal leg would be a shed; the law draws nothing."""
+    fast = Aggregate(decay=685.3, slope=685.3 * 150.0)
+    assert fast.recovers_unaided(RAMP) and not AGG.recovers_unaided(RAMP)
+    for x, s in [(0.08, 0.0), (0.08, 100.0), (0.08, 1e4), (-0.02, 1e4)]:
+        assert recovery_commitment(x, s, 250.0, RAMP, fast) == 0.0
+    predicted = float(time_to_comfort(0.08, 250.0, RAMP, 0.01, fast))
+    _, reached, energy = integrate(0.08, 250.0, 5e3, h=0.1, tolerance=0.01, agg=fast)
+    assert_allclose(predicted, 150.0 * math.log(8.0), rtol=1e-12)
+    assert_allclose(predicted, reached, atol=0.2)
+    assert energy == 0.0 and energy_paid_back_kj(0.08, 250.0, RAMP, fast) == 0.0
+    assert time_to_baseline(0.08, 250.0, RAMP, fast) == 0.0
+    assert cap_for_time(0.08, 400.0, RAMP, 0.01, fast) == 0.0  # 312 s on its own
+    assert cap_for_time(0.08, 300.0, RAMP, 0.01, fast) == math.inf  # no cap is faster
 
 
 def test_old_plans_stay_valid_and_recover_with_the_default() -> None:
