@@ -32,10 +32,12 @@ class BmsCampus:
 
 
 def start_bms_campus(procs: Processes, campus: CampusConfig, run_dir: Path, scale: float,
-                     start_s: float, heartbeat_s: float, warmup_s: float) -> BmsCampus:
+                     start_s: float, heartbeat_s: float, warmup_s: float,
+                     heartbeats: dict[str, str] | None = None) -> BmsCampus:
+    """``heartbeats``: per building the kind of its DR heartbeat (default commandable)."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     start_router(procs, [endpoint])
-    virtual = plan_campus(campus, run_dir, heartbeat_s)
+    virtual = plan_campus(campus, run_dir, heartbeat_s, heartbeats=heartbeats)
     epoch = time.time() + warmup_s
     start_all(virtual, lambda name, command: procs.start(name, command, stdout_pipe=True),
               DEFAULT_CAMPUS, scale, epoch, iso(start_s))

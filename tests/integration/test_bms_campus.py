@@ -15,12 +15,12 @@ and Modbus TCP on loopback, with the Zenoh router and the campus meter as always
    B3 rejoins after the release; then SIGKILL of B5's agent at 16:40 — its BMS's watchdog
    releases priority 10 within the heartbeat timeout, the building is back on its own setpoint
    and its power heads back to baseline.
-3. A short campus (15:58–16:14 at 60x) whose six BMSes have every kind of DR heartbeat, two
-   each: a commandable analog value, a plain one without a priority array, a commandable binary
-   value the agent toggles; every building follows, writes its setpoint at 10, beats and sheds.
-Real processes, stopped by PID.  About 4.5 minutes of wall time in all (measured before: the
-launcher run 138 s at 60x, the disturbance run 75 s at 60x; 3 about 45 s on an idle 2-core
-host, estimated; 104 s measured at a load average of 25).
+   Its six BMSes have every kind of DR heartbeat, two each: a commandable analog value, a
+   plain one without a priority array, a commandable binary value the agent toggles; at 16:07,
+   before the first override, every building follows, writes its setpoint at 10, beats and
+   sheds (B5, killed later, beats a binary value: its watchdog sees a toggle stop).
+Real processes, stopped by PID.  About 4.5 minutes of wall time in all (the cost log of a
+full run, 2026-12-24: the launcher run 147 s at 60x, the disturbance run 128 s at 30x).
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from campus_time import at, hhmm, iso, scenario_schedule
+from campus_time import at, hhmm, scenario_schedule
 from numpy.typing import NDArray
 from operator_workstation import Override, override, sleep_until, start_bms_campus
 from pymodbus.client import AsyncModbusTcpClient
@@ -43,14 +43,12 @@ from support import (
     Processes,
     processes,
     run_campus,
-    start_router,
 )
 
-from deploy.virtual_bms.campus import free_udp_port, plan_campus, start_all
+from deploy.virtual_bms.campus import free_udp_port
 from deploy.virtual_bms.clients import BacnetClient, read_float32
 from edge_agent.clock.campus_clock import CampusClock
-from edge_agent.config.campus import DEFAULT_CAMPUS, CampusConfig
-from edge_agent.net.session import free_port
+from edge_agent.config.campus import CampusConfig
 from leader_console.simulation.kpi import day_of_baseline
 from leader_console.simulation.simulate import LEAD_S, TAIL_S
 
@@ -70,6 +68,12 @@ WARMUP_S = 20.0  # wall s before the epoch: twelve processes import bacpypes3, z
 HEARTBEAT_S = 4.0  # the watchdog's timeout, wall seconds (2 campus minutes at 30x, 4 at 60x)
 DISTURB_WINDOW = (at("15:57"), at("16:50"))  # the campus clock of run 2
 KILLED, KILL_AT = "B5", at("16:40")
+# every kind of heartbeat, twice, in run 2: the overridden B3 a commandable analog value, the
+# killed B5 a binary value its watchdog sees stop toggling
+HEARTBEATS = {"B0": "commandable", "B1": "plain", "B2": "binary", "B3": "commandable",
+              "B4": "plain", "B5": "binary"}
+BEATS_AT = at("16:07")  # the ramp to 300 kW (16:00–16:05) done, before the first override
+SHED_WINDOW = (at("16:06"), at("16:09:30"))  # every building follows and sheds
 
 
 def launch(procs: Processes, name: str, *args: str, timeout_s: float) -> tuple[dict[str, Any],
@@ -113,8 +117,11 @@ OVERRIDES = (Override("B3", at("16:10"), at("16:16"), hold=True),
 
 async def _disturb(clock: CampusClock, procs: Processes, ports: dict[str, tuple[int, int]],
                    seen: dict[str, Any]) -> None:
-    """The operator's overrides, then the SIGKILL of B5's agent."""
+    """Every building's heartbeat at BEATS_AT, the operator's overrides, then the SIGKILL of
+    B5's agent."""
     async with BacnetClient(free_udp_port()) as c:
+        await sleep_until(clock, BEATS_AT)
+        seen["heartbeats"] = await _heartbeat_states(c, {b: p[0] for b, p in ports.items()})
         for o in OVERRIDES:
             await override(c, clock, ports[o.building][0], o, seen)
         await sleep_until(clock, KILL_AT)
@@ -150,7 +157,7 @@ def test_operator_override_and_sigkill_over_virtual_bms(tmp_path: Path,
     errors: list[BaseException] = []
     with processes(tmp_path) as procs:
         bms = start_bms_campus(procs, campus_config, tmp_path, DISTURB_SCALE, start,
-                               HEARTBEAT_S, WARMUP_S)
+                               HEARTBEAT_S, WARMUP_S, heartbeats=HEARTBEATS)
         endpoint, virtual, epoch, clock = bms.endpoint, bms.virtual, bms.epoch, bms.clock
         ports = {b: (e.bacnet_port, e.modbus_port) for b, e in virtual.endpoints.items()}
 
@@ -167,10 +174,14 @@ def test_operator_override_and_sigkill_over_virtual_bms(tmp_path: Path,
                          agent_args=virtual.agent_arguments, timeout_s=300.0,
                          window=DISTURB_WINDOW)
         disturber.join(30.0)
-        bms_log = procs.log(f"bms-{KILLED}")
+        logs = {b: procs.log(f"bms-{b}") for b in campus_config.ids}
     assert not errors, errors
+    assert run.record.time.size, ("no tick recorded by every agent: they started after the "
+                                  f"run (a host too loaded for the {WARMUP_S:g} s warmup)\n"
+                                  + procs.log("B0")[-1500:])
+    check_heartbeats(run.record, schedule, seen["heartbeats"], logs)
     check_overrides(run.record, schedule, seen)
-    check_watchdog(campus_config, seen, bms_log)
+    check_watchdog(campus_config, seen, logs[KILLED])
 
 
 def check_overrides(record: Any, schedule: Any, seen: dict[str, Any]) -> None:
@@ -238,63 +249,32 @@ def check_watchdog(campus_config: CampusConfig, seen: dict[str, Any], bms_log: s
     assert bms_log.count("watchdog: heartbeat unchanged") == 1
 
 
-HEARTBEATS = {"B0": "commandable", "B1": "plain", "B2": "binary", "B3": "commandable",
-              "B4": "plain", "B5": "binary"}  # every kind, twice, in one campus
-SHED_WINDOW = (at("15:58"), at("16:14"))  # the ramp to 300 kW (16:00–16:05), then held
-SHED_CHECK = at("16:10")
 
 
-async def _heartbeat_states(clock: CampusClock, ports: dict[str, int]) -> dict[str, Any]:
-    """At SHED_CHECK, per building: the setpoint's slot 10 and its heartbeat six times, at
-    uneven spacings (0.05–0.13 s and a read's own time, about 1–2 ticks at 60x): a binary
-    heartbeat toggles once a tick, and reads an even number of ticks apart see the same value
-    (four reads 0.1 s apart all read "inactive" once, on a loaded host)."""
-    await sleep_until(clock, SHED_CHECK)
+async def _heartbeat_states(c: BacnetClient, ports: dict[str, int]) -> dict[str, Any]:
+    """Per building: the setpoint's slot 10 and its heartbeat six times, at uneven spacings
+    (0.05–0.13 s and a read's own time: a tick is 0.17 s at 30x): a binary heartbeat toggles
+    once a tick, and reads an even number of ticks apart see the same value."""
     seen: dict[str, Any] = {}
-    async with BacnetClient(free_udp_port()) as c:
-        for building, port in ports.items():
-            beat = "binary-value,2" if HEARTBEATS[building] == "binary" else "analog-value,2"
-            values = []
-            for pause in (0.05, 0.11, 0.07, 0.13, 0.09, 0.0):
-                values.append(str(await c.read(port, beat)))
-                await asyncio.sleep(pause)
-            commandable = HEARTBEATS[building] != "plain"
-            seen[building] = {"setpoint": (await c.priority_array(port))[9], "beats": values,
-                              "beat_slot": (await c.priority_array(port, beat))[9]
-                              if commandable else "none"}
+    for building, port in ports.items():
+        beat = "binary-value,2" if HEARTBEATS[building] == "binary" else "analog-value,2"
+        values = []
+        for pause in (0.05, 0.11, 0.07, 0.13, 0.09, 0.0):
+            values.append(str(await c.read(port, beat)))
+            await asyncio.sleep(pause)
+        commandable = HEARTBEATS[building] != "plain"
+        seen[building] = {"setpoint": (await c.priority_array(port))[9], "beats": values,
+                          "beat_slot": (await c.priority_array(port, beat))[9]
+                          if commandable else "none"}
     return seen
 
 
-def test_a_campus_sheds_through_every_kind_of_heartbeat(tmp_path: Path,
-                                                        campus_config: CampusConfig) -> None:
-    """Six virtual BMSes, two each with a commandable analog heartbeat, a plain analog one
-    (no priority array) and a commandable binary one (toggled): at 16:10 every agent writes
-    its setpoint at 10 and beats, and the campus holds the 300 kW commitment."""
-    schedule = scenario_schedule("A")
-    found: dict[str, Any] = {}
-    with processes(tmp_path) as procs:
-        endpoint = f"tcp/127.0.0.1:{free_port()}"
-        start_router(procs, [endpoint])
-        virtual = plan_campus(campus_config, tmp_path, HEARTBEAT_S, heartbeats=HEARTBEATS)
-        epoch = time.time() + WARMUP_S
-        start_all(virtual, lambda name, command: procs.start(name, command, stdout_pipe=True),
-                  DEFAULT_CAMPUS, SCALE, epoch, iso(SHED_WINDOW[0]))
-        clock = CampusClock(epoch, SHED_WINDOW[0], SCALE)
-        ports = {b: e.bacnet_port for b, e in virtual.endpoints.items()}
-        checker = threading.Thread(target=lambda: found.update(
-            asyncio.run(_heartbeat_states(clock, ports))), daemon=True)
-        checker.start()
-        run = run_campus(procs, campus_config, tmp_path, "meter-campus", SCALE,
-                         lambda _: endpoint, epoch=epoch, agent_args=virtual.agent_arguments,
-                         timeout_s=200.0, window=SHED_WINDOW)
-        checker.join(10.0)
-        logs = {b: procs.log(f"bms-{b}") for b in campus_config.ids}
-    record = run.record
-    assert record.time.size, ("no tick recorded by every agent: they started after the run "
-                              f"(a host too loaded for the {WARMUP_S:g} s warmup)\n"
-                              + procs.log("B0")[-1500:])
+def check_heartbeats(record: Any, schedule: Any, found: dict[str, Any],
+                     logs: dict[str, str]) -> None:
+    """Through every kind of heartbeat, each building writes its setpoint at 10, beats,
+    follows and sheds, and the campus holds the commitment, before the first override."""
     reduction = record.reduction(schedule.start_s)
-    held = (record.time >= at("16:06")) & (record.time < SHED_WINDOW[1] - 30.0)
+    held = (record.time >= SHED_WINDOW[0]) & (record.time < SHED_WINDOW[1])
     error = reduction[held] - schedule.level(record.time[held])
     rms = float(np.sqrt(np.mean(error ** 2)))
     baseline = day_of_baseline(record.time, record.power, record.counterfactual,
@@ -302,19 +282,20 @@ def test_a_campus_sheds_through_every_kind_of_heartbeat(tmp_path: Path,
     shed = {b: float(np.mean((baseline - record.power)[held, k]))
             for k, b in enumerate(record.ids)}
     following = {b: [r["following"] for r in record.rows[b]
-                     if at("16:01") <= r["time_s"] < SHED_WINDOW[1] - 30.0] for b in record.ids}
-    print(f"\nshed through every heartbeat kind, 16:06–16:13: campus RMS error {rms:.2f} kW "
+                     if at("16:01") <= r["time_s"] < SHED_WINDOW[1]] for b in record.ids}
+    print(f"\nshed through every heartbeat kind, {hhmm(SHED_WINDOW[0])}–"
+          f"{hhmm(SHED_WINDOW[1])}: campus RMS error {rms:.2f} kW "
           f"({100 * rms / schedule.peak_kw:.2f} % of 300 kW), mean shed per building "
-          + ", ".join(f"{b} ({HEARTBEATS[b]}) {v:.1f} kW" for b, v in shed.items())
-          + f"; {run.wall_s:.0f} s wall")
-    assert set(found) == set(campus_config.ids), found
+          + ", ".join(f"{b} ({HEARTBEATS[b]}) {v:.1f} kW" for b, v in shed.items()))
+    assert set(found) == set(record.ids), found
     for building, kind in HEARTBEATS.items():
         state = found[building]
         assert state["setpoint"] is not None, (building, kind, state)  # shedding at 10
         assert len(set(state["beats"])) > 1, (building, kind, state)  # it beats
         if kind != "plain":
             assert state["beat_slot"] is not None, (building, kind, state)
-        assert "watchdog: heartbeat unchanged" not in logs[building], logs[building]
+        if building != KILLED:
+            assert "watchdog: heartbeat unchanged" not in logs[building], logs[building]
         # it follows (a tick held by the reading guard on a loaded host aside)
         assert following[building] and np.mean(following[building]) >= 0.9, (building, kind)
         assert shed[building] > 5.0, (building, kind, shed)  # it sheds, through its BMS
