@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import pytest
 from campus_time import at, hhmm, iso, scenario_schedule
-from support import PY, Processes, processes, start_router
+from support import PY, WARMUP_S, Processes, processes, start_router
 
 from edge_agent.clock.campus_clock import CampusClock
 from edge_agent.config.campus import CampusConfig
@@ -45,7 +45,10 @@ class Campus:
     def __init__(self, procs: Processes, config: CampusConfig, tmp: Path, scale: float,
                  start_s: float, duration_s: float, connect_for: Callable[[str], str],
                  prefix_for: Callable[[str], list[str] | None] = lambda _: None,
-                 leader_plan: list[str] | None = None, warmup_s: float = 5.0) -> None:
+                 leader_plan: list[str] | None = None, warmup_s: float = WARMUP_S) -> None:
+        # WARMUP_S, not 5 s: two of these campuses started together in a full run (sixteen
+        # processes importing on two cores) and the leader's first tick came 15 campus min
+        # after the epoch at 120x
         self.procs, self.config, self.tmp = procs, config, tmp
         self.clock = CampusClock(epoch=time.time() + warmup_s, origin_s=start_s,
                                  time_scale=scale)
@@ -85,7 +88,9 @@ def rows_of(path: Path) -> dict[int, dict[str, Any]]:
 def test_follower_killed_and_restarted(tmp_path: Path, campus_config: CampusConfig) -> None:
     """B3 (hears B1; B4 hears it and B2) is SIGKILLed at 16:15 and restarted at 16:20."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    kill_s, restart_s, end_s = T16 + 900.0, T16 + 1200.0, T16 + 2400.0
+    # 30 campus min after the restart (9 s of wall time at 200x): the restarted process
+    # imports on a loaded host first (with 20 min, B4 never heard it again in a full run)
+    kill_s, restart_s, end_s = T16 + 900.0, T16 + 1200.0, T16 + 3000.0
     h = campus_config.control.step
     with processes(tmp_path) as procs:
         start_router(procs, [endpoint])
