@@ -249,8 +249,6 @@ def check_watchdog(campus_config: CampusConfig, seen: dict[str, Any], bms_log: s
     assert bms_log.count("watchdog: heartbeat unchanged") == 1
 
 
-
-
 async def _heartbeat_states(c: BacnetClient, ports: dict[str, int]) -> dict[str, Any]:
     """Per building: the setpoint's slot 10 and its heartbeat six times, at uneven spacings
     (0.05–0.13 s and a read's own time: a tick is 0.17 s at 30x): a binary heartbeat toggles
