@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import datetime as dt
+
 import pytest
 from campus_time import CALENDAR, at, scenario_schedule
 from numpy.testing import assert_allclose
 
-from edge_agent.core.schedule import CommitmentSchedule, parse_change, parse_power
+from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule, parse_change, parse_power
 
 T16 = at("16:00")
 
@@ -50,9 +52,6 @@ def test_a_scenario_is_a_pattern_by_local_time_for_any_day() -> None:
 
 
 def test_a_scaled_scenario_says_its_scale_and_peak() -> None:
-    import datetime as dt
-
-    from edge_agent.core.schedule import SCENARIOS
     scaled = SCENARIOS["C"].scaled(0.6)
     assert scaled.description == ("delayed commitment: 300 kW at 16:00, 500 kW from 17:00, "
                                   "end at 18:00, scaled ×0.6 (peak 300 kW)")
