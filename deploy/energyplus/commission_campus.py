@@ -1,7 +1,7 @@
 """Commission the EnergyPlus campus: every building's campus-file row from its trend log.
 
     python -m deploy.energyplus.commission_campus --out campus-commissioned.toml
-    python -m deploy.energyplus.commission_campus --start 2026-07-08 --days 3 --jobs 2 \\
+    python -m deploy.energyplus.commission_campus --start 2026-06-30 --days 15 --jobs 2 \\
         --work runs/commissioning --out deploy/energyplus/campus-energyplus.toml
 
 What an integrator does on a real campus, with EnergyPlus standing in for the buildings: each
@@ -11,7 +11,10 @@ its BMS would log it (``python -m deploy.energyplus.trends``); then ``leader-con
 commission`` fits each building's row from its log (the last day held out and reported) and
 writes it into the campus file, one building after another.  The agents' campus file then comes
 only from the buildings' trends: nothing of EnergyPlus's own model is read.  The default days
-are the week before the launcher's event day (Wednesday 2026-07-15), Wednesday to Friday.
+are the fortnight before the launcher's event day (Wednesday 2026-07-15), Tuesday 30 June to
+Tuesday 14 July: days as hot as the event's among them, and cooler ones, so that the base
+load's outdoor-air slope of each hour is fitted, not extrapolated (docs/commissioning.md, "The
+base load").
 
 Progress goes to stderr; each building's fit report is kept in ``--work``.  Exit status 0, 1 if
 a run or a fit failed (its log named), 2 for bad arguments.
@@ -59,9 +62,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, metavar="FILE",
                    help="the commissioned campus file")
     p.add_argument("--weather", default="denver", help="TMY3 weather site (default denver)")
-    p.add_argument("--start", type=dt.date.fromisoformat, default=dt.date(2026, 7, 8),
-                   metavar="YYYY-MM-DD", help="first logged local day (default 2026-07-08)")
-    p.add_argument("--days", type=int, default=3, help="logged days, ≥ 2 (default 3)")
+    p.add_argument("--start", type=dt.date.fromisoformat, default=dt.date(2026, 6, 30),
+                   metavar="YYYY-MM-DD", help="first logged local day (default 2026-06-30)")
+    p.add_argument("--days", type=int, default=15, help="logged days, ≥ 2 (default 15)")
     p.add_argument("--bump-at", default="14:00", metavar="HH:MM",
                    help="local start of each day's bump test (default 14:00)")
     p.add_argument("--tolerance", default="2 degC",
@@ -73,8 +76,11 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+BUMP_C = 1.0  # each day's bump test: every zone's cooling setpoint +1 °C for 30 min
+
+
 def bumps(start: dt.date, days: int, at: str) -> list[str]:
-    return [f"{start + dt.timedelta(days=d)}T{at}/30min/+1" for d in range(days)]
+    return [f"{start + dt.timedelta(days=d)}T{at}/30min/+{BUMP_C:g}" for d in range(days)]
 
 
 def trend_log(model: str, args: argparse.Namespace, work: Path) -> Path:
@@ -102,7 +108,8 @@ def fit(building: str, trends: Path, campus: Path, out: Path, tolerance: str,
     report = work / f"{building}.commission.log"
     command = [PY, "-m", "leader_console.cli", "commission", building, "--trends",
                str(trends), "--campus", str(campus), "--campus-out", str(out),
-               "--out", str(work / f"{building}.toml"), "--tolerance", tolerance]
+               "--out", str(work / f"{building}.toml"), "--tolerance", tolerance,
+               "--bump-size", f"{BUMP_C:g} degC"]
     with report.open("w") as handle:
         code = subprocess.run(command, stdout=handle, stderr=subprocess.STDOUT).returncode
     if code != 0:

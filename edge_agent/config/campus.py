@@ -19,7 +19,9 @@ from typing import Annotated, Literal
 from pydantic import (
     BaseModel,
     ConfigDict,
+    Discriminator,
     Field,
+    Tag,
     ValidationError,
     field_validator,
     model_validator,
@@ -58,20 +60,42 @@ class _Strict(BaseModel):
 HOURS_PER_DAY = 24
 
 
+_UNION_TAGS = ("one", "table")
+
+
+def _one_or_table(value: object) -> str:
+    """Which side of a "value, or a table by local hour" field: so that an error names that
+    side's problem only, not both."""
+    return _UNION_TAGS[1] if isinstance(value, dict | BaseModel) else _UNION_TAGS[0]
+
+
+class HourlySlopes(_Strict):
+    """The outdoor-air term's slope β by local hour: ``weekday[h]``, ``weekend[h]``."""
+
+    weekday: list[PowerPerTemperature] = Field(min_length=HOURS_PER_DAY,
+                                               max_length=HOURS_PER_DAY)
+    weekend: list[PowerPerTemperature] = Field(min_length=HOURS_PER_DAY,
+                                               max_length=HOURS_PER_DAY)
+
+
 class BaseLoadProfile(_Strict):
     """The part of the facility meter that eq. (1) does not describe, by local hour (beyond
     the paper): B = ``weekday[h]`` (Monday–Friday) or ``weekend[h]`` (Saturday, Sunday) at local
-    hour h of the campus's time zone (0 = 00:00–01:00), plus ``outdoor_air``·(θamb − θset).
+    hour h of the campus's time zone (0 = 00:00–01:00), plus β·(θamb − θset), where β
+    (``outdoor_air``) is one slope or a table of them by local hour like the levels.
 
-    ``leader-console commission`` fits it from a trend log (docs/commissioning.md).  Levels may
-    be negative: with the outdoor-air term they carry the difference between eq. (1)'s single
-    node, fitted on the DR time scale, and the building's slower envelope."""
+    ``leader-console commission`` fits it from a trend log (docs/commissioning.md).  Levels and
+    slopes may be negative: they carry the difference between eq. (1)'s single node, fitted on
+    the DR time scale, and the building's envelope, gains and schedules."""
 
     note: str = ""
     weekday: list[Power] = Field(min_length=HOURS_PER_DAY, max_length=HOURS_PER_DAY)
     weekend: list[Power] = Field(min_length=HOURS_PER_DAY, max_length=HOURS_PER_DAY)
-    outdoor_air: PowerPerTemperature = Field(
-        default=0.0, description="kW per °C of outdoor air above the setpoint")
+    outdoor_air: Annotated[
+        Annotated[PowerPerTemperature, Tag("one")] | Annotated[HourlySlopes, Tag("table")],
+        Discriminator(_one_or_table)] = Field(
+        default=0.0, description="kW per °C of outdoor air above the setpoint: '-2 kW/degC', "
+                                 "or { weekday = [24 slopes], weekend = [24 slopes] }")
 
 
 class BuildingConfig(_Strict):
@@ -95,7 +119,9 @@ class BuildingConfig(_Strict):
     # beyond the paper: eq. (1) has no term for lights, plugs and fans, which the facility
     # meter also sees; the BMS plant subtracts this from the meter reading, so what the
     # controller sees is eq. (1)'s P.  0 (the paper's mode): the meter is the HVAC power.
-    base_load: Annotated[Power, Field(ge=0)] | BaseLoadProfile = Field(
+    base_load: Annotated[
+        Annotated[Power, Field(ge=0), Tag("one")] | Annotated[BaseLoadProfile, Tag("table")],
+        Discriminator(_one_or_table)] = Field(
         default=0.0, description="non-HVAC load on the meter: '120 kW', or a table "
                                  "{ weekday = [24 powers], weekend = [24 powers] } by local hour")
 
@@ -289,6 +315,8 @@ def _format_location(data: object, loc: tuple[int | str, ...]) -> str:
             node = node[part] if isinstance(node, list) and part < len(node) else None
             if isinstance(node, dict) and "id" in node:
                 path += f"({node['id']})"
+        elif part in _UNION_TAGS and not (isinstance(node, dict) and part in node):
+            continue  # which side of a union pydantic tried: not a key of the file
         else:
             path += f".{part}" if path else str(part)
             node = node.get(part) if isinstance(node, dict) else None

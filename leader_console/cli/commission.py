@@ -13,13 +13,17 @@ import tomllib
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from edge_agent.bms.tuning import setpoint_loop_tuning
 from edge_agent.cli.args import add_campus_argument, typed
 from edge_agent.cli.exit_codes import EXIT_OK, EXIT_USAGE
 from edge_agent.config.campus import ConfigError, load_campus, parse_campus
 from edge_agent.config.units import parse_quantity
+from edge_agent.core.schedule import parse_duration
 from leader_console.cli.args import parse_date, positive
 from leader_console.commission.fit import Fit, FitError, fit_building, local_hours
 from leader_console.commission.holdout import (
+    KICK_MINUTES,
+    SETTLED_MINUTES,
     HoldoutReport,
     day_span,
     holdout_report,
@@ -35,6 +39,8 @@ from leader_console.commission.row import (
     row_toml,
 )
 from leader_console.commission.trends import TrendError, read_trends
+
+DEFAULT_DEAD_TIME_S = 100.0  # a minute's mean, read a minute late, and the agent's tick
 
 if TYPE_CHECKING:
     Commands = argparse._SubParsersAction[argparse.ArgumentParser]
@@ -64,6 +70,15 @@ def register(commands: Commands) -> None:
     cmd.add_argument("--reference-trends", type=Path, default=None, metavar="FILE",
                      help="the same period without the held-out day's bump (a simulation's "
                           "twin run): the observed bump response is measured against it")
+    cmd.add_argument("--bump-size", type=positive(
+        lambda s: parse_quantity(s, "temperature difference"), "--bump-size"), default=None,
+        metavar="DEGC", help="the setpoint rise of your bump tests, e.g. '1 degC': only rises "
+                             "of this size are tests (default: the largest rises in the log)")
+    cmd.add_argument("--dead-time", type=positive(parse_duration, "--dead-time"),
+                     default=DEFAULT_DEAD_TIME_S, metavar="DURATION",
+                     help="how far the agent's meter reading lags the building, for the "
+                          "local loop's tuning in the report (default "
+                          f"'{DEFAULT_DEAD_TIME_S:g} s': a meter read each minute)")
     cmd.add_argument("--cop", type=positive(float, "--cop"), default=DEFAULT_COP,
                      help=f"η, not identifiable (default {DEFAULT_COP:g}, the paper's)")
     cmd.add_argument("--unit-size", type=positive(lambda s: parse_quantity(s, "power"),
@@ -104,7 +119,8 @@ def run_commission(args: argparse.Namespace) -> int:
         say(f"fitting on all but {day} (held out) ...")
         started = time.monotonic()
         fit = fit_building(training, calendar,
-                           progress=lambda f: say(f"  dynamics: {f:.0%} of the starts"))
+                           progress=lambda f: say(f"  dynamics: {f:.0%} of the starts"),
+                           bump_size_c=args.bump_size)
         say(f"fitted in {time.monotonic() - started:.1f} s")
         report = holdout_report(fit, trends, calendar, day, reference)
     except (FitError, ValueError) as exc:
@@ -114,7 +130,7 @@ def run_commission(args: argparse.Namespace) -> int:
     row = build_row(args.building, fit, training,
                     hour, Conventions(args.cop, args.unit_size, args.tolerance))
     text = row_toml(row, fit, training, f"local day {day}")
-    print_report(args.building, fit, report)
+    print_report(args.building, fit, report, args.dead_time)
     merged = campus_with_row(Path(args.campus).read_text(), args.building, text)
     try:  # the row must load in its campus, or it is of no use
         parse_campus(_loads(merged), f"{args.campus} with the fitted {args.building}")
@@ -140,7 +156,8 @@ def _loads(text: str) -> dict[str, object]:
                           ) from None
 
 
-def print_report(building: str, fit: Fit, report: HoldoutReport) -> None:
+def print_report(building: str, fit: Fit, report: HoldoutReport, dead_time_s: float
+                 ) -> None:
     d = fit.dynamics
     print(f"# {building}: tau = R*C = {d.time_constant_s / 60:.3g} min, g = cop*R/n = "
           f"{d.gain:.4g} degC/kW (1/g = {1 / d.gain:.4g} kW/degC), capacity "
@@ -162,5 +179,14 @@ def print_report(building: str, fit: Fit, report: HoldoutReport) -> None:
               f"({r.bump_error:+.0%}); over the hour {r.predicted_hour_kwh:.2f} vs "
               f"{r.observed_hour_kwh:.2f} kWh ({r.hour_error:+.0%})")
         print(f"#     (observed against {r.reference})")
+        if r.observed_kick_kw_per_c > 0:
+            tuning = setpoint_loop_tuning(r.observed_kick_kw_per_c, dead_time_s)
+            settled = r.observed_settled_kw_per_c
+            feedforward = f', feedforward = "{settled:.3g} kW/degC"' if settled > 0 else ""
+            print(f"#     shed per degC: {r.observed_kick_kw_per_c:.1f} kW over its first "
+                  f"{KICK_MINUTES} min, {settled:.1f} kW from {SETTLED_MINUTES} min on; a "
+                  f"setpoint-offset [actuator] for it (edge_agent/bms/tuning.py, "
+                  f"{dead_time_s:g} s of dead time): gain = {tuning.gain_c_per_kw:.4g}, "
+                  f'integral_time = "{tuning.integral_time_s:.0f} s"{feedforward}')
     if not report.bumps:
         print("#   no bump test on the held-out day")

@@ -5,7 +5,8 @@ before it after BUMP_MIN_S … BUMP_MAX_S.  A schedule's night setup (a rise tha
 the night) and its morning steps are not bumps.  An integrator's bump tests are alike (the same
 rise each time): where the log holds rises of different sizes, the largest ones are the tests
 and the smaller ones a schedule's own (a hotel's guest-room programme raises the weighted
-setpoint by about 0.5 °C for an hour every evening), :func:`bump_tests`.
+setpoint by about 0.5 °C for an hour every evening), :func:`bump_tests`, unless the integrator
+says what size their tests were (``leader-console commission --bump-size``).
 """
 
 from __future__ import annotations
@@ -53,9 +54,12 @@ def find_bumps(setpoint: FloatArray) -> list[Bump]:
     return bumps
 
 
-def bump_tests(bumps: list[Bump]) -> list[Bump]:
-    """The bumps of the largest size (within SETTLE_C): the deliberate tests among them."""
+def bump_tests(bumps: list[Bump], size_c: float | None = None) -> list[Bump]:
+    """The deliberate tests among ``bumps``: those of ``size_c`` if the integrator says what
+    they ran, else of the largest size (within SETTLE_C either way).  The largest is a guess: a
+    building whose own programme makes larger rises than the tests (the large hotel's, 1.7 °C
+    of weighted setpoint on a few days of a fortnight) needs ``size_c``."""
     if not bumps:
         return []
-    largest = max(b.size_c for b in bumps)
-    return [b for b in bumps if b.size_c >= largest - SETTLE_C]
+    size = max(b.size_c for b in bumps) if size_c is None else size_c
+    return [b for b in bumps if abs(b.size_c - size) <= SETTLE_C]

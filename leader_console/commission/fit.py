@@ -19,9 +19,14 @@ Two stages, because the two halves of the meter are seen on different time scale
 2. The base load by linear least squares on every other valid minute: what the meter draws
    beyond the model's HVAC power (a multi-schedule building's: the power eq. (1) needs to
    follow the measured zone temperature), an hourly weekday/weekend profile plus an outdoor-air
-   term β·(θamb − θset).  β is usually negative: eq. (1)'s single node sees the outdoor air
-   directly, so the conductance that sets the response within the hour also sets its ambient
-   sensitivity, which a real building's envelope makes much smaller.
+   term β_h·(θamb − θset) whose slope is the hour's own, as in LBNL's time-of-week-and-
+   temperature baseline (Mathieu et al., "Quantifying changes in building electricity use,
+   with application to demand response", IEEE Trans. Smart Grid, 2011).  β_h is usually
+   negative in the occupied hours: eq. (1)'s single node sees the outdoor air directly, so the
+   conductance that sets the response within the hour also sets its ambient sensitivity, which
+   a real building's envelope, gains and economiser make much smaller; at night, with the HVAC
+   off in eq. (1) (clipped at 0) and in the building, it is near 0.  One slope for all hours
+   would be a compromise between the two, wrong in both (docs/commissioning.md, "Base load").
 """
 
 from __future__ import annotations
@@ -53,6 +58,9 @@ HELD_HOURS = (10, 18)  # local hours whose zone temperature is the row's setpoin
 # a building whose weighted zone temperature sits further than this from its usual setpoint
 # over HELD_HOURS holds zones in setback beside occupied ones: a multi-schedule building
 HELD_OFFSET_C = 0.3
+# an hour's outdoor-air slope is its own when the days' mean outdoor air at that hour spreads
+# at least this much (else the level and the slope are one and the same to the fit)
+SLOPE_SPREAD_C = 1.0
 
 
 class FitError(ValueError):
@@ -70,13 +78,14 @@ class Window:
 @dataclass(frozen=True)
 class BaseLoadFit:
     table: FloatArray  # (2, 24): weekday, weekend by local hour [kW] (filled where not seen)
-    outdoor_kw_per_c: float  # β
+    slopes: FloatArray  # (2, 24): β by local hour [kW/°C], the same way
     setpoint_c: float
     weekend_assumed: bool  # no weekend in the log: the weekday profile
+    own_slopes: int = 0  # hours whose β is their own (the others share one, or have none)
 
     def at(self, day_type: FloatArray, hour: FloatArray, outdoor: FloatArray) -> FloatArray:
-        return np.asarray(self.table[day_type.astype(np.intp), hour.astype(np.intp)]
-                          + self.outdoor_kw_per_c * (outdoor - self.setpoint_c))
+        cell = (day_type.astype(np.intp), hour.astype(np.intp))
+        return np.asarray(self.table[cell] + self.slopes[cell] * (outdoor - self.setpoint_c))
 
 
 @dataclass(frozen=True)
@@ -87,8 +96,11 @@ class Fit:
     bumps: list[Bump]
     rows_fitted: int
     cost: float
-    held_c: float  # the weighted zone temperature the building holds (HELD_HOURS): ε = ½
+    held_c: float  # the weighted zone temperature the building holds (HELD_HOURS): ε = ½,
+    # the row's setpoint (to its 0.1 °C), and the base load's θset
     multi_schedule: bool  # held_c is more than HELD_OFFSET_C from the usual setpoint
+    usual_setpoint_c: float = math.nan  # the occupied setpoint of the BMS's trend
+    bump_size_c: float | None = None  # the tests' size as the integrator gave it (None: largest)
 
 
 def local_hours(trends: Trends, calendar: CampusCalendar) -> tuple[FloatArray, FloatArray]:
@@ -203,34 +215,47 @@ def valid_runs(valid: np.ndarray) -> list[tuple[int, int]]:
                     strict=True))
 
 
+def day_spread(delta: FloatArray, days: FloatArray) -> float:
+    """The spread of the days' mean outdoor air (above the setpoint) [°C]: 0 with one day."""
+    means = [float(np.mean(delta[days == d])) for d in np.unique(days)]
+    return max(means) - min(means) if len(means) >= 2 else 0.0
+
+
 def fit_base_load(trends: Trends, hvac_power: FloatArray, calendar: CampusCalendar,
                   setpoint_c: float, excluded: np.ndarray) -> BaseLoadFit:
-    """Linear least squares: meter − model HVAC = B[day type, hour] + β·(θamb − θset)."""
+    """Linear least squares: meter − model HVAC = B[day type, hour] + β·(θamb − θset), β
+    the hour's own where the log tells it apart from the hour's level, else one shared by
+    those hours (or 0)."""
     day_type, hour = local_hours(trends, calendar)
     use = np.isfinite(hvac_power) & trends.valid & ~excluded
     if int(np.sum(use)) < 120:
         raise FitError(f"{trends.source}: fewer than 2 h of valid minutes to fit the base load")
     column = (day_type * 24 + hour).astype(np.intp)[use]
     seen = np.unique(column)
-    design = np.zeros((len(column), len(seen) + 1))
-    design[np.arange(len(column)), np.searchsorted(seen, column)] = 1.0
-    design[:, -1] = trends.outdoor[use] - setpoint_c
-    target = trends.power[use] - hvac_power[use]
-    # β is told apart from the hourly levels only by the outdoor air differing between days
-    # at the same hour: with fewer than two days, or days alike, it is 0
+    delta = trends.outdoor[use] - setpoint_c
     days = np.floor((trends.time[use] + calendar.utc_offsets(trends.time[use])) / 86400.0)
-    spread = 0.0
-    if len(np.unique(days)) >= 2:
-        means = [float(np.mean(design[days == d, -1])) for d in np.unique(days)]
-        spread = max(means) - min(means)
-    if spread < 1.0:
-        design = design[:, :-1]
+    # a slope is told apart from its hour's level only by the outdoor air differing between
+    # days at that hour: an hour seen on days alike shares the others' slope
+    own = [int(c) for c in seen if day_spread(delta[column == c], days[column == c])
+           >= SLOPE_SPREAD_C]
+    shared = ~np.isin(column, own)
+    pooled = bool(np.any(shared)) and day_spread(delta[shared], days[shared]) >= SLOPE_SPREAD_C
+    design = np.zeros((len(column), len(seen) + len(own) + int(pooled)))
+    rows = np.arange(len(column))
+    design[rows, np.searchsorted(seen, column)] = 1.0
+    for j, c in enumerate(own):
+        design[:, len(seen) + j] = np.where(column == c, delta, 0.0)
+    if pooled:
+        design[:, -1] = np.where(shared, delta, 0.0)
+    target = trends.power[use] - hvac_power[use]
     coefficients = np.linalg.lstsq(design, target, rcond=None)[0]
     table = np.full(48, np.nan)
     table[seen] = coefficients[:len(seen)]
-    beta = float(coefficients[-1]) if spread >= 1.0 else 0.0
+    slopes = np.full(48, np.nan)
+    slopes[seen] = float(coefficients[-1]) if pooled else 0.0
+    slopes[own] = coefficients[len(seen):len(seen) + len(own)]
     full, assumed = filled(table.reshape(2, 24))
-    return BaseLoadFit(full, beta, setpoint_c, assumed)
+    return BaseLoadFit(full, filled(slopes.reshape(2, 24))[0], setpoint_c, assumed, len(own))
 
 
 def filled(table: FloatArray) -> tuple[FloatArray, bool]:
@@ -287,8 +312,10 @@ def held_temperature(trends: Trends, calendar: CampusCalendar, excluded: np.ndar
 
 
 def fit_building(trends: Trends, calendar: CampusCalendar,
-                 progress: Callable[[float], None] | None = None) -> Fit:
-    bumps = bump_tests(find_bumps(trends.setpoint))
+                 progress: Callable[[float], None] | None = None,
+                 bump_size_c: float | None = None) -> Fit:
+    """``bump_size_c``: the size of the integrator's bump tests (None: the largest rises)."""
+    bumps = bump_tests(find_bumps(trends.setpoint), bump_size_c)
     windows = response_windows(trends, bumps)
     setpoint = usual_setpoint(trends)
     excluded = np.zeros(len(trends.time), dtype=bool)
@@ -298,10 +325,12 @@ def fit_building(trends: Trends, calendar: CampusCalendar,
     # base load needs the dynamics, so first with no upper limit (10× the meter's peak), then
     # once more with P̄
     meter_peak = float(np.nanmax(trends.power[trends.valid]))
-    held = held_temperature(trends, calendar, excluded, setpoint)
+    # the row's setpoint as the campus file will have it: the base load's outdoor-air term is
+    # fitted about it, as the agent's BaseLoad evaluates it
+    held = round(held_temperature(trends, calendar, excluded, setpoint), 1)
     multi = held != setpoint
     dynamics, _ = fit_dynamics(trends, windows, 10.0 * meter_peak, progress)
-    base = fit_base_load(trends, simulate_runs(trends, dynamics, multi), calendar, setpoint,
+    base = fit_base_load(trends, simulate_runs(trends, dynamics, multi), calendar, held,
                          excluded)
     day_type, hour = local_hours(trends, calendar)
     hvac = trends.power - base.at(day_type, hour, trends.outdoor)
@@ -310,6 +339,7 @@ def fit_building(trends: Trends, calendar: CampusCalendar,
     dynamics, cost = fit_dynamics(
         trends, windows, max_power,
         starts=[(dynamics.time_constant_s, dynamics.gain, dynamics.participation)])
-    base = fit_base_load(trends, simulate_runs(trends, dynamics, multi), calendar, setpoint,
+    base = fit_base_load(trends, simulate_runs(trends, dynamics, multi), calendar, held,
                          excluded)
-    return Fit(dynamics, base, windows, bumps, int(np.sum(trends.valid)), cost, held, multi)
+    return Fit(dynamics, base, windows, bumps, int(np.sum(trends.valid)), cost, held, multi,
+               setpoint, bump_size_c)

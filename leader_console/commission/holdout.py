@@ -4,6 +4,7 @@ air alone, against what the building did (docs/commissioning.md, "Fit-quality re
 from __future__ import annotations
 
 import datetime as dt
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,6 +17,8 @@ from leader_console.commission.model import thermostat_response
 from leader_console.commission.trends import STEP_S, Trends
 
 HOUR_MINUTES = 60
+KICK_MINUTES = 3  # a thermostat's kick: the minutes after a step before the zones settle
+SETTLED_MINUTES = 10  # ... and from when a bump's response has settled
 
 
 @dataclass(frozen=True)
@@ -35,6 +38,11 @@ class BumpResponse:
     predicted_hour_kwh: float
     observed_hour_kwh: float
     reference: str  # what the observed response is measured against
+    # kW not drawn per °C of bump over its first KICK_MINUTES, observed: what the local loop's
+    # tuning needs (edge_agent/bms/tuning.py)
+    observed_kick_kw_per_c: float = float("nan")
+    # ... and once settled, from SETTLED_MINUTES to the bump's end: the offset's feedforward
+    observed_settled_kw_per_c: float = float("nan")
 
     @property
     def hour_error(self) -> float:
@@ -77,7 +85,7 @@ def predict_meter(fit: Fit, trends: Trends, calendar: CampusCalendar, setpoint: 
     """(θ, meter, HVAC power) the row predicts over ``trends`` for this setpoint trend: its
     thermostat holds the row's temperature at the usual setpoint, moved by f times the
     setpoint's departures from it (as the fit models a step)."""
-    target = fit.held_c + fit.dynamics.participation * (setpoint - fit.base.setpoint_c)
+    target = fit.held_c + fit.dynamics.participation * (setpoint - fit.usual_setpoint_c)
     response = thermostat_response(fit.dynamics, target, trends.outdoor, start_temperature)
     day_type, hour = local_hours(trends, calendar)
     base = fit.base.at(day_type, hour, trends.outdoor)
@@ -104,8 +112,8 @@ def holdout_report(fit: Fit, trends: Trends, calendar: CampusCalendar, day: dt.d
     t_err = theta[ok] - held.temperature[ok]
     p_err = meter[ok] - held.power[ok]
     responses = [_bump_response(fit, held, b, reference)
-                 for b in bump_tests(find_bumps(held.setpoint))]
-    occupied = (np.abs(held.setpoint - fit.base.setpoint_c) < 0.05)[ok]
+                 for b in bump_tests(find_bumps(held.setpoint), fit.bump_size_c)]
+    occupied = (np.abs(held.setpoint - fit.usual_setpoint_c) < 0.05)[ok]
     if not np.any(occupied):
         occupied = np.ones(len(t_err), dtype=bool)
     return HoldoutReport(day, int(np.sum(ok)), _errors(t_err), _errors(p_err),
@@ -165,7 +173,10 @@ def _bump_response(fit: Fit, held: Trends, bump: Bump, reference: Trends | None
     if not (np.all(np.isfinite(observed[span_hour]))):
         return None
     kwh = STEP_S / 3600.0
+    kick = float(np.mean(observed[bump.start:bump.start + KICK_MINUTES])) / bump.size_c
+    settled = observed[bump.start + SETTLED_MINUTES:bump.end]
+    steady = float(np.mean(settled)) / bump.size_c if len(settled) else math.nan
     return BumpResponse(bump, float(np.sum(predicted[span_bump]) * kwh),
                         float(np.sum(observed[span_bump]) * kwh),
                         float(np.sum(predicted[span_hour]) * kwh),
-                        float(np.sum(observed[span_hour]) * kwh), label)
+                        float(np.sum(observed[span_hour]) * kwh), label, kick, steady)

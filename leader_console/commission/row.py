@@ -45,7 +45,7 @@ class Row:
     rated_kw: float
     ramp_kw_per_s: float
     base_table: FloatArray  # (2, 24)
-    base_outdoor: float
+    base_slopes: FloatArray  # (2, 24) β by local hour
     weekend_assumed: bool
     unit_kw: float
 
@@ -66,7 +66,7 @@ def build_row(building: str, fit: Fit, trends: Trends, hour: FloatArray,
     table, assumed = fit.base.table, fit.base.weekend_assumed
     return Row(building, conventions.cop, conventions.tolerance_c, fit.held_c,
                resistance, dynamics.time_constant_s / resistance, n, dynamics.max_power_kw / n,
-               max(ramp_limit(trends, hour), 1e-6), table, fit.base.outdoor_kw_per_c, assumed,
+               max(ramp_limit(trends, hour), 1e-6), table, fit.base.slopes, assumed,
                conventions.unit_kw)
 
 
@@ -79,6 +79,19 @@ def _span(trends: Trends) -> str:
 
 def _hours(values: FloatArray) -> str:
     return ", ".join(f'"{v:.1f} kW"' for v in values)
+
+
+def _slopes(slopes: FloatArray, hours_own: int, weekend_note: str) -> str:
+    """``outdoor_air``: one slope if every hour has the same, else the table by local hour."""
+    if np.all(slopes == slopes[0, 0]):
+        return f'outdoor_air = "{slopes[0, 0]:.3f} kW/degC"\n'
+    def row(values: FloatArray) -> str:
+        return ", ".join(f'"{v:.2f} kW/degC"' for v in values)
+    return f"""
+[buildings.base_load.outdoor_air]  # FITTED: beta by local hour ({hours_own} of 48 its own)
+weekday = [{row(slopes[0])}]
+weekend = [{row(slopes[1])}]  # {weekend_note}
+"""
 
 
 def _g(value: float, digits: int = 4) -> str:
@@ -119,8 +132,7 @@ ramp_limit = "{_g(row.ramp_kw_per_s * 60.0, 4)} kW/min"  # FITTED: max |dP/dt| w
 note = "by local hour of the campus time zone, plus outdoor_air * (outdoor air - setpoint)"
 weekday = [{_hours(row.base_table[0])}]
 weekend = [{_hours(row.base_table[1])}]  # {weekend_note}
-outdoor_air = "{row.base_outdoor:.3f} kW/degC"
-"""
+{_slopes(row.base_slopes, fit.base.own_slopes, weekend_note)}"""
 
 
 _BUILDING_BLOCK = re.compile(r"^\[\[buildings\]\]\s*$", re.M)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import copy
 import datetime as dt
 import tomllib
+import warnings
 from typing import Any
 
 import pytest
@@ -48,6 +49,24 @@ def test_constant_and_profile_with_outdoor_air() -> None:
     assert_allclose(load(saturday_15h, 25.0), 5.0)
 
 
+def test_outdoor_air_slope_by_local_hour() -> None:
+    slopes = {"weekday": [f"{-h / 10} kW/degC" for h in range(24)],
+              "weekend": ["1 kW/degC"] * 24}
+    campus = parse_campus(with_b3(base_load={"weekday": WEEKDAY, "weekend": WEEKEND,
+                                             "outdoor_air": slopes}))
+    with warnings.catch_warnings():  # the campus digest serialises it: each side as itself
+        warnings.simplefilter("error")
+        dumped = campus.model_dump(mode="json")["buildings"][3]["base_load"]["outdoor_air"]
+    assert dumped["weekend"] == [1.0] * 24
+    b3 = campus.building("B3")
+    calendar = CampusCalendar("America/Los_Angeles")
+    load = BaseLoad.of_building(b3, calendar)
+    monday_15h = calendar.local_instant(dt.date(2026, 7, 13), 15 * 3600 + 120)
+    sunday_3h = calendar.local_instant(dt.date(2026, 7, 19), 3 * 3600)
+    assert_allclose(load(monday_15h, 30.0), 25.0 - 1.5 * 5.0)  # B3's setpoint is 25 °C
+    assert_allclose(load(sunday_3h, 20.0), 5.0 - 5.0)
+
+
 @pytest.mark.parametrize(("value", "fragment"), [
     ("-5 kW", "buildings[3](B3).base_load"),
     ("120", "base_load"),
@@ -55,6 +74,9 @@ def test_constant_and_profile_with_outdoor_air() -> None:
     ({"weekday": WEEKDAY, "weekend": [*WEEKEND[:23], "nan kW"]}, "weekend"),
     ({"weekday": WEEKDAY, "weekend": WEEKEND, "outdoor_air": "2 kW"}, "outdoor_air"),
     ({"weekday": WEEKDAY, "weekend": WEEKEND, "sunday": WEEKEND}, "sunday"),
+    ({"weekday": WEEKDAY, "weekend": WEEKEND,
+      "outdoor_air": {"weekday": ["1 kW/degC"] * 24, "weekend": ["1 kW/degC"] * 23}},
+     "(B3).base_load.outdoor_air.weekend:"),
 ])
 def test_bad_base_load_names_the_field(value: object, fragment: str) -> None:
     with pytest.raises(ConfigError) as error:
