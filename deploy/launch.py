@@ -316,7 +316,7 @@ def start_virtual_bms(args: argparse.Namespace, run: Run, launcher: Launcher, ep
     energyplus = args.plant == "energyplus"
     extra = energyplus_arguments(args, run) if energyplus else None
     virtual = plan_campus(run.campus, run.record_dir, args.heartbeat_timeout,
-                          outdoor_air=energyplus)
+                          outdoor_air=energyplus, energyplus=energyplus)
     if energyplus:
         print(f"starting {len(run.campus.ids)} EnergyPlus buildings (sizing and warm-up take "
               "a while; progress in bms-*.log)", flush=True)

@@ -147,7 +147,10 @@ class ControlTick:
         verdict = self._guarded(measurement)
         reading = verdict.measurement  # never a bad value: the last good one is held
         temperature = np.array([reading.temperature_c])
-        power = np.array([reading.power_kw])
+        # the model's P: the reading, or in cascade the local loop's reference (the meter still
+        # goes to the neighbours, the campus meter and the loop itself)
+        controlled = self.plant.controlled_power()
+        power = np.array([reading.power_kw if controlled is None else controlled])
         following = verdict.following and not self._excluded_at(t)
         self.link.publish_power(k, t, reading.power_kw, following and not self.isolated,
                                 verdict.quality,

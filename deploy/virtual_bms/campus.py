@@ -50,10 +50,11 @@ class VirtualCampus:
 
 def plan_campus(campus: CampusConfig, run_dir: Path, heartbeat_timeout_s: float,
                 word_order: str = "big", heartbeats: dict[str, str] | None = None,
-                outdoor_air: bool = False) -> VirtualCampus:
+                outdoor_air: bool = False, energyplus: bool = False) -> VirtualCampus:
     """Free ports for every building; its point list written to ``run_dir/points/<id>.toml``.
     ``heartbeats``: per building the kind of its DR heartbeat (default commandable);
-    ``outdoor_air``: with the BMS's outdoor-air sensor."""
+    ``outdoor_air``: with the BMS's outdoor-air sensor; ``energyplus``: EnergyPlus
+    buildings (their local loops tuned for them)."""
     kinds = {b.id: (heartbeats or {}).get(b.id, "commandable") for b in campus.buildings}
     points_dir = run_dir / "points"
     points_dir.mkdir(parents=True, exist_ok=True)
@@ -70,7 +71,8 @@ def plan_campus(campus: CampusConfig, run_dir: Path, heartbeat_timeout_s: float,
         paths[building.id].write_text(render_point_list(building, endpoints[building.id],
                                                         heartbeat_timeout_s,
                                                         heartbeat=kinds[building.id],
-                                                        outdoor_air=outdoor_air))
+                                                        outdoor_air=outdoor_air,
+                                                        energyplus=energyplus))
     return VirtualCampus(endpoints, paths, heartbeat_timeout_s, kinds)
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from deploy.virtual_bms.physics import thermostat_for
+from edge_agent.bms.tuning import eq1_kick_kw_per_c, setpoint_loop_tuning
 from edge_agent.config.campus import BuildingConfig
 from edge_agent.core.thermal import BuildingParameters
 
@@ -23,6 +24,11 @@ MAX_RATE = "1 degC/min"  # K_p·rate ≥ ū for every Table 1 building (the flee
 # the ramp limit around the reference.)
 LOOP_SHARE = 0.5
 INTEGRAL_TIME = "10 s"
+# An EnergyPlus building is not the agent's model: its meter is a minute's mean, read about
+# half a minute behind (docs/energyplus.md, "Pacing"), and its thermostat kicks.  Its loop is
+# tuned by the rule of edge_agent/bms/tuning.py from the commissioned row.
+ENERGYPLUS_METER_PERIOD_S = 60.0
+ENERGYPLUS_DEAD_TIME_S = 100.0  # the minute's mean (30 s), one EnergyPlus step (60 s), the tick
 
 
 @dataclass(frozen=True)
@@ -66,16 +72,36 @@ units = "{degrees}"
 """
 
 
+def loop_tuning(building: BuildingConfig, energyplus: bool) -> tuple[float, str, str, str]:
+    """(gain, integral_time, where they come from, further [actuator] lines) of the local
+    loop: the eq. (1) virtual BMS's, or an EnergyPlus building's (above)."""
+    params = BuildingParameters.from_config([building])
+    if not energyplus:
+        return (LOOP_SHARE / thermostat_for(params).gain_kw_per_c, INTEGRAL_TIME, "bump test",
+                "")
+    kw_per_c = float(params.kw_per_kelvin[0])
+    tuning = setpoint_loop_tuning(
+        eq1_kick_kw_per_c(kw_per_c, float(params.time_constant[0]), ENERGYPLUS_METER_PERIOD_S),
+        ENERGYPLUS_DEAD_TIME_S)
+    # its staged DX and once-a-minute meter: the controller takes the loop's reference, and the
+    # offset starts from what the row says the settled building sheds per °C
+    cascade = ('controller_power = "reference"\n'
+               f'feedforward = "{kw_per_c:.4g} kW/degC"  # the commissioned row\'s 1/g\n')
+    return (tuning.gain_c_per_kw, f"{tuning.integral_time_s:.0f} s",
+            "the commissioned row's kick, edge_agent/bms/tuning.py", cascade)
+
+
 def render_point_list(building: BuildingConfig, endpoints: BmsEndpoints,
                       heartbeat_timeout_s: float, fahrenheit: bool = False,
                       power_via: str = "modbus", heartbeat: str = "commandable",
-                      outdoor_air: bool = False) -> str:
+                      outdoor_air: bool = False, energyplus: bool = False) -> str:
     """The POINTS.md point list of ``building`` on ``endpoints``: zone temperature AI 1,
     setpoint AV 1 (offset within ±Δθ of the campus file), heartbeat AV 2, power on Modbus
     input registers 0–1 (FLOAT32, kW) or ``power_via="bacnet"`` on AI 10; ``outdoor_air``:
-    the BMS's outdoor-air sensor AI 3 too (the weather of an EnergyPlus building)."""
+    the BMS's outdoor-air sensor AI 3 too (the weather of an EnergyPlus building);
+    ``energyplus``: the local loop tuned for an EnergyPlus building (above)."""
     degrees = "degF" if fahrenheit else "degC"
-    gain = LOOP_SHARE / thermostat_for(BuildingParameters.from_config([building])).gain_kw_per_c
+    gain, integral_time, basis, cascade = loop_tuning(building, energyplus)
     tolerance = float(building.comfort_tolerance) * (1.8 if fahrenheit else 1.0)
     if power_via == "modbus":
         meter = f"""[power_meter]
@@ -133,9 +159,9 @@ priority = {DR_PRIORITY}
 units = "{degrees}"
 max_offset = "{_fmt(tolerance)} {degrees}"
 max_rate = "{rate}"
-gain = {gain:.6g}                       # degC of offset per kW of power error (bump test)
-integral_time = "{INTEGRAL_TIME}"
-
+gain = {gain:.6g}                       # degC of offset per kW of power error ({basis})
+integral_time = "{integral_time}"
+{cascade}
 [heartbeat]
 name = "dr-heartbeat"
 protocol = "bacnet"

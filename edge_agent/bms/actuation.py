@@ -108,6 +108,12 @@ class LocalLoop:
         self.kind = actuator.kind
         self.max_power_kw = max_power_kw
         self.reference = PowerReference(max_power_kw)
+        # setpoint offset: (P_seed − P_ref)/K_ss, the offset the settled building needs
+        self.steady_kw_per_c = actuator.feedforward if actuator.kind == "setpoint-offset" \
+            else None
+        self.seed_kw = 0.0
+        # in cascade the controller takes P_ref as the building's P (controlled_power)
+        self.cascade = actuator.controller_power == "reference"
         self.pi = setpoint_offset_loop(actuator, sensitivity_kw_per_c) \
             if actuator.kind == "setpoint-offset" else demand_limit_loop(actuator, max_power_kw)
         self.limits = (self.pi.low, self.pi.high)  # the actuator's own (a clamp narrows them)
@@ -135,13 +141,17 @@ class LocalLoop:
         return (self.pi.low, self.pi.high) != self.limits
 
     def _feedforward(self, reference_kw: float) -> float:
-        return 100.0 * reference_kw / self.max_power_kw if self.kind == "demand-limit" else 0.0
+        if self.kind == "demand-limit":
+            return 100.0 * reference_kw / self.max_power_kw
+        if self.steady_kw_per_c is None:
+            return 0.0
+        return (self.seed_kw - reference_kw) / self.steady_kw_per_c
 
     def engage(self, meter_kw: float, current_limit: float | None = None) -> None:
         """(Re)join: P_ref := meter; the output starts where it moves nothing: offset 0, or
         the limit at which the fleet draws what it draws now (``current_limit`` if known, else
         the feedforward 100·P/rated)."""
-        reference = self.reference.seed(meter_kw)
+        reference = self.seed_kw = self.reference.seed(meter_kw)
         self.unsaturate()
         if self.kind == "demand-limit":
             start = current_limit if current_limit is not None else self._feedforward(reference)
@@ -152,9 +162,25 @@ class LocalLoop:
     def release(self) -> None:
         self.reference.release()
 
+    def pinned(self, ramp_kw_per_s: float) -> bool:
+        """The output sits at a limit and the ramp asks for more beyond it: shedding more at
+        the top of the offset (or the bottom of the limit), drawing more at the other end."""
+        shed_side = self.pi.high if self.kind == "setpoint-offset" else self.pi.low
+        draw_side = self.pi.low if self.kind == "setpoint-offset" else self.pi.high
+        return (ramp_kw_per_s < 0 and self.pi.output == shed_side) or \
+            (ramp_kw_per_s > 0 and self.pi.output == draw_side)
+
+    def controlled_power(self) -> float | None:
+        """In cascade, P_ref while following (it starts at the meter); else None."""
+        return self.reference.value_kw if self.cascade else None
+
     def update(self, meter_kw: float, ramp_kw_per_s: float, step_s: float) -> float:
-        """The actuator's value for the coming period (offset in °C or limit in %)."""
+        """The actuator's value for the coming period (offset in °C or limit in %).  In
+        cascade P_ref does not follow a ramp that the actuator, pinned at its limit, cannot:
+        the controller takes P_ref as the building's P, which must not run away from it."""
+        if self.cascade and self.pinned(ramp_kw_per_s):
+            ramp_kw_per_s = 0.0
         reference = self.reference.advance(ramp_kw_per_s, step_s)
         if self.kind == "demand-limit":
             return self.pi.update(reference - meter_kw, step_s, self._feedforward(reference))
-        return self.pi.update(meter_kw - reference, step_s)
+        return self.pi.update(meter_kw - reference, step_s, self._feedforward(reference))

@@ -189,13 +189,13 @@ class BmsPlant:
         self.actuator = points.actuator
         self.weights = points.weights()
         self.io = BmsConnection(points)
-        device = "none" if points.bacnet is None else \
-            f"{points.bacnet.address}#{points.bacnet.device_instance}"
-        self.own = OwnWrites(writes_file, device)
+        self.own = OwnWrites(writes_file, "none" if points.bacnet is None else
+                             f"{points.bacnet.address}#{points.bacnet.device_instance}")
         self.timeout_s = self.io.timeout_s
         self.local = LocalLoop(points.actuator, building.max_power_kw,
                                proportional_band_sensitivity(building.max_power_kw,
                                                              building.comfort_tolerance))
+        self.controlled_power = self.local.controlled_power  # the Plant's: P_ref in cascade
         self.heartbeat = 0
         self.flagged: list[str] = []  # BACnet inputs whose status flags are read every tick
         self.reads: TickReads | None = None  # a tick's BACnet reads (bms_reads.py)

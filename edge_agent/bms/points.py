@@ -29,7 +29,7 @@ from pydantic import (
 )
 
 from edge_agent.config.toml_file import read_toml
-from edge_agent.config.units import Duration
+from edge_agent.config.units import Duration, PowerPerTemperature
 from edge_agent.plant.base import PlantConfigError
 
 BTU_PER_HOUR_KW = 0.29307107e-3  # 1 BTU/h in kW
@@ -209,6 +209,16 @@ class Actuator(_Strict):
     gain: float | None = Field(default=None, gt=0, allow_inf_nan=False,
                                description="°C per kW (setpoint-offset) or % per kW")
     integral_time: Annotated[Duration, Field(gt=0)] = 10.0
+    # what the consensus controller takes as the building's P: the meter (the paper's, and the
+    # default), or the local loop's reference, in cascade (beyond the paper): for a building
+    # whose meter jumps or lags (staged DX, a meter read once a minute), so that the
+    # controller does not answer its own building's compressor staging
+    # (docs/integrator.md, "From the controller's ramp to a BMS point")
+    controller_power: Literal["meter", "reference"] = "meter"
+    # setpoint-offset only: the kW the building sheds per °C of setpoint once it has settled (a
+    # bump test's last minutes); the offset then starts from (P_seed − P_ref)/it and the PI
+    # trims (beyond the paper), as the demand limit's 100·P_ref/rated does.  None: PI alone
+    feedforward: Annotated[PowerPerTemperature, Field(gt=0)] | None = None
     # the steps the BMS stores a written value in (e.g. "0.5 degF", "1 %"): a present value
     # within it of our write is our write, not an override; None: exactly our write
     resolution: float | None = Field(default=None, gt=0)  # °C or %, parsed below

@@ -48,6 +48,12 @@ class Plant(Protocol):
         """The true room temperature if the plant is simulated, else None."""
         ...
 
+    def controlled_power(self) -> float | None:
+        """The power the controller's model takes as this building's P, if not the reading:
+        a BMS plant's local-loop reference in cascade (``controller_power = "reference"``),
+        else None (the reading, as in the paper)."""
+        ...
+
     def release(self, ramp_kw_per_s: float, campus_time_s: float, step_s: float) -> None:
         """The building does not follow for this period: hand the actuator back to the
         building's own control (a BMS plant relinquishes its write; the next ``command_ramp``

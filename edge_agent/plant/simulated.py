@@ -117,6 +117,9 @@ class SimulatedPlant:
     def true_temperature(self) -> float | None:
         return float(self.plant.temperature[0])
 
+    def controlled_power(self) -> float | None:
+        return None
+
     def release(self, ramp_kw_per_s: float, campus_time_s: float, step_s: float) -> None:
         self.command_ramp(ramp_kw_per_s, campus_time_s, step_s)
 

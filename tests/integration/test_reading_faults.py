@@ -80,6 +80,9 @@ class FaultyPlant:
     def true_temperature(self) -> float | None:
         return self.inner.true_temperature()
 
+    def controlled_power(self) -> float | None:
+        return None
+
     def close(self) -> None:
         self.closed = True
 

@@ -10,12 +10,21 @@ import pytest
 from numpy.testing import assert_allclose
 
 from edge_agent.bms.points import load_points, parse_points
-from edge_agent.config.campus import CampusConfig
+from edge_agent.config.campus import CampusConfig, load_campus
 from edge_agent.core.thermal import BuildingParameters
 
 DEPLOY = Path(__file__).resolve().parents[3] / "deploy"
+from deploy.energyplus.campus_plant import ENERGYPLUS_CAMPUS  # noqa: E402
 from deploy.virtual_bms.physics import thermostat_for  # noqa: E402
-from deploy.virtual_bms.points import BmsEndpoints, render_point_list  # noqa: E402
+from deploy.virtual_bms.points import (  # noqa: E402
+    ENERGYPLUS_DEAD_TIME_S,
+    ENERGYPLUS_METER_PERIOD_S,
+    BmsEndpoints,
+    render_point_list,
+)
+from edge_agent.bms.tuning import eq1_kick_kw_per_c  # noqa: E402
+
+COMMISSIONED = ENERGYPLUS_CAMPUS.with_name("campus-energyplus-commissioned.toml")
 
 ENDPOINTS = BmsEndpoints(bacnet_port=47813, device_instance=3003, agent_bacnet_port=47913,
                          modbus_port=15023, word_order="little")
@@ -41,8 +50,26 @@ def test_rendered_lists_are_valid_and_point_at_the_run(campus_config: CampusConf
         kp = thermostat_for(BuildingParameters.from_config([row])).gain_kw_per_c
         assert points.actuator.gain is not None
         assert_allclose(points.actuator.gain, 0.5 / kp, rtol=1e-5)  # the bump test's tuning
+        assert points.actuator.controller_power == "meter"  # the paper's: the meter is P
         assert_allclose(points.actuator.max_rate, 1.0 / 60.0)  # 1 degC/min in degC/s
         assert points.actuator.max_rate * kp >= row.ramp_limit  # the fleet limits, not the rate
+
+
+def test_an_energyplus_building_gets_the_kick_rule() -> None:
+    """Its meter is a minute's mean read about 100 s behind: the rule of
+    edge_agent/bms/tuning.py on the commissioned row's kick, not the eq. (1) BMS's 10 s."""
+    campus = load_campus(COMMISSIONED)
+    for row in campus.buildings:
+        points = parse_points(tomllib.loads(render_point_list(
+            row, ENDPOINTS, 4.0, outdoor_air=True, energyplus=True)))
+        params = BuildingParameters.from_config([row])
+        kick = eq1_kick_kw_per_c(float(params.kw_per_kelvin[0]),
+                                 float(params.time_constant[0]), ENERGYPLUS_METER_PERIOD_S)
+        assert points.actuator.gain is not None
+        assert points.actuator.controller_power == "reference"  # in cascade
+        assert_allclose(points.actuator.gain * kick, 0.25, rtol=1e-4)
+        assert_allclose(points.actuator.gain / points.actuator.integral_time,
+                        0.5 / (kick * ENERGYPLUS_DEAD_TIME_S), rtol=0.02)
 
 
 def test_fahrenheit_lists_declare_fahrenheit(campus_config: CampusConfig) -> None:

@@ -193,3 +193,50 @@ def test_a_clamp_saturates_the_loop_on_its_side_until_unsaturated() -> None:
     assert (loop.pi.low, loop.pi.high) == (-0.3, 2.0)
     loop.engage(P0)  # rejoining starts from the actuator's own limits
     assert not loop.saturated
+
+
+def test_in_cascade_the_reference_holds_while_the_offset_is_pinned() -> None:
+    """The controller takes P_ref as the building's P in cascade: a ramp the actuator cannot
+    follow (the offset at +max_offset, the building still above the reference) must not carry
+    P_ref, and so the controller's P, away from what the building draws."""
+    loop = LocalLoop(SETPOINT.model_copy(update={"controller_power": "reference"}), 350.0,
+                     K_F)
+    loop.engage(P0)
+    assert loop.controlled_power() == P0  # seeded from the meter
+    for _ in range(400):  # shed hard on a building that does not answer: the offset pins
+        loop.update(P0, -UBAR, H)
+    assert loop.pi.output == 2.0 and loop.pinned(-UBAR)
+    held = loop.reference.value_kw
+    assert held is not None and held > P0 - 400 * UBAR * H  # it stopped when it pinned
+    loop.update(P0, -UBAR, H)
+    assert loop.reference.value_kw == loop.controlled_power() == held
+    # a ramp back towards the building is followed at once, and out of cascade the
+    # reference runs on as before (and the controller takes the meter)
+    assert loop.update(P0, +UBAR, H) <= 2.0
+    assert_allclose(loop.reference.value_kw, held + UBAR * H)
+    free = LocalLoop(SETPOINT, 350.0, K_F)
+    assert free.controlled_power() is None
+    free.engage(P0)
+    for _ in range(400):
+        free.update(P0, -UBAR, H)
+    assert free.controlled_power() is None
+    assert_allclose(free.reference.value_kw, max(P0 - 400 * UBAR * H, 0.0))
+
+
+def test_the_feedforward_offset_is_what_the_settled_building_needs() -> None:
+    """With ``feedforward`` K_ss the offset starts at (P_seed − P_ref)/K_ss: on a building that
+    sheds exactly K_ss per °C once settled, a reference 20 kW down is met with no error left for
+    the PI to integrate; without it only the (slow) PI gets there."""
+    actuator = SETPOINT.model_copy(update={"feedforward": K, "gain": 0.001,
+                                           "integral_time": 600.0})
+    loop = LocalLoop(actuator, 350.0, K_F)
+    loop.engage(P0)
+    loop.reference.value_kw = P0 - 20.0
+    for _ in range(30):  # the settled building already there: no error (0.5 °C/min: 17 periods)
+        offset = loop.update(P0 - 20.0, 0.0, H)
+    assert_allclose(offset, 20.0 / K)
+    assert_allclose(loop.pi.integral, 0.0)
+    plain = LocalLoop(actuator.model_copy(update={"feedforward": None}), 350.0, K_F)
+    plain.engage(P0)
+    plain.reference.value_kw = P0 - 20.0
+    assert_allclose(plain.update(P0 - 20.0, 0.0, H), 0.0)

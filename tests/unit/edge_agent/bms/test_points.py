@@ -175,3 +175,18 @@ def test_a_bbmd_for_foreign_device_registration() -> None:
     points = parse_points({**VALID, "bacnet": {**VALID["bacnet"], "bbmd": "bbmd.site:47808",
                                                "ttl": "5 min"}}, "b3.toml")
     assert points.bacnet is not None and points.bacnet.ttl == 300.0
+
+
+def test_the_controller_takes_the_meter_unless_told_the_reference() -> None:
+    assert parse_points(VALID).actuator.controller_power == "meter"
+    cascade = {**VALID["actuator"], "controller_power": "reference"}
+    assert parse_points({**VALID, "actuator": cascade}).actuator.controller_power == "reference"
+    with pytest.raises(PointsError, match=r"actuator\.controller_power"):
+        parse_points({**VALID, "actuator": {**cascade, "controller_power": "setpoint"}})
+
+
+def test_a_feedforward_needs_its_unit() -> None:
+    with_ff = {**VALID["actuator"], "feedforward": "26 kW/degC"}
+    assert parse_points({**VALID, "actuator": with_ff}).actuator.feedforward == 26.0
+    with pytest.raises(PointsError, match=r"actuator\.feedforward"):
+        parse_points({**VALID, "actuator": {**with_ff, "feedforward": "26 kW"}})
