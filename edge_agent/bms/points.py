@@ -256,6 +256,9 @@ class Actuator(_Strict):
                 raise ValueError("units: a demand-limit actuator is in percent")
             if self.max_offset is not None:
                 raise ValueError("max_offset: only for setpoint-offset actuators")
+            if self.feedforward is not None:
+                raise ValueError("feedforward: only for setpoint-offset actuators (a demand "
+                                 "limit's is 100·P_ref/rated)")
             if self.min_limit >= self.max_limit:
                 raise ValueError("min_limit must be below max_limit")
             if self.max_rate is None:

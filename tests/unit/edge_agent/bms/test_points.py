@@ -190,3 +190,8 @@ def test_a_feedforward_needs_its_unit() -> None:
     assert parse_points({**VALID, "actuator": with_ff}).actuator.feedforward == 26.0
     with pytest.raises(PointsError, match=r"actuator\.feedforward"):
         parse_points({**VALID, "actuator": {**with_ff, "feedforward": "26 kW"}})
+    limit = {"name": "chiller-limit", "kind": "demand-limit", "object": "analog-value,3",
+             "priority": 10, "units": "percent", "max_rate": "10 %/min",
+             "feedforward": "26 kW/degC"}
+    with pytest.raises(PointsError, match="feedforward: only for setpoint-offset actuators"):
+        parse_points({**VALID, "actuator": limit})
