@@ -26,7 +26,7 @@ Two stages, because the two halves of the meter are seen on different time scale
    conductance that sets the response within the hour also sets its ambient sensitivity, which
    a real building's envelope, gains and economiser make much smaller; at night, with the HVAC
    off in eq. (1) (clipped at 0) and in the building, it is near 0.  One slope for all hours
-   would be a compromise between the two, wrong in both (docs/commissioning.md, "Base load").
+   would be a compromise between the two, wrong in both (docs/commissioning.md, "The base load").
 """
 
 from __future__ import annotations
