@@ -77,20 +77,18 @@ def _span(trends: Trends) -> str:
     return f"{first:%Y-%m-%dT%H:%MZ} … {last:%Y-%m-%dT%H:%MZ}"
 
 
-def _hours(values: FloatArray) -> str:
-    return ", ".join(f'"{v:.1f} kW"' for v in values)
+def _hours(values: FloatArray, unit: str = "kW", digits: int = 1) -> str:
+    return ", ".join(f'"{v:.{digits}f} {unit}"' for v in values)
 
 
 def _slopes(slopes: FloatArray, hours_own: int, weekend_note: str) -> str:
     """``outdoor_air``: one slope if every hour has the same, else the table by local hour."""
     if np.all(slopes == slopes[0, 0]):
         return f'outdoor_air = "{slopes[0, 0]:.3f} kW/degC"\n'
-    def row(values: FloatArray) -> str:
-        return ", ".join(f'"{v:.2f} kW/degC"' for v in values)
     return f"""
 [buildings.base_load.outdoor_air]  # FITTED: beta by local hour ({hours_own} of 48 its own)
-weekday = [{row(slopes[0])}]
-weekend = [{row(slopes[1])}]  # {weekend_note}
+weekday = [{_hours(slopes[0], "kW/degC", 2)}]
+weekend = [{_hours(slopes[1], "kW/degC", 2)}]  # {weekend_note}
 """
 
 
