@@ -68,8 +68,8 @@ def _share_the_machine(request: pytest.FixtureRequest) -> Iterator[None]:
 # free worker) the longest start first, so that the two workers end together
 # (longest-processing-time first); a file not listed counts as 10 s.
 FILE_S = {
-    "test_bms_campus.py": 275, "test_openadr.py": 195, "test_fault_campus.py": 190,
-    "test_agent_campus.py": 170, "test_dashboard_campus.py": 130, "test_console_campus.py": 95,
+    "test_bms_campus.py": 275, "test_openadr.py": 195, "test_fault_campus.py": 170,
+    "test_agent_campus.py": 90, "test_dashboard_campus.py": 130, "test_console_campus.py": 95,
     "test_openadr_2b.py": 90, "test_exclude_campus.py": 87, "test_hosts_router_failover.py": 87,
     "test_bms_discover.py": 80, "test_calendar_independent_starts.py": 75,
     "test_hosts_portfolio.py": 74, "test_openadr3.py": 71, "test_wheel_install.py": 70,

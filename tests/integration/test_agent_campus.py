@@ -1,7 +1,10 @@
-"""The six buildings as separate edge-agent processes over real zenoh sessions.
+"""The six buildings as separate edge-agent processes over real zenoh sessions, across network
+namespaces joined by veth links: Scenario A accelerated, compared with ``simulate()`` of the
+same scenario and mode.
 
-(a) on loopback, (c) across network namespaces joined by veth links; both run Scenario A
-accelerated and compare the campus with ``simulate()`` of the same scenario and mode.
+One run, across namespaces, stands for loopback too: every other campus test runs on
+loopback, and a run on loopback is this one with shorter links (a loopback twin of it cost
+85 s of CI and checked nothing this one does not).
 """
 
 from __future__ import annotations
@@ -36,21 +39,6 @@ def check_agreement(result: dict[str, float]) -> None:
     # late messages happen on a loaded 2-core VM at 25 ms periods, but must stay rare
     # (at 200x: 10.5 % and 19.6 % seen in full two-worker runs; at 100x the bound is 15 %)
     assert result["stale_inputs"] < 0.15 * result["ticks"] * 6, result
-
-
-def test_agent_campus_loopback_matches_simulator(tmp_path: Path, campus_config: CampusConfig
-                                                 ) -> None:
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    with processes(tmp_path) as procs:
-        start_router(procs, [endpoint])
-        run = run_campus(procs, campus_config, tmp_path, DEFAULT_MODE, TIME_SCALE,
-                         connect_for=lambda _: endpoint)
-    result = compare_with_simulator(run, campus_config, DEFAULT_MODE)
-    print("loopback", run.wall_s, result)
-    check_agreement(result)
-    for building, summary in run.summaries.items():
-        assert summary["ticks"] == result["ticks"], (building, summary)
-        assert sum(summary["rejected"].values()) == 0, (building, summary)
 
 
 # --- network namespaces --------------------------------------------------------------------
@@ -114,3 +102,6 @@ def test_agent_campus_across_namespaces(tmp_path: Path, campus_config: CampusCon
     result = compare_with_simulator(run, campus_config, DEFAULT_MODE)
     print("namespaces", run.wall_s, result)
     check_agreement(result)
+    for building, summary in run.summaries.items():
+        assert summary["ticks"] == result["ticks"], (building, summary)
+        assert sum(summary["rejected"].values()) == 0, (building, summary)

@@ -1,7 +1,7 @@
 """Faults injected into a running campus of real processes (accelerated clock).
 
-(a) SIGKILL a follower mid-event, then restart it; (b) SIGKILL the console, and separately the
-router, mid-event; (c) 20 % packet loss on one building's link (nftables in a network
+(a) SIGKILL a follower mid-event, then restart it; (b) SIGKILL the console, then the router,
+mid-event; (c) 20 % packet loss on one building's link (nftables in a network
 namespace), against the same schedule without loss in the in-process simulator.  Measured
 numbers are printed (``pytest -s``) and reported in docs/failsafe.md.
 """
@@ -146,7 +146,7 @@ def test_follower_killed_and_restarted(tmp_path: Path, campus_config: CampusConf
           f"observer {observer_error:.2e}, gap to B1 {gap_b3:.4f}")
 
 
-# --- (b) the console, or the router, killed mid-event ------------------------------------------
+# --- (b) the console, then the router, killed mid-event ---------------------------------------
 
 CONSOLE = """
 import sys, time, zenoh
@@ -170,16 +170,16 @@ while True:  # re-published, as a console does, until it is killed
 """
 
 
-@pytest.mark.parametrize("victim", ["console", "router"])
-def test_event_runs_to_its_end_without_console_or_router(tmp_path: Path,
-                                                         campus_config: CampusConfig,
-                                                         victim: str) -> None:
+def test_event_runs_to_its_end_without_console_then_router(tmp_path: Path,
+                                                          campus_config: CampusConfig) -> None:
     """The leader gets Scenario A from a console process (no --scenario); the console is
-    SIGKILLed at 16:10, or the router at 16:20.  The leader finishes the plan (17:00, ramp to
-    17:05) and every building is back at its day-of baseline at 17:20."""
+    SIGKILLed at 16:10 and the campus still delivers; the router is SIGKILLed at 16:40 and
+    every follower, alone, goes back to its baseline while the leader stays on its plan.  The
+    leader finishes the plan (17:00, ramp to 17:05) and every building is back at its day-of
+    baseline at 17:20.  (One run for both losses: a run for each cost 66 s of CI apiece.)"""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     start_s, end_s = T16 - 600.0, T16 + 5100.0
-    kill_s = T16 + (600.0 if victim == "console" else 1200.0)
+    console_kill_s, router_kill_s = T16 + 600.0, T16 + 2400.0
     with processes(tmp_path) as procs:
         start_router(procs, [endpoint])
         # the console first: on a loaded 2-core host a process takes seconds to start
@@ -188,9 +188,10 @@ def test_event_runs_to_its_end_without_console_or_router(tmp_path: Path,
         # 120x: at 250x (a tick of 20 ms) a busy second worker left B1 9 kW off its baseline
         campus = Campus(procs, campus_config, tmp_path, 120.0, start_s, end_s - start_s,
                         connect_for=lambda _: endpoint, leader_plan=[])
-        campus.clock.sleep_until(kill_s)
-        procs.children[victim].kill()
-        procs.children[victim].wait()
+        for victim, kill_s in (("console", console_kill_s), ("router", router_kill_s)):
+            campus.clock.sleep_until(kill_s)
+            procs.children[victim].kill()
+            procs.children[victim].wait()
         campus.wait([*campus_config.ids, "meter"])
     record = campus.record()
     leader = rows_of(tmp_path / "B0.jsonl")
@@ -198,28 +199,34 @@ def test_event_runs_to_its_end_without_console_or_router(tmp_path: Path,
     applied = [r for r in leader.values() if r["plan_version"] == 1]
     assert applied and applied[0]["time_s"] < T16, "the plan did not arrive before the event"
     assert all(r["plan_version"] == 1 for r in leader.values() if r["time_s"] >= T16)
-    for r in applied:  # the leader followed the plan to its end, console or not
+    for r in applied:  # the leader followed the plan to its end, console or router or not
         assert r["commitment_kw"] == pytest.approx(float(schedule.level(r["time_s"])))
     baseline = day_of_baseline(record.time, record.power, record.counterfactual, T16)
     after = record.time >= schedule.end_s + 900.0
     offset = np.abs(record.power[after] - baseline[after]).max(axis=0)
-    # after the kill, up to the last change (not its ramp down, which would bias the mean)
-    during = (record.time > kill_s + 900.0) & (record.time < schedule.changes[-1].time_s)
+    # without the console (from 15 min after its loss), up to the router's loss
+    during = (record.time > console_kill_s + 900.0) & (record.time < router_kill_s)
     reduction = (baseline - record.power)[during].sum(axis=1)
-    isolated = {b: any(r["isolated"] for r in rows_of(tmp_path / f"{b}.jsonl").values())
+    isolated = {b: any(r["isolated"] for r in rows_of(tmp_path / f"{b}.jsonl").values()
+                       if T16 <= r["time_s"] < router_kill_s)
                 for b in campus_config.ids}
-    print(f"(b) {victim} killed at {hhmm(kill_s)}: campus reduction after "
-          f"{reduction.mean():.1f} kW (commitment 300), |P - baseline| from 17:20 per "
-          f"building {np.round(offset, 2).tolist()} kW, isolated {isolated}")
+    isolated_after = {b: any(r["isolated"] for r in rows_of(tmp_path / f"{b}.jsonl").values()
+                             if r["time_s"] >= router_kill_s)
+                      for b in campus_config.ids}
+    print(f"(b) console killed at {hhmm(console_kill_s)}: campus reduction after "
+          f"{reduction.mean():.1f} kW (commitment 300); router killed at "
+          f"{hhmm(router_kill_s)}: isolated {isolated_after}; |P - baseline| from 17:20 per "
+          f"building {np.round(offset, 2).tolist()} kW")
     assert offset.max() < 5.0, offset
     ramp = np.abs(np.diff(record.power, axis=0)) / np.diff(record.time)[:, None]
     limits = np.array([campus_config.building(b).ramp_limit for b in campus_config.ids])
     assert (ramp <= limits * (1 + 1e-9)).all()
-    if victim == "console":  # nothing else changed: the campus still delivers (within 2 %)
-        assert abs(reduction.mean() - 300.0) < 6.0, reduction.mean()
-    else:  # every follower alone: back to its baseline, the leader alone on its plan
-        assert all(isolated[b] for b in campus_config.ids if b != campus_config.leader)
-        assert not isolated[campus_config.leader]
+    # the console's loss changed nothing: no building alone, the campus delivers (within 2 %)
+    assert not any(isolated.values()), isolated
+    assert abs(reduction.mean() - 300.0) < 6.0, reduction.mean()
+    # the router's loss: every follower alone, back to its baseline, the leader on its plan
+    assert all(isolated_after[b] for b in campus_config.ids if b != campus_config.leader)
+    assert not isolated_after[campus_config.leader]
 
 
 # --- (c) 20 % packet loss on one building's link -----------------------------------------------
