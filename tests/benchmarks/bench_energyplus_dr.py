@@ -56,6 +56,7 @@ from edge_agent.core.schedule import SCENARIOS, CommitmentSchedule
 
 COMMISSIONED = ENERGYPLUS_CAMPUS.with_name("campus-energyplus-commissioned.toml")
 REBOUND_S = 3 * 3600.0  # after the event: long enough for the zones to be back on setpoint
+SETTLEMENT_INTERVAL_S = 900.0  # a utility's interval meter (OpenADR reports, settlement)
 Window = tuple[float, float] | None  # the offset's [start, end) in UTC s; None: the reference
 
 
@@ -146,6 +147,16 @@ def outcome(series: Series, schedule: CommitmentSchedule, band_top_c: float) -> 
                    float(np.clip(-shed[after], 0.0, None).sum() * step_h))
 
 
+def interval_rms(t: np.ndarray, error: np.ndarray, start_s: float,
+                 interval_s: float = SETTLEMENT_INTERVAL_S) -> float:
+    """RMS over the event of the error's means over its 15-min intervals from the start: what
+    a utility's interval meter sees, without the minute-scale swings of the buildings' own
+    compressor staging (which the minute RMS counts in full)."""
+    bins = ((t - start_s) // interval_s).astype(int)
+    means = [error[bins == k].mean() for k in np.unique(bins)]
+    return float(np.sqrt(np.mean(np.square(means))))
+
+
 def campus_line(label: str, series: list[Series], schedule: CommitmentSchedule) -> str:
     t = series[0].t
     shed = np.sum([np.interp(t, s.t, s.shed_kw) for s in series], axis=0)
@@ -155,7 +166,9 @@ def campus_line(label: str, series: list[Series], schedule: CommitmentSchedule) 
     rms, worst, peak = float(np.sqrt(np.mean(error ** 2))), float(np.abs(error).max()), \
         schedule.peak_kw
     rebound, cap = float(max(0.0, -shed[after].min())), DEFAULT_CAP_FRACTION * peak
-    return (f"| {label} | {rms:.1f} ({rms / peak:.1%}) | {worst:.1f} ({worst / peak:.1%}) | "
+    settled = interval_rms(t[event], error, schedule.start_s)
+    return (f"| {label} | {rms:.1f} ({rms / peak:.1%}) | {settled:.1f} ({settled / peak:.1%}) | "
+            f"{worst:.1f} ({worst / peak:.1%}) | "
             f"{shed[event].sum() * step_h:.0f} / {committed[event].sum() * step_h:.0f} | "
             f"{rebound:.0f} / {cap:.0f} ({rebound / cap:.2f}×) |")
 
@@ -199,9 +212,9 @@ def print_scenario(name: str, schedule: CommitmentSchedule, calendar: CampusCale
             print(f"| {building} | {PLANT[building]} | {label} | {o.mean_shed_kw:.1f} | "
                   f"{o.shed_kwh:.1f} | {o.above_band_c:+.2f} | {worst} | "
                   f"{o.rebound_peak_kw:.1f} | {o.rebound_kwh:.1f} |")
-    print("\n| campus | tracking RMS kW (of the peak) | max error kW | shed / committed kWh | "
-          "rebound peak / default cap kW |")
-    print("|---|---|---|---|---|")
+    print("\n| campus | tracking RMS kW (of the peak) | RMS of 15-min means kW | max error kW | "
+          "shed / committed kWh | rebound peak / default cap kW |")
+    print("|---|---|---|---|---|---|")
     print(campus_line("fixed offset", [offsets[b] for b in campus.ids], schedule))
     for label, runs in launched.items():
         print(campus_line(label, [runs[b] for b in campus.ids], schedule))
