@@ -207,11 +207,10 @@ def test_event_runs_to_its_end_without_console_then_router(tmp_path: Path,
     # without the console (from 15 min after its loss), up to the router's loss
     during = (record.time > console_kill_s + 900.0) & (record.time < router_kill_s)
     reduction = (baseline - record.power)[during].sum(axis=1)
-    isolated = {b: any(r["isolated"] for r in rows_of(tmp_path / f"{b}.jsonl").values()
-                       if T16 <= r["time_s"] < router_kill_s)
+    rows = {b: list(rows_of(tmp_path / f"{b}.jsonl").values()) for b in campus_config.ids}
+    isolated = {b: any(r["isolated"] for r in rows[b] if T16 <= r["time_s"] < router_kill_s)
                 for b in campus_config.ids}
-    isolated_after = {b: any(r["isolated"] for r in rows_of(tmp_path / f"{b}.jsonl").values()
-                             if r["time_s"] >= router_kill_s)
+    isolated_after = {b: any(r["isolated"] for r in rows[b] if r["time_s"] >= router_kill_s)
                       for b in campus_config.ids}
     print(f"(b) console killed at {hhmm(console_kill_s)}: campus reduction after "
           f"{reduction.mean():.1f} kW (commitment 300); router killed at "
