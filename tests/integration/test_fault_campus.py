@@ -208,10 +208,13 @@ def test_event_runs_to_its_end_without_console_then_router(tmp_path: Path,
     during = (record.time > console_kill_s + 900.0) & (record.time < router_kill_s)
     reduction = (baseline - record.power)[during].sum(axis=1)
     rows = {b: list(rows_of(tmp_path / f"{b}.jsonl").values()) for b in campus_config.ids}
-    isolated = {b: any(r["isolated"] for r in rows[b] if T16 <= r["time_s"] < router_kill_s)
+
+    def alone(from_s: float, to_s: float) -> dict[str, bool]:
+        """Each building: isolated at some tick in [from_s, to_s)."""
+        return {b: any(r["isolated"] for r in rows[b] if from_s <= r["time_s"] < to_s)
                 for b in campus_config.ids}
-    isolated_after = {b: any(r["isolated"] for r in rows[b] if r["time_s"] >= router_kill_s)
-                      for b in campus_config.ids}
+
+    isolated, isolated_after = alone(T16, router_kill_s), alone(router_kill_s, float("inf"))
     print(f"(b) console killed at {hhmm(console_kill_s)}: campus reduction after "
           f"{reduction.mean():.1f} kW (commitment 300); router killed at "
           f"{hhmm(router_kill_s)}: isolated {isolated_after}; |P - baseline| from 17:20 per "
