@@ -166,8 +166,9 @@ def campus_line(label: str, series: list[Series], schedule: CommitmentSchedule) 
     rms, worst, peak = float(np.sqrt(np.mean(error ** 2))), float(np.abs(error).max()), \
         schedule.peak_kw
     rebound, cap = float(max(0.0, -shed[after].min())), DEFAULT_CAP_FRACTION * peak
-    settled = interval_rms(t[event], error, schedule.start_s)
-    return (f"| {label} | {rms:.1f} ({rms / peak:.1%}) | {settled:.1f} ({settled / peak:.1%}) | "
+    per_interval = interval_rms(t[event], error, schedule.start_s)
+    return (f"| {label} | {rms:.1f} ({rms / peak:.1%}) | "
+            f"{per_interval:.1f} ({per_interval / peak:.1%}) | "
             f"{worst:.1f} ({worst / peak:.1%}) | "
             f"{shed[event].sum() * step_h:.0f} / {committed[event].sum() * step_h:.0f} | "
             f"{rebound:.0f} / {cap:.0f} ({rebound / cap:.2f}×) |")
