@@ -10,9 +10,18 @@ point", for the loops, their gains and the anti-windup).
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 
+from edge_agent.bms.oscillation import (
+    MAX_DETUNES,
+    THRESHOLD_SHARE,
+    OscillationWatch,
+    ziegler_nichols,
+)
 from edge_agent.bms.points import Actuator
+
+log = logging.getLogger(__name__)
 
 
 def _clip(value: float, low: float, high: float) -> float:
@@ -117,6 +126,8 @@ class LocalLoop:
         self.pi = setpoint_offset_loop(actuator, sensitivity_kw_per_c) \
             if actuator.kind == "setpoint-offset" else demand_limit_loop(actuator, max_power_kw)
         self.limits = (self.pi.low, self.pi.high)  # the actuator's own (a clamp narrows them)
+        self.name = actuator.name
+        self.watch = OscillationWatch(THRESHOLD_SHARE * max_power_kw)
 
     @property
     def engaged(self) -> bool:
@@ -153,6 +164,7 @@ class LocalLoop:
         the feedforward 100·P/rated)."""
         reference = self.seed_kw = self.reference.seed(meter_kw)
         self.unsaturate()
+        self.watch.reset()
         if self.kind == "demand-limit":
             start = current_limit if current_limit is not None else self._feedforward(reference)
             self.pi.reset(start, self._feedforward(reference))
@@ -181,6 +193,22 @@ class LocalLoop:
         if self.cascade and self.pinned(ramp_kw_per_s):
             ramp_kw_per_s = 0.0
         reference = self.reference.advance(ramp_kw_per_s, step_s)
-        if self.kind == "demand-limit":
-            return self.pi.update(reference - meter_kw, step_s, self._feedforward(reference))
-        return self.pi.update(meter_kw - reference, step_s, self._feedforward(reference))
+        error = reference - meter_kw if self.kind == "demand-limit" else meter_kw - reference
+        self._detune_if_cycling(error, step_s)
+        return self.pi.update(error, step_s, self._feedforward(reference))
+
+    def _detune_if_cycling(self, error: float, step_s: float) -> None:
+        """Ziegler–Nichols from the loop's own limit cycle (:mod:`edge_agent.bms.oscillation`),
+        bumpless: the integral takes what the proportional term gives up at this error."""
+        cycle = self.watch.update(error, step_s)
+        if cycle is None:
+            return
+        pi = self.pi
+        gain, integral_time = ziegler_nichols(pi.gain, pi.integral_time_s, cycle)
+        pi.integral += (pi.gain - gain) * error
+        log.warning("%s: the power loop cycles (period %.0f s, mean |error| %.1f kW): gain "
+                    "%.4g -> %.4g, integral time %.0f -> %.0f s (Ziegler-Nichols, %d of %d); "
+                    "put them in the point list's [actuator]", self.name, cycle.period_s,
+                    cycle.amplitude_kw, pi.gain, gain, pi.integral_time_s, integral_time,
+                    self.watch.detunes, MAX_DETUNES)
+        pi.gain, pi.integral_time_s = gain, integral_time
