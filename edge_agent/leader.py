@@ -59,6 +59,8 @@ class LeaderInputs:
     meter_kw: float | None  # the campus meter (campus-loop modes)
     meter_lag: int | None  # ticks the meter's reading was behind
     stale: int  # 1 if the campus loop's meter reading was missing, late or incomplete
+    campus_baseline_kw: float | None = None  # the campus loop's: meter − it is R̂_delivered
+    loop_correction_kw: float | None = None  # the campus loop's c (R_eff = R* + c)
 
 
 class LeaderReference:
@@ -199,4 +201,7 @@ class LeaderReference:
         if self.checkpoint is not None:
             self.checkpoint.save(capture(self.generator, self.plan_version, t,
                                          self.checkpoint.digest, self.exclusions))
-        return LeaderInputs(plan=plan, meter_kw=meter_kw, meter_lag=meter_lag, stale=stale)
+        loop = self.generator.loop if self.campus_loop else None
+        return LeaderInputs(plan=plan, meter_kw=meter_kw, meter_lag=meter_lag, stale=stale,
+                            campus_baseline_kw=None if loop is None else loop.baseline_kw,
+                            loop_correction_kw=None if loop is None else loop.correction_kw)

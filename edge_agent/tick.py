@@ -208,4 +208,6 @@ class ControlTick:
             plan_version=self.plan_version,
             alive={s: bool(alive[e]) for e, s in enumerate(self.neighbours)},
             guard=int(result.guard[0]), isolated=bool(result.isolated[0]),
-            update_wall_s=time.time(), fault=self.fault, following=shared[3], lag_s=lag_s)
+            update_wall_s=time.time(), fault=self.fault, following=shared[3], lag_s=lag_s,
+            campus_baseline_kw=None if leader is None else leader.campus_baseline_kw,
+            loop_correction_kw=None if leader is None else leader.loop_correction_kw)

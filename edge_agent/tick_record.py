@@ -43,6 +43,10 @@ class TickRecord:
     fault: str | None = None  # the reading guard's verdict (edge_agent/reading_guard.py)
     following: float = 1.0  # as published: 0 while isolated, guarded or faulted
     lag_s: float = 0.0  # wall s from the tick's instant to its start (hosts agree: docs/keys.md)
+    # the leader's campus loop (campus-loop modes): its metered campus baseline (the pre-event
+    # anchor, then day-of adjusted; meter_kw − it is the delivery it believes) and correction c
+    campus_baseline_kw: float | None = None
+    loop_correction_kw: float | None = None
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)

@@ -84,6 +84,7 @@ class CampusLoopState:
     baseline_ambient: float = 0.0  # the ambient's, over the same readings
     anchored_for_s: float | None = None  # the start of the event it is the baseline of
     anchor_buildings: int | None = None  # how many buildings the meter summed (None: unknown)
+    baseline_kw: float | None = None  # the last tick's: the anchor, day-of adjusted after it
 
 
 class TrajectoryGenerator:
@@ -168,13 +169,14 @@ class TrajectoryGenerator:
             share = -math.expm1(-self.step_s / ANCHOR_TIME_CONSTANT_S)
             anchor += share * (campus_meter_kw - anchor)
             loop.baseline_ambient += share * (ambient - loop.baseline_ambient)
-        loop.baseline_power_kw = anchor
+        loop.baseline_power_kw = loop.baseline_kw = anchor
         if before_event:
             return
         # a building at its rated power draws no more as it gets warmer (saturation.py)
         drawn = self._model.drawn_without_dr
         baseline = anchor + float(np.sum(drawn(ambient)
                                                          - self._drawn_at(loop.baseline_ambient)))
+        loop.baseline_kw = baseline
         delivered = baseline - campus_meter_kw
         change = self.schedule.changes[self.schedule.change_index(t)]
         settling = t < change.time_s + change.ramp_s + self.settle_s

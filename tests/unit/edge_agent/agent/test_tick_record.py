@@ -10,7 +10,8 @@ KEYS = ["building", "tick", "time_s", "temperature_c", "true_temperature_c", "po
         "ambient_c", "counterfactual_kw", "ramp_kw_per_s", "shared", "consensus_estimate",
         "own_state", "comfort_index", "neighbour_lag", "neighbour_rows", "meter_kw",
         "meter_lag", "commitment_kw", "reference", "plan_version", "alive", "guard",
-        "isolated", "update_wall_s", "fault", "following", "lag_s"]
+        "isolated", "update_wall_s", "fault", "following", "lag_s",
+        "campus_baseline_kw", "loop_correction_kw"]
 
 
 def record(**update: object) -> TickRecord:
