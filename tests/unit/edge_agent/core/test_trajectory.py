@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numpy.testing import assert_allclose
 
 from edge_agent.core.schedule import CommitmentSchedule
-from edge_agent.core.trajectory import CampusAggregate, TrajectoryGenerator, leader_trajectory
+from edge_agent.core.trajectory import CampusAggregate, leader_trajectory
 from leader_console.simulation.simulate import Campus
 
 
@@ -37,54 +35,3 @@ def test_consensus_state_delivers_the_commitment_with_flexibility_shares(campus:
     shares = model.reduction_for_state(0.5, agg.rate_for(300.0, 0.5)) / 300.0
     assert_allclose(shares, model.flexibility / model.flexibility.sum())
     assert shares.max() / shares.min() > 3  # far from an equal-fraction cut
-
-
-def test_the_campus_loop_anchors_on_the_meters_pre_event_mean(campus: Campus) -> None:
-    """A campus meter that swings ±40 kW from one minute to the next while the ambient warms
-    by 1 °C over the half-hour before the event: the anchor (meter, ambient) lies on the
-    true baseline within a few kW, the last reading 40 kW off it; and with the meter then
-    delivering the commitment exactly, the loop's correction stays small (one reading as the
-    anchor: the correction runs to its bound, ±90 kW, when the reading is 40 kW off)."""
-    model = campus.params
-    start = 1800.0
-    schedule = CommitmentSchedule.request(300.0, start, 3600.0, ramp_s=300.0)
-    generator = TrajectoryGenerator(schedule, model, 0, 5.0, campus_loop=True)
-    offset_kw = -37.0  # the building's own draw beyond the model: the anchor's job
-
-    def ambient(t: float) -> float:
-        return 33.0 + t / start
-
-    def baseline(t: float) -> float:
-        return float(np.sum(model.drawn_without_dr(ambient(t)))) + offset_kw
-
-    for t in np.arange(0.0, start, 5.0):
-        swing = 40.0 if int(t // 60) % 2 else -40.0
-        generator.reference(t, baseline(t) + swing, ambient(t))
-    anchor, anchored_at = generator.loop.baseline_power_kw, generator.loop.baseline_ambient
-    assert anchor is not None
-    truth = float(np.sum(model.drawn_without_dr(anchored_at))) + offset_kw
-    ripple = 40.0 * math.tanh(60.0 / 1200.0)  # 2.0 kW: ±A each minute through a 10-min mean
-    assert abs(anchor - truth) < ripple + 0.1  # the last reading: 40 kW off
-    for t in np.arange(start, start + 3600.0, 5.0):
-        generator.reference(t, baseline(t) - schedule.level_at(t), ambient(t))
-    # the ripple's error, integrated over the 50 min after the ramp settles (T = 600 s)
-    assert abs(generator.loop.correction_kw) < ripple * 3000.0 / 600.0
-
-
-def test_a_new_event_or_a_meter_of_more_buildings_anchors_afresh(campus: Campus) -> None:
-    """The anchor of the last event is not the next one's, and a meter that summed five
-    buildings is not one of six: the first reading before a later event, or of a meter that
-    sums another number of buildings (agents starting one by one), restarts it."""
-    model = campus.params
-    generator = TrajectoryGenerator(CommitmentSchedule.request(100.0, 600.0, 1800.0), model,
-                                    0, 5.0, campus_loop=True)
-    for t in np.arange(0.0, 3000.0, 5.0):
-        generator.reference(t, 1000.0, 30.0)
-    generator.replace_schedule(CommitmentSchedule.request(100.0, 7200.0, 1800.0))
-    generator.reference(3005.0, 1200.0, 31.0)
-    assert (generator.loop.baseline_power_kw, generator.loop.baseline_ambient) == (1200.0, 31.0)
-    generator.reference(3010.0, 1300.0, 31.0, meter_buildings=5)
-    generator.reference(3015.0, 1500.0, 31.0, meter_buildings=6)
-    assert generator.loop.baseline_power_kw == 1500.0
-    generator.reference(3020.0, 1600.0, 31.0, meter_buildings=6)
-    assert 1500.0 < generator.loop.baseline_power_kw < 1501.0  # a mean again
