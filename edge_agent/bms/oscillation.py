@@ -4,11 +4,12 @@ A setpoint-offset loop is tuned from the building's kick (:mod:`edge_agent.bms.t
 the kick a commissioning bump test shows is not the one the loop meets.  A +1 °C bump stops
 the HVAC at once, so its first minutes show what the building draws, not how hard its
 thermostat answers a small move.  In the EnergyPlus prototypes a ±0.1 °C move of the setpoint
-from one minute to the next swings the meter by ±23…43 kW: 300–430 kW per °C in the first
-minute, three to seven times what the bump test or the commissioned row says
-(docs/integrator.md, "Tuning the local loop").  Tuned on the smaller figure, the loop gain at
-the meter's period is above one, and the meter swings at twice that period (the stand-alone
-retail building: 51 ↔ 119 kW every other minute, around a reference of 82 kW).
+from one minute to the next swings the meter by ±31…43 kW: 311–434 kW per °C in the first
+minute, three to seven times what the commissioned row says (``tests/benchmarks/
+bench_local_loop.py``; docs/integrator.md, "A loop that cycles detunes itself").  Tuned on the
+smaller figure, the loop gain at the meter's period is above one, and the meter swings around
+its reference every two to four minutes (the stand-alone retail building: 29.6 kW RMS around
+82 kW, before any event).
 
 Nobody can tune that from the trend log, but the loop can see it.  A limit cycle is the relay
 experiment of Åström and Hägglund's auto-tuner ("Automatic tuning of simple regulators with

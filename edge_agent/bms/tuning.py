@@ -51,6 +51,6 @@ def eq1_kick_kw_per_c(kw_per_c: float, time_constant_s: float, period_s: float) 
     the first ``period_s`` of a 1 °C step, (1/g)/(1 − exp(−h/τ)).  Against a +1 °C bump it is
     an upper bound (the retail building's row says 127 kW/°C, EnergyPlus 25: its equipment
     cannot drop more than it draws), but not against a small move, which the equipment can
-    follow in full: EnergyPlus answers ±0.1 °C with 300–430 kW/°C in the first minute.  A loop
+    follow in full: EnergyPlus answers ±0.1 °C with 311–434 kW/°C in the first minute.  A loop
     tuned from it can cycle; it then detunes itself (:mod:`edge_agent.bms.oscillation`)."""
     return kw_per_c / -math.expm1(-period_s / time_constant_s)
