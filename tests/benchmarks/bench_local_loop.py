@@ -11,11 +11,12 @@ timestep asks for the next minute's setpoint offset.
 * **±0.1 °C**: from 15:00 the setpoint offset alternates +0.1 / −0.1 °C minute by minute; the
   kick is the meter's swing per °C of it, in the first minute (docs/integrator.md, "A loop that
   cycles detunes itself").
-* **loop**, **loop + watch**: the product's :class:`~edge_agent.bms.actuation.LocalLoop`,
-  tuned as ``campus-launch --plant energyplus`` tunes it (deploy/virtual_bms/points.py, from the
-  commissioned row), engaged at 15:00 and holding P_ref at the meter it engaged on, ticking
-  every 5 s on a meter that is the previous minute's mean; without and with its limit-cycle
-  watch.  Reported: the RMS of meter − P_ref over 15:30–16:00, and the detunes.
+* **loop**, **loop + watch**: the product's :class:`~edge_agent.bms.actuation.LocalLoop`
+  with the ``[actuator]`` of the point list ``campus-launch --plant energyplus`` writes
+  (deploy/virtual_bms/points.py: tuned from the commissioned row), engaged at 15:00 and
+  holding P_ref at the meter it engaged on, ticking every 5 s on a meter that is the previous
+  minute's mean; without and with its limit-cycle watch.  Reported: the RMS of meter − P_ref
+  over 15:30–16:00, and the detunes.
 
 Wall time: 4 days per prototype, about 20 s each, two at a time: about 2 min for three.
 """
@@ -30,6 +31,7 @@ import multiprocessing
 import sys
 import tempfile
 import time
+import tomllib
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -38,12 +40,11 @@ import numpy as np
 from deploy.energyplus.campus_plant import ENERGYPLUS_CAMPUS, PLANT
 from deploy.energyplus.model_file import RunDays
 from deploy.energyplus.runner import NO_COMMAND, Command, RunConfig, Sample, run_offline
-from deploy.virtual_bms.points import loop_tuning
+from deploy.virtual_bms.points import BmsEndpoints, render_point_list
 from edge_agent.bms.actuation import LocalLoop
 from edge_agent.bms.oscillation import OscillationWatch
-from edge_agent.bms.points import Actuator
+from edge_agent.bms.points import Actuator, parse_points
 from edge_agent.config.campus import BuildingConfig, load_campus
-from edge_agent.core.thermal import BuildingParameters
 
 COMMISSIONED = ENERGYPLUS_CAMPUS.with_name("campus-energyplus-commissioned.toml")
 DAY = dt.date(2026, 7, 15)
@@ -56,14 +57,12 @@ STRATEGIES = ("own", "dither", "loop", "loop + watch")
 
 
 def actuator_for(building: BuildingConfig) -> Actuator:
-    gain, integral_time, _, _ = loop_tuning(building, energyplus=True)
-    kw_per_c = float(BuildingParameters.from_config([building]).kw_per_kelvin[0])
-    return Actuator(name=building.id, kind="setpoint-offset", object="analog-value,1",
-                    priority=10, units="degC", max_offset="2 degC",
-                    max_rate="1 degC/min", gain=gain,
-                    integral_time=integral_time,
-                    controller_power="reference",
-                    feedforward=f"{kw_per_c} kW/degC")
+    """The ``[actuator]`` of the point list ``campus-launch --plant energyplus`` writes for it
+    (its endpoints do not matter here)."""
+    endpoints = BmsEndpoints(bacnet_port=47808, device_instance=3000, agent_bacnet_port=47809,
+                             modbus_port=502)
+    text = render_point_list(building, endpoints, 10.0, outdoor_air=True, energyplus=True)
+    return parse_points(tomllib.loads(text), f"{building.id}'s point list").actuator
 
 
 def run_strategy(model: str, building: BuildingConfig, strategy: str
