@@ -113,6 +113,14 @@ class BuildingConfig(_Strict):
     tcl_count: int = Field(gt=0)
     rated_power_per_tcl: Annotated[Power, Field(gt=0)]
     ramp_limit: Annotated[RampRate, Field(gt=0)] = Field(description="ū: max |dP/dt|")
+    # beyond the paper: eq. (1)'s zone is one node that follows every setpoint move; a real
+    # building's floor-area-weighted zone temperature may follow only part of one (zones in
+    # setback, or on their own schedules, float whatever the setpoint).  The controller then
+    # reaches only setpoint_reach·Δθ of its band through a setpoint offset of at most Δθ, and
+    # its comfort index spans that reach (docs/design.md, "Setpoint reach").
+    setpoint_reach: float = Field(
+        default=1.0, gt=0, le=1, description="f: the share of a setpoint move that the "
+                                             "weighted zone temperature follows (1: all)")
     comfort_guard: Annotated[TemperatureDelta, Field(gt=0)] = Field(
         default=1.0, description="hard limit beyond the band edge: past it, protecting the "
                                  "occupants overrides DR (beyond the paper)")

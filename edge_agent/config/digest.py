@@ -17,9 +17,17 @@ import json
 from edge_agent.config.campus import CampusConfig
 
 DIGEST_HEX = 16  # 64 bits: a collision between two versions of one file is not a concern
+# building fields added since the digest's first release, with the value that means "as
+# before": left out of the digest at that value, so that a campus upgraded one host at a time
+# keeps one digest while its file does not use them
+ADDED_BUILDING_FIELDS = {"setpoint_reach": 1.0}
 
 
 def campus_digest(campus: CampusConfig) -> str:
-    canonical = json.dumps(campus.model_dump(mode="json"), sort_keys=True,
-                           separators=(",", ":"), allow_nan=False)
+    values = campus.model_dump(mode="json")
+    for building in values["buildings"]:
+        for name, default in ADDED_BUILDING_FIELDS.items():
+            if building.get(name) == default:
+                del building[name]
+    canonical = json.dumps(values, sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(canonical.encode()).hexdigest()[:DIGEST_HEX]

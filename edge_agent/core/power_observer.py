@@ -28,7 +28,7 @@ class PowerObserver:
         self.step_s = step_s
         omega = 1.0 / time_constant_s
         self.gains = (2.0 * omega, omega * omega)
-        self._half_step = 0.5 * sensor_quantization / (2.0 * model.tolerance)
+        self._half_step = 0.5 * sensor_quantization / (2.0 * model.control_band)
         n = len(model)
         self.comfort_estimate = np.zeros(n)  # ε̂
         self.bias = np.zeros(n)  # ŵ

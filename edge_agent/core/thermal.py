@@ -6,7 +6,9 @@ Internal units: s, kW, kJ, °C.  With C in kJ/°C the paper's coefficients are
     b_i = −η_i / (2 Δθ_i C_i n_i)               [1/(kW·s)]      (eq. 4)
     r_i = (θ_amb − θset_i + Δθ_i)/(2 Δθ_i C_i R_i)   [1/s]      (eq. 4)
 
-and ξ_i = dε_i/dt = a_i ε_i + b_i P_i + r_i.
+and ξ_i = dε_i/dt = a_i ε_i + b_i P_i + r_i.  Δθ_i here is the control band Δθ_c = f·Δθ
+(``BuildingParameters.control_band``): the comfort band itself where the zone follows the
+setpoint (f = 1, the paper), its reachable part where it follows only f of it.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ class BuildingParameters:
     max_power: FloatArray  # n·rated [kW]
     ramp_limit: FloatArray  # ū [kW/s]
     comfort_guard: FloatArray | None = None  # [°C] beyond the band edge; None: 1 °C
+    setpoint_reach: FloatArray | None = None  # f ∈ (0, 1]; None: 1 (eq. (1)'s one node)
 
     @classmethod
     def from_config(cls, buildings: list[BuildingConfig]) -> Self:
@@ -54,6 +57,7 @@ class BuildingParameters:
             max_power=np.array([b.max_power_kw for b in buildings]),
             ramp_limit=column("ramp_limit"),
             comfort_guard=column("comfort_guard"),
+            setpoint_reach=column("setpoint_reach"),
         )
 
     def __len__(self) -> int:
@@ -64,9 +68,10 @@ class BuildingParameters:
         fields = {
             name: getattr(self, name)[idx]
             for name in ("cop", "tolerance", "setpoint", "resistance", "capacitance",
-                         "tcl_count", "max_power", "ramp_limit", "guard")
+                         "tcl_count", "max_power", "ramp_limit", "guard", "reach")
         }
         fields["comfort_guard"] = fields.pop("guard")
+        fields["setpoint_reach"] = fields.pop("reach")
         return BuildingParameters(ids=tuple(self.ids[i] for i in idx), **fields)
 
     def with_model_error(self, resistance_factor: FloatArray, capacitance_factor: FloatArray
@@ -79,6 +84,20 @@ class BuildingParameters:
     def guard(self) -> FloatArray:
         return np.full(len(self.ids), 1.0) if self.comfort_guard is None else self.comfort_guard
 
+    @property
+    def reach(self) -> FloatArray:
+        return np.ones(len(self.ids)) if self.setpoint_reach is None else self.setpoint_reach
+
+    @cached_property
+    def control_band(self) -> FloatArray:
+        """Δθ_c = f·Δθ [°C]: the half-width of the band the comfort index ε spans.  The paper
+        has f = 1, Δθ_c = Δθ.  Beyond the paper, a building whose weighted zone temperature
+        follows only f of a setpoint move reaches only f·Δθ through an offset of at most Δθ
+        (the point list's ``max_offset`` ≤ Δθ), so ε = 1 is that reach, not the band's edge:
+        the consensus then asks of every building a share it can deliver (shares ∝ Δθ_c/g),
+        and the comfort band Δθ itself stays what comfort is judged against."""
+        return self.tolerance * self.reach
+
     # eq. (4) coefficients.  The per-building factors below are computed once per parameter
     # set (cached_property: a frozen dataclass's __dict__), as the simulator of a district
     # evaluates these every step for every building
@@ -88,14 +107,15 @@ class BuildingParameters:
 
     @cached_property
     def b(self) -> FloatArray:
-        return -self.cop / (2.0 * self.tolerance * self.capacitance * self.tcl_count)
+        return -self.cop / (2.0 * self.control_band * self.capacitance * self.tcl_count)
 
     def r(self, ambient: FloatArray | float) -> FloatArray:
         """eq. (4): r = (θamb − θset + Δθ)/(2Δθ C R)."""
         return (np.asarray(ambient) + self._band_floor) * self._r_scale
 
     def comfort_index(self, temperature: FloatArray) -> FloatArray:
-        """eq. (2): ε = (θ − θset + Δθ)/(2Δθ); ε = ½ at the setpoint, [0, 1] is the band."""
+        """eq. (2): ε = (θ − θset + Δθ_c)/(2Δθ_c); ε = ½ at the setpoint, [0, 1] is the
+        control band (the comfort band when f = 1)."""
         return (temperature + self._band_floor) * self._comfort_scale
 
     @cached_property
@@ -115,19 +135,19 @@ class BuildingParameters:
 
     @cached_property
     def _band_floor(self) -> FloatArray:
-        """Δθ − θset: θ + this is θ's distance above the band's floor."""
-        return self.tolerance - self.setpoint
+        """Δθ_c − θset: θ + this is θ's distance above the (control) band's floor."""
+        return self.control_band - self.setpoint
 
     @cached_property
     def _comfort_scale(self) -> FloatArray:
-        return 1.0 / (2.0 * self.tolerance)
+        return 1.0 / (2.0 * self.control_band)
 
     @cached_property
     def _r_scale(self) -> FloatArray:
-        return 1.0 / (2.0 * self.tolerance * self.capacitance * self.resistance)
+        return 1.0 / (2.0 * self.control_band * self.capacitance * self.resistance)
 
     def temperature(self, comfort_index: FloatArray) -> FloatArray:
-        return self.setpoint + (comfort_index - 0.5) * 2.0 * self.tolerance
+        return self.setpoint + (comfort_index - 0.5) * 2.0 * self.control_band
 
     def comfort_rate(self, comfort_index: FloatArray, power: FloatArray,
                      ambient: FloatArray | float) -> FloatArray:

@@ -32,8 +32,9 @@ class Dynamics:
     # f: the share of a setpoint step that the floor-area-weighted zone temperature follows.
     # 1 when every zone is held on the setpoint that moves (an office); less in a building
     # whose zones run different schedules (a hotel's guest rooms, a school in summer), where
-    # the zones in setback float whatever the setpoint.  The controller does not need it (it
-    # commands power, eq. (1) relates power to the weighted temperature); the fit does.
+    # the zones in setback float whatever the setpoint.  The fit needs it, and so does the
+    # controller: through an offset of at most Δθ the zones reach only f·Δθ, the row's
+    # ``setpoint_reach`` (BuildingParameters.control_band).
     participation: float = 1.0
 
 

@@ -6,7 +6,8 @@ Eq. (1) has n·rated, η, R and C; (θ, P, θamb) identify only τ = R·C and g 
 - η (cop): ASSUMED, ``--cop`` (default the paper's 2.5); it changes no prediction.
 - n (tcl_count): ASSUMED, P̄ / ``--unit-size`` rounded (default the paper's 5 kW units).
 - rated_power_per_tcl = P̄ / n, R = g·n/η, C = τ/R: FITTED (from τ, g, P̄ and the conventions).
-- setpoint, ramp_limit, base_load: FITTED; comfort_tolerance: ASSUMED, the manager's choice.
+- setpoint, ramp_limit, setpoint_reach, base_load: FITTED; comfort_tolerance: ASSUMED, the
+  manager's choice.
 """
 
 from __future__ import annotations
@@ -92,6 +93,11 @@ weekend = [{_hours(slopes[1], "kW/degC", 2)}]  # {weekend_note}
 """
 
 
+def _reach(share: float) -> str:
+    """f for the row: two decimals, within the campus file's (0, 1]."""
+    return f"{min(max(share, 0.01), 1.0):.2f}"
+
+
 def _g(value: float, digits: int = 4) -> str:
     return f"{value:.{digits}g}"
 
@@ -125,6 +131,7 @@ thermal_capacitance = "{_g(row.capacitance / 3600.0, 5)} kWh/degC"  # FITTED: ta
 tcl_count = {row.tcl_count}  # ASSUMED: capacity / {row.unit_kw:g} kW units (--unit-size)
 rated_power_per_tcl = "{_g(row.rated_kw, 5)} kW"  # FITTED: eq. (1)'s HVAC capacity / tcl_count
 ramp_limit = "{_g(row.ramp_kw_per_s * 60.0, 4)} kW/min"  # FITTED: max |dP/dt| within an hour
+setpoint_reach = {_reach(fit.dynamics.participation)}  # FITTED: the zones' share of a setpoint step
 
 [buildings.base_load]  # FITTED: meter - eq. (1)'s HVAC power, least squares on the log
 note = "by local hour of the campus time zone, plus outdoor_air * (outdoor air - setpoint)"

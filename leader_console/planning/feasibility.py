@@ -1,6 +1,7 @@
 """The feasibility ceiling of a commitment schedule: the largest scale of it the campus can
-deliver without any building needing negative power, more than its rated power, or a ramp
-beyond its limit, along the consensus trajectory of :mod:`edge_agent.core.trajectory`."""
+deliver without any building needing negative power, more than its rated power, a ramp beyond
+its limit, or a comfort index beyond its (control) band, along the consensus trajectory of
+:mod:`edge_agent.core.trajectory`."""
 
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ class Feasibility:
     feasible: bool
     ceiling_kw: float  # the largest peak commitment of this schedule's shape
     binding_building: str
-    binding_limit: str  # "zero power", "rated power" or "ramp limit"
+    binding_limit: str  # "zero power", "rated power", "ramp limit" or "comfort band"
     binding_time_s: float
     peak_kw: float
     # at some instant of the event and the hour after (the leader counts each out then)
@@ -51,7 +52,10 @@ def feasibility(schedule: CommitmentSchedule, model: BuildingParameters, leader:
                 history_s: float = 3600.0, excluded: NDArray[np.bool_] | None = None
                 ) -> Feasibility:
     """The feasibility ceiling: no building may need negative power, more than its rated power,
-    or a ramp beyond (1 − headroom)·ū, anywhere on the consensus trajectory of the schedule,
+    a ramp beyond (1 − headroom)·ū, or a comfort index above 1 (the top of its control band
+    Δθ_c = f·Δθ: beyond it a building whose zones follow only f of a setpoint move cannot be
+    pushed, and one that follows all of it leaves its comfort band), anywhere on the consensus
+    trajectory of the schedule,
     over the event and the ``tail_s`` after it (the plan still moves every building's share
     as ε_ref relaxes; the recovery leg is checked by ``rebound.plan_recovery``).
 
@@ -88,6 +92,8 @@ def feasibility(schedule: CommitmentSchedule, model: BuildingParameters, leader:
     steady = following & ~(switched | np.r_[switched[1:], False])[:, None]
     reduction = np.where(following, reduction, 0.0)
     baseline = model.counterfactual_power(air[:, None])
+    # ε − ½ is linear in the scale too: the trajectory starts at the setpoint (ε = ½)
+    rise = np.broadcast_to((comfort - 0.5)[:, None], following.shape)
     with np.errstate(divide="ignore", invalid="ignore"):
         limits = {
             "zero power": np.where(reduction > 1e-12, baseline / reduction, np.inf),
@@ -96,6 +102,7 @@ def feasibility(schedule: CommitmentSchedule, model: BuildingParameters, leader:
             "ramp limit": np.where(steady & (np.abs(reduction_rate) > 1e-15),
                                    (1 - ramp_headroom) * model.ramp_limit
                                    / np.abs(reduction_rate), np.inf),
+            "comfort band": np.where(following & (rise > 1e-15), 0.5 / rise, np.inf),
         }
     best_name, best_value, best_index = "", np.inf, (0, 0)
     for name, values in limits.items():

@@ -195,3 +195,23 @@ def test_a_feedforward_needs_its_unit() -> None:
              "feedforward": "26 kW/degC"}
     with pytest.raises(PointsError, match="feedforward: only for setpoint-offset actuators"):
         parse_points({**VALID, "actuator": limit})
+
+
+def test_an_actuator_short_of_the_band_is_told_what_it_will_not_shed() -> None:
+    """The leader counts on a reach of f·Δθ through an offset of Δθ: an actuator limited to
+    less is said at start, with the reach it has (edge_agent/bms/open_plant.py)."""
+    from edge_agent.bms.open_plant import reach_shortfall
+    from edge_agent.config.campus import DEFAULT_CAMPUS, load_campus
+
+    campus = load_campus(DEFAULT_CAMPUS)
+    tolerance = campus.building("B3").comfort_tolerance
+    full = parse_points(with_change("actuator.max_offset", f"{tolerance:g} degC"))
+    assert reach_shortfall(full, campus, "B3") == ""
+    half = parse_points(with_change("actuator.max_offset", f"{tolerance / 2:g} degC"))
+    note = reach_shortfall(half, campus, "B3")
+    assert f"the zones reach {tolerance / 2:.2g} °C of the {tolerance:.2g} °C" in note
+    reached = campus.model_copy(update={"buildings": [
+        b.model_copy(update={"setpoint_reach": 0.5}) if b.id == "B3" else b
+        for b in campus.buildings]})
+    assert f"the zones reach {tolerance / 4:.2g} °C of the {tolerance / 2:.2g} °C" in \
+        reach_shortfall(half, reached, "B3")

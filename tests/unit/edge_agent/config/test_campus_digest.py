@@ -64,3 +64,18 @@ def test_a_malformed_digest_is_a_schema_error() -> None:
                        power_kw=1.0).model_dump() | {"campus_digest": "not hex"}
     assert decoder.decode(json.dumps(bad).encode(), PowerReading, "k", "B3") is None
     assert decoder.counts()["schema"] == 1
+
+
+def test_a_field_added_since_keeps_the_digest_at_its_as_before_value(tmp_path: Path) -> None:
+    """A campus upgraded one host at a time: a file that leaves ``setpoint_reach`` at 1 (or
+    out) keeps the digest version 0.2 gave it (0b749ac3758d76e1 for the embedded campus, as
+    v0.2 printed it), so old and new agents still hear each other; a reach of 0.9 is a value."""
+    reference = campus_digest(load_campus(DEFAULT_CAMPUS))
+    assert reference == "0b749ac3758d76e1"
+    text = DEFAULT_CAMPUS.read_text()
+    explicit, narrowed = tmp_path / "explicit.toml", tmp_path / "narrowed.toml"
+    explicit.write_text(text.replace('id = "B2"\n', 'id = "B2"\nsetpoint_reach = 1.0\n'))
+    narrowed.write_text(text.replace('id = "B2"\n', 'id = "B2"\nsetpoint_reach = 0.9\n'))
+    assert load_campus(explicit).building("B2").setpoint_reach == 1.0
+    assert campus_digest(load_campus(explicit)) == reference
+    assert campus_digest(load_campus(narrowed)) != reference

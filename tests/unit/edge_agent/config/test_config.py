@@ -82,6 +82,17 @@ def test_wrong_unit_names_the_field() -> None:
     expect_error(data, "buildings[1](B1).thermal_resistance", "not a unit of thermal resistance")
 
 
+def test_setpoint_reach_defaults_to_the_papers_one_and_is_a_share() -> None:
+    assert all(b.setpoint_reach == 1.0 for b in parse_campus(raw()).buildings)
+    data = raw()
+    data["buildings"][4]["setpoint_reach"] = 0.41
+    assert parse_campus(data).buildings[4].setpoint_reach == 0.41
+    data["buildings"][4]["setpoint_reach"] = 1.2
+    expect_error(data, "buildings[4](B4).setpoint_reach", "less than or equal to 1")
+    data["buildings"][4]["setpoint_reach"] = 0
+    expect_error(data, "buildings[4](B4).setpoint_reach", "greater than 0")
+
+
 def test_graph_without_spanning_tree_is_rejected() -> None:
     data = copy.deepcopy(raw())
     data["graph"]["edges"] = [e for e in data["graph"]["edges"] if e["to"] != "B5"]

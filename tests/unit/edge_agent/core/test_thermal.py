@@ -123,3 +123,27 @@ def test_model_error_changes_only_r_and_c(campus: Campus) -> None:
     assert_allclose(wrong.capacitance, 0.9 * p.capacitance)
     assert_allclose(wrong.tcl_count, p.tcl_count)
     assert isinstance(wrong, BuildingParameters)
+
+
+def test_setpoint_reach_narrows_the_control_band_not_the_comfort_band(campus: Campus) -> None:
+    """A building whose zones follow f of a setpoint move: ε spans f·Δθ (its reach), the
+    comfort band stays Δθ, and the steady reduction at ε = 1 is f·Δθ/g, what it can shed."""
+    from dataclasses import replace
+
+    p = campus.params
+    f = np.array([1.0, 0.5, 1.0, 0.25, 1.0, 0.8])
+    q = replace(p, setpoint_reach=f)
+    assert_allclose(q.control_band, f * p.tolerance)
+    assert_allclose(q.tolerance, p.tolerance)
+    assert_allclose(q.comfort_index(p.setpoint + f * p.tolerance), 1.0)
+    assert_allclose(q.comfort_index(p.setpoint), 0.5)
+    assert_allclose(q.temperature(np.ones(6)), p.setpoint + f * p.tolerance)
+    assert_allclose(q.reduction_for_state(1.0, 0.0), f * p.tolerance / p.kelvin_per_kw)
+    assert_allclose(q.b, p.b / f)
+    # the baseline does not depend on it: the ambient term cancels with the band's scale
+    assert_allclose(q.counterfactual_power(31.0), p.counterfactual_power(31.0))
+    assert_allclose(q.subset([1, 3]).control_band, (f * p.tolerance)[[1, 3]])
+    # f = 1 is the paper's eq. (4) exactly
+    same = replace(p, setpoint_reach=np.ones(6))
+    assert np.array_equal(same.b, p.b) and np.array_equal(same.r(30.0), p.r(30.0))
+    assert_allclose(p.control_band, p.tolerance)

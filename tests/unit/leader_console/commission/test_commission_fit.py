@@ -22,7 +22,7 @@ from leader_console.cli import main
 from leader_console.commission.bump import bump_tests, find_bumps
 from leader_console.commission.fit import Fit, fit_building, local_hours, usual_setpoint
 from leader_console.commission.holdout import holdout_report, predict_meter
-from leader_console.commission.row import Conventions, build_row, campus_with_row
+from leader_console.commission.row import Conventions, build_row, campus_with_row, row_toml
 from leader_console.commission.trends import Trends
 
 CALENDAR = CampusCalendar("Etc/GMT+7")
@@ -186,6 +186,12 @@ def test_a_multi_schedule_building_fits_its_participation_and_held_temperature()
     assert_allclose(fit.dynamics.gain, HELD_SHARE * GAIN, rtol=0.15)
     held = HELD_SHARE * SETPOINT + (1 - HELD_SHARE) * FLOATING_C
     assert abs(fit.held_c - held) < 0.05  # the row's setpoint: where the building is
+    # the row carries f: the controller's band is the reach f·Δθ (BuildingParameters)
+    _, hour = local_hours(training, CALENDAR)
+    row = row_toml(build_row("B3", fit, training, hour, Conventions()), fit, training)
+    b3 = parse_campus(tomllib.loads(campus_with_row(DEFAULT_CAMPUS.read_text(), "B3", row))
+                      ).building("B3")
+    assert b3.setpoint_reach == round(fit.dynamics.participation, 2)
     twin = multi_schedule(synthetic(days=3, bumps=[(1, 14 * 60)]))
     (bump,) = holdout_report(fit, multi_schedule(three_days()), CALENDAR, HELD_OUT, twin).bumps
     # the response within the hour, what DR uses, to 20 %; over the bump itself the model's

@@ -51,3 +51,27 @@ def test_the_ceiling_follows_a_hotter_forecast_as_a_hotter_campus(campus: Campus
     hotter_campus = feasibility(schedule, campus.params, 0, profile.shifted(4.0), edges=edges)
     assert_allclose(hot.ceiling_kw, hotter_campus.ceiling_kw, rtol=1e-12)
     assert abs(hot.ceiling_kw - usual.ceiling_kw) > 5.0  # it moved with the air
+
+
+def test_a_building_with_a_short_setpoint_reach_lowers_the_ceiling_to_the_bands() -> None:
+    """The commissioned EnergyPlus campus (τ of minutes: an hour's commitment is steady): the
+    ceiling is the control bands', Σ f·Δθ/g, and a commitment just above it is refused."""
+    from dataclasses import replace
+
+    from deploy.energyplus.campus_plant import ENERGYPLUS_CAMPUS
+    from edge_agent.config.campus import load_campus
+
+    commissioned = ENERGYPLUS_CAMPUS.with_name("campus-energyplus-commissioned.toml")
+    campus = Campus.from_config(load_campus(commissioned))
+    model = replace(campus.params, setpoint_reach=np.ones(len(campus.params)))
+    schedule = CommitmentSchedule.request(100.0, T16, 3600.0)
+    full = feasibility(schedule, model, 0, campus.ambient)
+    f = np.array([1.0, 0.4, 1.0, 0.25, 1.0, 1.0])
+    short = feasibility(schedule, replace(model, setpoint_reach=f), 0, campus.ambient)
+    band = model.tolerance / model.kelvin_per_kw
+    assert full.binding_limit == short.binding_limit == "comfort band"
+    assert_allclose(full.ceiling_kw, band.sum(), rtol=1e-4)
+    assert_allclose(short.ceiling_kw, (f * band).sum(), rtol=1e-4)
+    refused = feasibility(schedule.scaled(1.02 * short.ceiling_kw / 100.0),
+                          replace(model, setpoint_reach=f), 0, campus.ambient)
+    assert not refused.feasible
