@@ -179,11 +179,12 @@ class LeaderReference:
         not_following: dict[int, float] | None = None
         rejoining: dict[int, float] | None = None
         unheard: list[int] = []
+        buildings: int | None = None
         stale = 0
         if self.campus_loop:
             meter = self.link.meter_inbox.collect(k, deadline, stop)["meter"]
             if meter is not None:
-                meter_kw, meter_lag = meter.power_kw, k - meter.tick
+                meter_kw, meter_lag, buildings = meter.power_kw, k - meter.tick, meter.buildings
                 not_following, rejoining = (
                     {self._index[b]: p for b, p in listed.items() if b in self._index}
                     for listed in (meter.not_following, meter.rejoining))
@@ -194,7 +195,7 @@ class LeaderReference:
                 stale += 1
         plan = self.generator.reference(t, campus_meter_kw=meter_kw, ambient=ambient,
                                         not_following=not_following, rejoining=rejoining,
-                                        unheard=unheard)
+                                        unheard=unheard, meter_buildings=buildings)
         self._log_outside(t)
         self._log_participation(t, ambient)
         if self.checkpoint is not None:

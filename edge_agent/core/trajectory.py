@@ -13,9 +13,11 @@ The trajectory generator runs inside the leader (in the simulator or in B0's edg
 plan is followed to its end whatever happens to the console.  With ``campus_loop`` it also closes
 a slow integral loop on the campus main meter (beyond the paper): R_eff = R* + c,
 ċ = (R* − R̂_delivered)/T, frozen while the commitment ramps and shortly after, clamped to
-± authority·R*, and released to 0 outside events.  Given the campus meter's list of buildings
-that do not follow (an operator override, bad readings), the others carry their share at once
-(``edge_agent/core/non_following.py``, beyond the paper).
+± authority·R*, and released to 0 outside events.  R̂_delivered is the metered campus baseline
+less the meter: the meter's anchor before the event (its mean at rest, its last reading in a
+plan's tail: ``ANCHOR_TIME_CONSTANT_S``), moved by the model's ambient sensitivity.  Given the
+campus meter's list of buildings that do not follow (an operator override, bad readings), the
+others carry their share at once (``edge_agent/core/non_following.py``, beyond the paper).
 """
 
 from __future__ import annotations
@@ -34,6 +36,18 @@ from edge_agent.core.recovery import Aggregate, RecoveryLeg
 from edge_agent.core.saturation import Participation
 from edge_agent.core.schedule import CommitmentSchedule
 from edge_agent.core.thermal import BuildingParameters
+
+# the campus baseline's anchor: an exponential mean of the meter (and of the ambient it was read
+# at) over the minutes before the event, while the meter is at rest.  One reading is not a
+# baseline: a real campus meter swings by tens of kW from one minute to the next (EnergyPlus
+# campus: 1,418 ↔ 1,464 kW in the last quarter-hour), and the last one before the event set the
+# baseline 35 to 61 kW off the truth.  The model is affine in the ambient, so a mean of both
+# stays exact.  A swing of ±A with a half-period h leaves a ripple of A·tanh(h/2τ) (±40 kW each
+# minute: 2 kW), but a mean lags a trend the model does not explain by τ: the tail of a plan
+# that ended (its rebound, its recovery leg) is one, so within τ of a plan's last kW the
+# anchor is the last reading, as before (a second event in the first's tail: 3.3 % RMS with a
+# mean, against the 2 % the reading meets, tests/integration/test_console_campus.py).
+ANCHOR_TIME_CONSTANT_S = 600.0
 
 
 @dataclass(frozen=True)
@@ -69,9 +83,11 @@ class CampusLoopState:
     """The campus-meter loop's integral correction c and the event's metered baseline."""
 
     correction_kw: float = 0.0
-    baseline_power_kw: float | None = None  # metered campus power when the event started
-    baseline_ambient: float = 0.0
+    baseline_power_kw: float | None = None  # the metered campus power's pre-event anchor
+    baseline_ambient: float = 0.0  # the ambient it was read at (a mean: over the same readings)
     baseline_kw: float | None = None  # the last tick's: the anchor, day-of adjusted after it
+    anchor_buildings: int | None = None  # how many buildings the meter summed (None: unknown)
+    active_s: float | None = None  # the last tick a plan asked for a change (event, recovery)
 
 
 class TrajectoryGenerator:
@@ -139,22 +155,32 @@ class TrajectoryGenerator:
         self.recovery.agg = Aggregate(agg.decay_capacity, agg.slope_capacity)
 
     def _update_loop(self, t: float, commitment: float, campus_meter_kw: float | None,
-                     ambient: float) -> None:
+                     ambient: float, meter_buildings: int | None) -> None:
         loop = self.loop
         if campus_meter_kw is None:
             return
         before_event = t < self.schedule.start_s
-        if before_event or loop.baseline_power_kw is None:
-            # the meter's pre-event reading is the baseline (day-of adjustment by the model's
-            # ambient sensitivity during the event)
-            loop.baseline_power_kw = loop.baseline_kw = campus_meter_kw
-            loop.baseline_ambient = ambient
+        if commitment != 0.0:
+            loop.active_s = t
+        anchor = loop.baseline_power_kw
+        at_rest = loop.active_s is None or t - loop.active_s >= ANCHOR_TIME_CONSTANT_S
+        if anchor is None or (before_event and (not at_rest
+                                                or loop.anchor_buildings != meter_buildings)):
+            # one reading: the first (mid-event: the only one); the last while a plan's tail
+            # still moves the meter (a mean would lag it), or while the meter sums another
+            # number of buildings (agents starting one by one)
+            anchor, loop.baseline_ambient = campus_meter_kw, ambient
+            loop.anchor_buildings = meter_buildings
+        elif before_event:  # at rest: the mean (day-of adjustment by the model's ambient later)
+            share = -math.expm1(-self.step_s / ANCHOR_TIME_CONSTANT_S)
+            anchor += share * (campus_meter_kw - anchor)
+            loop.baseline_ambient += share * (ambient - loop.baseline_ambient)
+        loop.baseline_power_kw = loop.baseline_kw = anchor
         if before_event:
             return
         # a building at its rated power draws no more as it gets warmer (saturation.py)
         drawn = self._model.drawn_without_dr
-        baseline = loop.baseline_power_kw + float(np.sum(drawn(ambient)
-                                                         - self._drawn_at(loop.baseline_ambient)))
+        baseline = anchor + float(np.sum(drawn(ambient) - self._drawn_at(loop.baseline_ambient)))
         loop.baseline_kw = baseline
         delivered = baseline - campus_meter_kw
         change = self.schedule.changes[self.schedule.change_index(t)]
@@ -189,19 +215,21 @@ class TrajectoryGenerator:
     def reference(self, t: float, campus_meter_kw: float | None = None,
                   ambient: float | None = None, not_following: Mapping[int, float] | None = None,
                   rejoining: Mapping[int, float] | None = None,
-                  unheard: Collection[int] = ()) -> PlanReference:
+                  unheard: Collection[int] = (),
+                  meter_buildings: int | None = None) -> PlanReference:
         """The plan at time t; call once per control period, in time order.
         ``ambient``: the leader's reading [°C] (None: none, the participation is held);
         ``not_following``: building index → metered kW of the buildings that said they do not
         follow at this tick (the campus meter's list; None: unknown, as before);
         ``rejoining``: those that follow again since shortly, with theirs; ``unheard``: those
-        the meter never heard (at their baseline: out of the sums, delivering nothing)."""
+        the meter never heard (at their baseline: out of the sums, delivering nothing);
+        ``meter_buildings``: how many buildings' readings the meter summed."""
         air = 0.0 if ambient is None else ambient
         commitment = self.schedule.level_at(t)
         joined = self._update_participation(ambient)
         planned = self.recovery.commitment(t, commitment, self.comfort_index)
         if self.campus_loop:
-            self._update_loop(t, planned, campus_meter_kw, air)
+            self._update_loop(t, planned, campus_meter_kw, air, meter_buildings)
         effective = planned + self.loop.correction_kw
         changed = self.outside.update(not_following, air, self.comfort_index, self._rate,
                                       committing=planned != 0.0, rejoining=rejoining,

@@ -174,6 +174,20 @@ def campus_line(label: str, series: list[Series], schedule: CommitmentSchedule) 
             f"{rebound:.0f} / {cap:.0f} ({rebound / cap:.2f}×) |")
 
 
+def reference_swing(references: list[Run], schedule: CommitmentSchedule,
+                    interval_s: float = SETTLEMENT_INTERVAL_S) -> float:
+    """RMS over the event of the campus reference's own swing about its centred 15-min mean:
+    the buildings' staging on the day without DR.  A run's shed is the reference less its
+    power, so this swing is in every run's minute error, uncorrelated with its own: about a
+    floor under the minute RMS that no controller can go below."""
+    t = references[0].mid_s
+    campus = np.sum([np.interp(t, r.mid_s, r.power_kw) for r in references], axis=0)
+    width = round(interval_s / float(np.median(np.diff(t))))
+    trend = np.convolve(campus, np.ones(width) / width, mode="same")
+    event = (t >= schedule.start_s) & (t <= schedule.end_s)
+    return float(np.sqrt(np.mean((campus - trend)[event] ** 2)))
+
+
 def reference_runs(models: list[str], windows: list[Window], weather: str, day: dt.date,
                    jobs: int) -> dict[tuple[str, Window], Run]:
     todo = [(m, w) for m in models for w in windows]
@@ -194,7 +208,7 @@ def reference_runs(models: list[str], windows: list[Window], weather: str, day: 
 
 def print_scenario(name: str, schedule: CommitmentSchedule, calendar: CampusCalendar,
                    campus: CampusConfig, offsets: dict[str, Series],
-                   launched: dict[str, dict[str, Series]]) -> None:
+                   launched: dict[str, dict[str, Series]], references: list[Run]) -> None:
     band = {b.id: b.setpoint + b.comfort_tolerance for b in campus.buildings}
     print(f"\n### Scenario {name} ({schedule.describe(calendar)})\n")
     print(f"Fixed offset: every building +{FIXED_OFFSET_C} °C from "
@@ -219,6 +233,10 @@ def print_scenario(name: str, schedule: CommitmentSchedule, calendar: CampusCale
     print(campus_line("fixed offset", [offsets[b] for b in campus.ids], schedule))
     for label, runs in launched.items():
         print(campus_line(label, [runs[b] for b in campus.ids], schedule))
+    swing = reference_swing(references, schedule)
+    print(f"\nThe reference day's own swing about its 15-min mean over the event: {swing:.1f} kW "
+          f"RMS ({swing / schedule.peak_kw:.1%} of the peak). Every run's minute error "
+          "holds it, uncorrelated with the run's own: about a floor under the minute RMS.")
 
 
 def parse_run(text: str) -> tuple[str, Path]:
@@ -268,7 +286,8 @@ def main(argv: list[str] | None = None) -> int:
         launched = {} if name != args.scenario[0] else {
             label: {b: record_series(folder / f"{b}.jsonl", bases[b], runs[(PLANT[b], None)])
                     for b in campus.ids} for label, folder in args.run}
-        print_scenario(name, schedule, calendar, campus, offsets, launched)
+        print_scenario(name, schedule, calendar, campus, offsets, launched,
+                       [runs[(PLANT[b], None)] for b in campus.ids])
     print(f"\n{time.monotonic() - started:.0f} s wall", file=sys.stderr)
     return 0
 

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.testing import assert_allclose
 
 from edge_agent.core.schedule import CommitmentSchedule
-from edge_agent.core.trajectory import CampusAggregate, leader_trajectory
+from edge_agent.core.trajectory import CampusAggregate, TrajectoryGenerator, leader_trajectory
 from leader_console.simulation.simulate import Campus
 
 
@@ -35,3 +37,65 @@ def test_consensus_state_delivers_the_commitment_with_flexibility_shares(campus:
     shares = model.reduction_for_state(0.5, agg.rate_for(300.0, 0.5)) / 300.0
     assert_allclose(shares, model.flexibility / model.flexibility.sum())
     assert shares.max() / shares.min() > 3  # far from an equal-fraction cut
+
+
+def test_the_campus_loop_anchors_on_the_meters_pre_event_mean(campus: Campus) -> None:
+    """A campus meter that swings ±40 kW from one minute to the next while the ambient warms
+    by 1 °C over the half-hour before the event: the anchor (meter, ambient) lies on the
+    true baseline within a few kW, the last reading 40 kW off it; and with the meter then
+    delivering the commitment exactly, the loop's correction stays small (one reading as the
+    anchor: the correction runs to its bound, ±90 kW, when the reading is 40 kW off)."""
+    model = campus.params
+    start = 1800.0
+    schedule = CommitmentSchedule.request(300.0, start, 3600.0, ramp_s=300.0)
+    generator = TrajectoryGenerator(schedule, model, 0, 5.0, campus_loop=True)
+    offset_kw = -37.0  # the building's own draw beyond the model: the anchor's job
+
+    def ambient(t: float) -> float:
+        return 33.0 + t / start
+
+    def baseline(t: float) -> float:
+        return float(np.sum(model.drawn_without_dr(ambient(t)))) + offset_kw
+
+    for t in np.arange(0.0, start, 5.0):
+        swing = 40.0 if int(t // 60) % 2 else -40.0
+        generator.reference(t, baseline(t) + swing, ambient(t))
+    anchor, anchored_at = generator.loop.baseline_power_kw, generator.loop.baseline_ambient
+    assert anchor is not None
+    truth = float(np.sum(model.drawn_without_dr(anchored_at))) + offset_kw
+    ripple = 40.0 * math.tanh(60.0 / 1200.0)  # 2.0 kW: ±A each minute through a 10-min mean
+    assert abs(anchor - truth) < ripple + 0.1  # the last reading: 40 kW off
+    for t in np.arange(start, start + 3600.0, 5.0):
+        generator.reference(t, baseline(t) - schedule.level_at(t), ambient(t))
+    # the ripple's error, integrated over the 50 min after the ramp settles (T = 600 s)
+    assert abs(generator.loop.correction_kw) < ripple * 3000.0 / 600.0
+
+
+def test_the_anchor_is_one_reading_while_a_plan_moves_the_meter(campus: Campus) -> None:
+    """Within 10 min of a plan's last kW (its event or its recovery leg) the meter still moves
+    with it, and a mean would lag that tail: the anchor is the last reading, as it is while
+    the meter sums another number of buildings (agents starting one by one); at rest, the
+    10-min mean."""
+    model = campus.params
+    generator = TrajectoryGenerator(CommitmentSchedule.request(100.0, 600.0, 1800.0), model,
+                                    0, 5.0, campus_loop=True)
+    for t in np.arange(0.0, 3000.0, 5.0):
+        generator.reference(t, 1000.0, 30.0)
+    active = generator.loop.active_s
+    assert active is not None and active > 2400.0  # the recovery leg after the event's end
+    generator.replace_schedule(CommitmentSchedule.request(100.0, 7200.0, 1800.0))
+    for t, kw in ((3005.0, 1200.0), (3010.0, 1300.0)):  # the tail: each reading, as before
+        generator.reference(t, kw, 31.0)
+        assert (generator.loop.baseline_power_kw, generator.loop.baseline_ambient) == (kw, 31.0)
+    for t in np.arange(3015.0, active + 600.0, 5.0):
+        generator.reference(t, 1250.0, 31.0)
+    assert generator.loop.baseline_power_kw == 1250.0
+    share = -math.expm1(-5.0 / 600.0)
+    generator.reference(active + 600.0, 1850.0, 32.0)  # at rest: a mean
+    assert_allclose(generator.loop.baseline_power_kw, 1250.0 + share * 600.0)
+    assert_allclose(generator.loop.baseline_ambient, 31.0 + share)
+    generator.reference(active + 605.0, 1300.0, 31.0, meter_buildings=5)
+    generator.reference(active + 610.0, 1500.0, 31.0, meter_buildings=6)
+    assert generator.loop.baseline_power_kw == 1500.0
+    generator.reference(active + 615.0, 1600.0, 31.0, meter_buildings=6)
+    assert_allclose(generator.loop.baseline_power_kw, 1500.0 + share * 100.0)
