@@ -21,15 +21,11 @@ K_p = 0.45·K_u and T_i = P_u/1.2.
 :class:`OscillationWatch` follows the power error the PI sees.  Between two sign changes of the
 error is a half-period.  It counts as one of a cycle when its mean |error| is at least
 ``threshold_kw`` and it lasts MIN_HALF_PERIOD_S to MAX_HALF_PERIOD_S.  HALF_PERIODS such
-half-periods in a row are a limit cycle when each full period in them (a half and the next) is
-within a factor REGULARITY of the others in length, and the later cycle keeps at least
-SUSTAINED of the earlier one's mean |error| (a cycle that dies away after a detune is not one
-more).  Full periods, not halves: a building whose HVAC cycles on and off (packaged DX) spends
-longer above its reference than below it, its duty is not ½, and a meter read once a minute
-makes a half one minute or two (the stand-alone retail building: halves of 1 and 2½ min, full
-periods of 3 to 3½ min, which halves compared with each other missed for an hour).  A loop is detuned at most MAX_DETUNES
-times.  A meter's noise does not keep its sign for six ticks four times in a row, and a ramp or
-a load step does not flip it four times, so neither looks like a cycle.
+half-periods in a row are a limit cycle when each is within a factor REGULARITY of the others
+in length, and the later cycle keeps at least SUSTAINED of the earlier one's mean |error| (a
+cycle that dies away after a detune is not one more).  A loop is detuned at most MAX_DETUNES
+times.  A meter's noise does not keep its sign for three ticks, and a ramp or a load step does
+not flip it four times, so neither looks like a cycle.
 """
 
 from __future__ import annotations
@@ -38,9 +34,9 @@ from collections import deque
 from dataclasses import dataclass
 
 HALF_PERIODS = 4  # two full cycles
-MIN_HALF_PERIOD_S = 30.0  # six ticks: a noisy meter flips sign faster (a run of six: 1/32)
+MIN_HALF_PERIOD_S = 15.0  # three ticks: a noisy meter flips sign faster
 MAX_HALF_PERIOD_S = 600.0  # slower swings are the building's, not the loop's
-REGULARITY = 2.0  # the longest of the full periods at most this times the shortest
+REGULARITY = 2.0  # the longest of the half-periods at most this times the shortest
 SUSTAINED = 0.8  # the later cycle's mean |error| at least this share of the earlier one's
 MAX_DETUNES = 3  # 0.45³ ≈ 0.09 of the configured gain at the least
 THRESHOLD_SHARE = 0.02  # of the building's rated power: a swing worth a detune
@@ -92,9 +88,7 @@ class OscillationWatch:
         amplitudes = [a for _, a in self._halves]
         half = HALF_PERIODS // 2
         dying = sum(amplitudes[half:]) < SUSTAINED * sum(amplitudes[:half])
-        periods = [a + b for a, b in zip(spans, spans[1:], strict=False)]
-        if min(amplitudes) < self.threshold_kw or max(periods) > REGULARITY * min(periods) \
-                or dying:
+        if min(amplitudes) < self.threshold_kw or max(spans) > REGULARITY * min(spans) or dying:
             return None
         self.detunes += 1
         self._halves.clear()

@@ -55,23 +55,14 @@ def test_what_is_not_a_limit_cycle() -> None:
     assert first_cycle(OscillationWatch(5.0), square_wave(4.0, 60.0, 12)) is None  # small
     # dying away (×0.8 per half: the later cycle has 0.64 of the earlier's |error|)
     assert first_cycle(OscillationWatch(5.0), square_wave(20.0, 60.0, 12, decay=0.8)) is None
-    # a noisy meter: its sign seldom holds for six ticks, never four times in a row here
+    # a noisy meter: the sign flips within three ticks
     noise = list(np.random.default_rng(3).normal(0.0, 30.0, 2000))
     assert first_cycle(OscillationWatch(5.0), noise) is None
-    # a ramp's one-signed error, and irregular periods (halves of 60, 60, 300, 300 s: full
-    # periods of 120, 360 and 600 s)
+    # a ramp's one-signed error, and irregular half-periods (60 s, then 300 s)
     assert first_cycle(OscillationWatch(5.0), [12.0] * 2000) is None
-    irregular = square_wave(10.0, 60.0, 2) + square_wave(10.0, 300.0, 2) + [10.0]
+    irregular = square_wave(10.0, 60.0, 1) + square_wave(-10.0, 300.0, 1) + \
+        square_wave(10.0, 60.0, 1) + square_wave(-10.0, 300.0, 1) + [10.0]
     assert first_cycle(OscillationWatch(5.0), irregular) is None
-
-
-def test_an_on_off_cycle_of_uneven_halves_is_a_limit_cycle() -> None:
-    """Packaged DX: 60 s above the reference, 150 s below it, again and again (a duty of 2/7):
-    the halves differ by 2.5×, the full periods not at all."""
-    uneven = (square_wave(10.0, 60.0, 1) + square_wave(-10.0, 150.0, 1)) * 3
-    found = first_cycle(OscillationWatch(5.0), uneven)
-    assert found is not None
-    assert_allclose(found[1].period_s, 210.0)
 
 
 def test_a_watch_detunes_at_most_max_detunes_times() -> None:
