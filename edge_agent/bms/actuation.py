@@ -11,6 +11,7 @@ point", for the loops, their gains and the anti-windup).
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass
 
 from edge_agent.bms.oscillation import (
@@ -120,6 +121,8 @@ class LocalLoop:
         # setpoint offset: (P_seed − P_ref)/K_ss, the offset the settled building needs
         self.steady_kw_per_c = actuator.feedforward if actuator.kind == "setpoint-offset" \
             else None
+        self.feedforward_time_s = actuator.feedforward_time
+        self.settled_offset = 0.0  # the feedforward offset, lagged (feedforward_time)
         self.seed_kw = 0.0
         # in cascade the controller takes P_ref as the building's P (controlled_power)
         self.cascade = actuator.controller_power == "reference"
@@ -158,6 +161,21 @@ class LocalLoop:
             return 0.0
         return (self.seed_kw - reference_kw) / self.steady_kw_per_c
 
+    def _lagged_feedforward(self, reference_kw: float, step_s: float) -> float:
+        """The setpoint offset's feedforward through a first-order lag.  (P_seed − P_ref)/K_ss
+        is the offset the *settled* building needs, and it settles over minutes; its first
+        minute answers a move with the kick K_1, 20 to 70 times K_ss in the EnergyPlus
+        prototypes.  Passed on at once, every wiggle of P_ref comes back K_1/K_ss times larger
+        (the stand-alone retail building: a ±1.5 kW/min wiggle swung it by ±35 kW;
+        ``tests/benchmarks/bench_local_loop.py``).  The demand limit's is not lagged: a fleet
+        at its limit draws it at once."""
+        target = self._feedforward(reference_kw)
+        if self.kind == "demand-limit" or self.steady_kw_per_c is None:
+            return target
+        share = -math.expm1(-step_s / self.feedforward_time_s)
+        self.settled_offset += share * (target - self.settled_offset)
+        return self.settled_offset
+
     def engage(self, meter_kw: float, current_limit: float | None = None) -> None:
         """(Re)join: P_ref := meter; the output starts where it moves nothing: offset 0, or
         the limit at which the fleet draws what it draws now (``current_limit`` if known, else
@@ -169,6 +187,7 @@ class LocalLoop:
             start = current_limit if current_limit is not None else self._feedforward(reference)
             self.pi.reset(start, self._feedforward(reference))
         else:
+            self.settled_offset = 0.0  # P_ref = P_seed: the feedforward asks for nothing
             self.pi.reset(0.0)
 
     def release(self) -> None:
@@ -195,7 +214,7 @@ class LocalLoop:
         reference = self.reference.advance(ramp_kw_per_s, step_s)
         error = reference - meter_kw if self.kind == "demand-limit" else meter_kw - reference
         self._detune_if_cycling(error, step_s)
-        return self.pi.update(error, step_s, self._feedforward(reference))
+        return self.pi.update(error, step_s, self._lagged_feedforward(reference, step_s))
 
     def _detune_if_cycling(self, error: float, step_s: float) -> None:
         """Ziegler–Nichols from the loop's own limit cycle (:mod:`edge_agent.bms.oscillation`),

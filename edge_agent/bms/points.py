@@ -219,6 +219,11 @@ class Actuator(_Strict):
     # bump test's last minutes); the offset then starts from (P_seed − P_ref)/it and the PI
     # trims (beyond the paper), as the demand limit's 100·P_ref/rated does.  None: PI alone
     feedforward: Annotated[PowerPerTemperature, Field(gt=0)] | None = None
+    # the feedforward follows P_ref through a first-order lag of this time constant: the
+    # settled shed per °C is reached only as the building settles, and a faster move of P_ref
+    # asks the building's kick (tens of times the settled figure) for that much more
+    # (docs/integrator.md, "Tuning")
+    feedforward_time: Annotated[Duration, Field(gt=0)] = 300.0
     # the steps the BMS stores a written value in (e.g. "0.5 degF", "1 %"): a present value
     # within it of our write is our write, not an override; None: exactly our write
     resolution: float | None = Field(default=None, gt=0)  # °C or %, parsed below

@@ -17,8 +17,12 @@ timestep asks for the next minute's setpoint offset.
   holding P_ref at the meter it engaged on, ticking every 5 s on a meter that is the previous
   minute's mean; without and with its limit-cycle watch.  Reported: the RMS of meter − P_ref
   over 15:30–16:00, and the detunes.
+* **event**: the loop with its watch, P_ref moving as a DR event moves it: down by a tenth of
+  the building's draw over 15:20–15:25, then a wiggle of ±1.5 kW/min that turns every 2 min
+  (what a follower's consensus ramp does on the campus); the feedforward passed on at once, and
+  through its lag (the point list's default ``feedforward_time``).
 
-Wall time: 4 days per prototype, about 20 s each, two at a time: about 2 min for three.
+Wall time: 6 days per prototype, about 20 s each, two at a time: about 3 min for three.
 """
 
 from __future__ import annotations
@@ -53,7 +57,20 @@ WATCHED_S = (START_S + 1800.0, START_S + 3600.0)  # 15:30–16:00: after the loo
 DITHER_C = 0.1
 TICK_S = 5.0
 MINUTE_S = 60.0
-STRATEGIES = ("own", "dither", "loop", "loop + watch")
+STRATEGIES = ("own", "dither", "loop", "loop + watch", "event, at once", "event, lagged")
+SHED_AT_S = START_S + 1200.0  # 15:20
+SHED_SHARE = 0.1  # of the building's draw, over 5 min
+WIGGLE_KW_PER_S = 1.5 / 60.0
+WIGGLE_TURN_S = 120.0
+
+
+def event_ramp(t: float, shed_kw: float) -> float:
+    """dP_ref/dt of the "event" strategies at ``t`` [kW/s]."""
+    if t < SHED_AT_S:
+        return 0.0
+    if t < SHED_AT_S + 300.0:
+        return -shed_kw / 300.0
+    return WIGGLE_KW_PER_S if int((t - SHED_AT_S) // WIGGLE_TURN_S) % 2 else -WIGGLE_KW_PER_S
 
 
 def actuator_for(building: BuildingConfig) -> Actuator:
@@ -66,34 +83,45 @@ def actuator_for(building: BuildingConfig) -> Actuator:
 
 
 def run_strategy(model: str, building: BuildingConfig, strategy: str
-                 ) -> tuple[np.ndarray, np.ndarray, float, int, float]:
-    """(time_s, facility kW) of the day, the P_ref held (NaN: no loop), detunes, wall s."""
-    loop = LocalLoop(actuator_for(building), building.max_power_kw, 1.0)
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, float]:
+    """(time_s, facility kW) of the day, P_ref at each sample (NaN: no loop), detunes, wall
+    s."""
+    actuator = actuator_for(building)
+    if strategy == "event, at once":
+        actuator = actuator.model_copy(update={"feedforward_time": 1e-9})
+    loop = LocalLoop(actuator, building.max_power_kw, 1.0)
     if strategy == "loop":
         loop.watch = OscillationWatch(math.inf)
     samples: list[Sample] = []
+    references: list[tuple[float, float]] = []  # (the minute's end, P_ref then)
+    shed_kw = 0.0
 
     def command(t: float) -> Command:
         if t < START_S or strategy == "own":
             return NO_COMMAND
         if strategy == "dither":
             return Command.offset(DITHER_C if int((t - START_S) // MINUTE_S) % 2 else -DITHER_C)
+        nonlocal shed_kw
         meter = samples[-1].facility_power_kw
         if not loop.engaged:
             loop.engage(meter)
+            shed_kw = SHED_SHARE * meter
         output = 0.0
-        for _ in range(int(MINUTE_S / TICK_S)):
-            output = loop.update(meter, 0.0, TICK_S)
+        for k in range(int(MINUTE_S / TICK_S)):
+            ramp = event_ramp(t + k * TICK_S, shed_kw) if strategy.startswith("event") else 0.0
+            output = loop.update(meter, ramp, TICK_S)
+        references.append((t + MINUTE_S, loop.reference.value_kw or math.nan))
         return Command.offset(output)
 
     config = RunConfig(model, "denver", RunDays(DAY, 1))
     logging.disable(logging.WARNING)  # the detunes are counted, not logged
     with tempfile.TemporaryDirectory(prefix=f"local-loop-{model}-") as run_dir:
         wall = run_offline(config, Path(run_dir), samples.append, command)
-    reference = loop.reference.value_kw
-    return (np.array([s.time_s for s in samples]),
-            np.array([s.facility_power_kw for s in samples]),
-            math.nan if reference is None else reference, loop.watch.detunes, wall)
+    time_s = np.array([s.time_s for s in samples])
+    held = np.full(len(time_s), math.nan) if not references else np.interp(
+        time_s, [r[0] for r in references], [r[1] for r in references])
+    return (time_s, np.array([s.facility_power_kw for s in samples]), held,
+            loop.watch.detunes, wall)
 
 
 def main() -> None:
@@ -118,8 +146,8 @@ def main() -> None:
                   f"({time.monotonic() - started:.0f} s in all)", file=sys.stderr, flush=True)
     print("| prototype | meter, own kW | ±0.1 °C: meter kW | kick, first minute kW/°C | "
           "the launcher's kick kW/°C | loop: RMS of meter − P_ref kW | loop + watch kW "
-          "(detunes) |")
-    print("|---|---|---|---|---|---|---|")
+          "(detunes) | event, feedforward at once kW | event, feedforward lagged kW |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for m in args.models:
         t, own, _, _, _ = results[(m, "own")]
         watched = (t >= WATCHED_S[0]) & (t < WATCHED_S[1])
@@ -127,10 +155,10 @@ def main() -> None:
         gain = actuator_for(building_of[m]).gain
         assert gain is not None
         cells = []
-        for s in ("loop", "loop + watch"):
+        for s in STRATEGIES[2:]:
             _, power, reference, detunes, _ = results[(m, s)]
-            rms = float(np.sqrt(np.mean((power[watched] - reference) ** 2)))
-            cells.append(f"{rms:.1f}" + (f" ({detunes})" if s == "loop + watch" else ""))
+            rms = float(np.sqrt(np.mean((power[watched] - reference[watched]) ** 2)))
+            cells.append(f"{rms:.1f}" + ("" if s == "loop" else f" ({detunes})"))
         print(f"| {m} | {np.mean(own[watched]):.0f} | {low:.0f} ↔ {high:.0f} | "
               f"{(high - low) / (2 * DITHER_C):.0f} | {0.25 / gain:.0f} | {' | '.join(cells)} |")
     print(f"\n{time.monotonic() - started:.0f} s wall")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.testing import assert_allclose
 
@@ -224,17 +226,22 @@ def test_in_cascade_the_reference_holds_while_the_offset_is_pinned() -> None:
 
 
 def test_the_feedforward_offset_is_what_the_settled_building_needs() -> None:
-    """With ``feedforward`` K_ss the offset starts at (P_seed − P_ref)/K_ss: on a building that
-    sheds exactly K_ss per °C once settled, a reference 20 kW down is met with no error left for
-    the PI to integrate; without it only the (slow) PI gets there."""
+    """With ``feedforward`` K_ss the offset goes to (P_seed − P_ref)/K_ss through a lag of
+    ``feedforward_time``: on a building that sheds exactly K_ss per °C once settled, a
+    reference 20 kW down is met with no error left for the PI to integrate; without it only
+    the (slow) PI gets there."""
     actuator = SETPOINT.model_copy(update={"feedforward": K, "gain": 0.001,
                                            "integral_time": 600.0})
+    assert actuator.feedforward_time == 300.0
     loop = LocalLoop(actuator, 350.0, K_F)
     loop.engage(P0)
     loop.reference.value_kw = P0 - 20.0
-    for _ in range(30):  # the settled building already there: no error (0.5 °C/min: 17 periods)
+    for _ in range(60):  # the settled building already there: no error; one lag, 300 s
         offset = loop.update(P0 - 20.0, 0.0, H)
-    assert_allclose(offset, 20.0 / K)
+    assert_allclose(offset, 20.0 / K * (1.0 - math.exp(-60 * H / 300.0)))
+    for _ in range(660):
+        offset = loop.update(P0 - 20.0, 0.0, H)
+    assert_allclose(offset, 20.0 / K, rtol=1e-5)
     assert_allclose(loop.pi.integral, 0.0)
     plain = LocalLoop(actuator.model_copy(update={"feedforward": None}), 350.0, K_F)
     plain.engage(P0)
