@@ -110,7 +110,8 @@ def run_strategy(model: str, building: BuildingConfig, strategy: str
         for k in range(int(MINUTE_S / TICK_S)):
             ramp = event_ramp(t + k * TICK_S, shed_kw) if strategy.startswith("event") else 0.0
             output = loop.update(meter, ramp, TICK_S)
-        references.append((t + MINUTE_S, loop.reference.value_kw or math.nan))
+        held = loop.reference.value_kw
+        references.append((t + MINUTE_S, math.nan if held is None else held))
         return Command.offset(output)
 
     config = RunConfig(model, "denver", RunDays(DAY, 1))
