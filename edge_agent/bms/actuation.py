@@ -170,7 +170,7 @@ class LocalLoop:
         ``tests/benchmarks/bench_local_loop.py``).  The demand limit's is not lagged: a fleet
         at its limit draws it at once."""
         target = self._feedforward(reference_kw)
-        if self.kind == "demand-limit" or self.steady_kw_per_c is None:
+        if self.steady_kw_per_c is None:  # a demand limit, or no feedforward
             return target
         share = -math.expm1(-step_s / self.feedforward_time_s)
         self.settled_offset += share * (target - self.settled_offset)
