@@ -13,11 +13,12 @@ The trajectory generator runs inside the leader (in the simulator or in B0's edg
 plan is followed to its end whatever happens to the console.  With ``campus_loop`` it also closes
 a slow integral loop on the campus main meter (beyond the paper): R_eff = R* + c,
 ċ = (R* − R̂_delivered)/T, frozen while the commitment ramps and shortly after, clamped to
-± authority·R*, and released to 0 outside events.  R̂_delivered is the metered campus baseline
-less the meter: the meter's anchor before the event (its mean at rest, its last reading in a
-plan's tail: ``ANCHOR_TIME_CONSTANT_S``), moved by the model's ambient sensitivity.  Given the
-campus meter's list of buildings that do not follow (an operator override, bad readings), the
-others carry their share at once (``edge_agent/core/non_following.py``, beyond the paper).
+± authority·max(|R*|, the plan's peak), and released to 0 outside events.  R̂_delivered is the
+metered campus baseline less the meter: the meter's anchor before the event (its mean at rest,
+its last reading in a plan's tail: ``ANCHOR_TIME_CONSTANT_S``), moved by the model's ambient
+sensitivity.  Given the campus meter's list of buildings that do not follow (an operator
+override, bad readings), the others carry their share at once
+(``edge_agent/core/non_following.py``, beyond the paper).
 """
 
 from __future__ import annotations
@@ -190,7 +191,9 @@ class TrajectoryGenerator:
             loop.correction_kw *= max(0.0, 1.0 - self.step_s / self.loop_time_constant)
         elif not settling:
             loop.correction_kw += self.step_s * (commitment - delivered) / self.loop_time_constant
-            bound = self.loop_authority * abs(commitment)
+            # of the event's size, not of the level now: a model's error is mostly its
+            # baseline's, which a commitment revised down (Scenario B) does not shrink
+            bound = self.loop_authority * max(abs(commitment), self.schedule.peak_kw)
             loop.correction_kw = min(max(loop.correction_kw, -bound), bound)
 
     def _drawn_at(self, ambient: float) -> FloatArray:

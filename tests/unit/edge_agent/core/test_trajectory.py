@@ -7,7 +7,7 @@ import math
 import numpy as np
 from numpy.testing import assert_allclose
 
-from edge_agent.core.schedule import CommitmentSchedule
+from edge_agent.core.schedule import Change, CommitmentSchedule
 from edge_agent.core.trajectory import CampusAggregate, TrajectoryGenerator, leader_trajectory
 from leader_console.simulation.simulate import Campus
 
@@ -99,3 +99,25 @@ def test_the_anchor_is_one_reading_while_a_plan_moves_the_meter(campus: Campus) 
     assert generator.loop.baseline_power_kw == 1500.0
     generator.reference(active + 615.0, 1600.0, 31.0, meter_buildings=6)
     assert_allclose(generator.loop.baseline_power_kw, 1500.0 + share * 100.0)
+
+
+def test_the_loops_authority_is_of_the_events_size_not_of_a_revised_level(campus: Campus
+                                                                           ) -> None:
+    """Scenario B's shape: 300 kW, revised to 100 kW two minutes in.  A campus that sheds 40 kW
+    more than it is asked, whatever it is asked (a baseline the model has 40 kW low), is
+    brought to the commitment: the correction settles at −40 kW, inside ± 0.3 × the plan's
+    300 kW peak (± 0.3 × 100 kW would hold it at −30, 10 kW over the commitment all hour);
+    one 200 kW over is still stopped at the bound, −90 kW."""
+    model = campus.params
+    start = 600.0
+    schedule = CommitmentSchedule(changes=(Change(time_s=start, level_kw=300.0),
+                                           Change(time_s=start + 120.0, level_kw=100.0),
+                                           Change(time_s=start + 3600.0, level_kw=0.0)))
+    ambient = 33.0
+    baseline = float(np.sum(model.drawn_without_dr(ambient)))
+    for over_kw, settles_at in ((40.0, -40.0), (200.0, -90.0)):
+        generator = TrajectoryGenerator(schedule, model, 0, 5.0, campus_loop=True)
+        for t in np.arange(0.0, start + 3595.0, 5.0):
+            asked = generator.effective_commitment_kw if t > start else 0.0
+            generator.reference(t, baseline - asked - (over_kw if t > start else 0.0), ambient)
+        assert_allclose(generator.loop.correction_kw, settles_at, atol=0.5)
