@@ -124,6 +124,10 @@ class LocalLoop:
         self.feedforward_time_s = actuator.feedforward_time
         self.settled_offset = 0.0  # the feedforward offset, lagged (feedforward_time)
         self.seed_kw = 0.0
+        # the building's baseline (its power at offset 0) when seeded, and its move since:
+        # the feedforward offsets the shed, not the day's own drift (None: not known)
+        self.seed_baseline_kw: float | None = None
+        self.baseline_shift_kw = 0.0
         # in cascade the controller takes P_ref as the building's P (controlled_power)
         self.cascade = actuator.controller_power == "reference"
         self.pi = setpoint_offset_loop(actuator, sensitivity_kw_per_c) \
@@ -159,12 +163,16 @@ class LocalLoop:
             return 100.0 * reference_kw / self.max_power_kw
         if self.steady_kw_per_c is None:
             return 0.0
-        return (self.seed_kw - reference_kw) / self.steady_kw_per_c
+        return (self.seed_kw + self.baseline_shift_kw - reference_kw) / self.steady_kw_per_c
 
     def _lagged_feedforward(self, reference_kw: float, step_s: float) -> float:
-        """The setpoint offset's feedforward through a first-order lag.  (P_seed − P_ref)/K_ss
-        is the offset the *settled* building needs, and it settles over minutes; its first
-        minute answers a move with the kick K_1, 20 to 70 times K_ss in the EnergyPlus
+        """The setpoint offset's feedforward through a first-order lag.
+
+        (P_seed + ΔP_base − P_ref)/K_ss is the offset the *settled* building needs.  ΔP_base is
+        how far its model baseline moved since the seed: the day's own drift is not a shed (an
+        office seeded at 15:45 whose baseline fell 25 kW by 17:00 was otherwise held 1 °C up,
+        a PI integral detuned to minutes too slow to undo it).  It settles over minutes; its
+        first minute answers a move with the kick K_1, 20 to 70 times K_ss in the EnergyPlus
         prototypes.  Passed on at once, every wiggle of P_ref comes back K_1/K_ss times larger
         (the stand-alone retail building: a ±1.5 kW/min wiggle swung it by ±35 kW;
         ``tests/benchmarks/bench_local_loop.py``).  The demand limit's is not lagged: a fleet
@@ -176,11 +184,14 @@ class LocalLoop:
         self.settled_offset += share * (target - self.settled_offset)
         return self.settled_offset
 
-    def engage(self, meter_kw: float, current_limit: float | None = None) -> None:
+    def engage(self, meter_kw: float, current_limit: float | None = None,
+               baseline_kw: float | None = None) -> None:
         """(Re)join: P_ref := meter; the output starts where it moves nothing: offset 0, or
         the limit at which the fleet draws what it draws now (``current_limit`` if known, else
-        the feedforward 100·P/rated)."""
+        the feedforward 100·P/rated).  ``baseline_kw``: the building's model baseline now
+        (what ``update`` is then given, to follow its drift)."""
         reference = self.seed_kw = self.reference.seed(meter_kw)
+        self.seed_baseline_kw, self.baseline_shift_kw = baseline_kw, 0.0
         self.unsaturate()
         self.watch.reset()
         if self.kind == "demand-limit":
@@ -205,10 +216,14 @@ class LocalLoop:
         """In cascade, P_ref while following (it starts at the meter); else None."""
         return self.reference.value_kw if self.cascade else None
 
-    def update(self, meter_kw: float, ramp_kw_per_s: float, step_s: float) -> float:
+    def update(self, meter_kw: float, ramp_kw_per_s: float, step_s: float,
+               baseline_kw: float | None = None) -> float:
         """The actuator's value for the coming period (offset in °C or limit in %).  In
         cascade P_ref does not follow a ramp that the actuator, pinned at its limit, cannot:
-        the controller takes P_ref as the building's P, which must not run away from it."""
+        the controller takes P_ref as the building's P, which must not run away from it.
+        ``baseline_kw``: the building's model baseline now (None: as seeded)."""
+        if baseline_kw is not None and self.seed_baseline_kw is not None:
+            self.baseline_shift_kw = baseline_kw - self.seed_baseline_kw
         if self.cascade and self.pinned(ramp_kw_per_s):
             ramp_kw_per_s = 0.0
         reference = self.reference.advance(ramp_kw_per_s, step_s)

@@ -36,7 +36,7 @@ from edge_agent.bms.reads import TickReads, point_value
 from edge_agent.bms.setpoint_base import OffsetSetpoint, SetpointBase, base_without
 from edge_agent.config.campus import BuildingConfig
 from edge_agent.core.base_load import BaseLoad
-from edge_agent.core.thermal import AmbientProfile
+from edge_agent.core.thermal import AmbientProfile, BuildingParameters
 from edge_agent.plant.base import Measurement
 
 T = TypeVar("T")
@@ -185,6 +185,9 @@ class BmsPlant:
         self.points = points
         self.ambient = ambient
         self.base_load = BaseLoad.of_building(building, ambient.calendar)  # lights, plugs, fans
+        # the row's HVAC baseline, whose drift the setpoint's feedforward leaves out
+        self.row = BuildingParameters.from_config([building])
+        self.outdoor_c: float | None = None  # the last reading's outdoor air
         self.log = logger or logging.getLogger(f"edge_agent.bms.{points.building}")
         self.actuator = points.actuator
         self.weights = points.weights()
@@ -318,7 +321,7 @@ class BmsPlant:
             temperature = sum(w * to_si(z, p.units) for w, z, p in
                               zip(self.weights, zones, self.points.zone_temperatures,
                                   strict=True))
-        outdoor_c = ambient if measured is None else measured
+        outdoor_c = self.outdoor_c = ambient if measured is None else measured
         power_kw = hvac_power_kw(meters, self.points, self.base_load(campus_time_s, outdoor_c))
         if not (math.isfinite(temperature) and math.isfinite(power_kw)) and not faults:
             faults.append("bad-value")
@@ -354,7 +357,7 @@ class BmsPlant:
             if self.setpoint is not None and self.setpoint.due(campus_time_s):
                 self.setpoint.rebase(self._read_base(), campus_time_s)
             self.clamps.retest(campus_time_s, self.local)
-            output = self.local.update(power_kw, ramp_kw_per_s, step_s)
+            output = self.local.update(power_kw, ramp_kw_per_s, step_s, self._baseline_kw())
             value = output if self.setpoint is None else self.setpoint.value(output, step_s)
             if value is None:
                 self.write_fault = "bad-value"
@@ -384,11 +387,18 @@ class BmsPlant:
             return False
         # a demand limit starts at the fleet's present draw (100·P/rated): binding from the
         # first write without moving the power; the BMS's own limit is usually 100 % (idle)
-        self.local.engage(power_kw)
+        self.local.engage(power_kw, baseline_kw=self._baseline_kw())
         base = None if self.setpoint is None else self.setpoint.base
         self.log.info("%s: following, P_ref seeded at %.1f kW%s", self.actuator.name, power_kw,
                       "" if base is None else f", setpoint base {base.value:g} ({base.source})")
         return True
+
+    def _baseline_kw(self) -> float | None:
+        """The row's HVAC power without DR at the last outdoor air read (eq. (1), at most
+        rated: what the campus loop's baseline moves by, edge_agent/core/trajectory.py)."""
+        if self.outdoor_c is None:
+            return None
+        return float(self.row.drawn_without_dr(self.outdoor_c)[0])
 
     def release(self, ramp_kw_per_s: float, campus_time_s: float, step_s: float) -> None:
         if not (self.local.engaged or self.released_pending or self.write_fault):

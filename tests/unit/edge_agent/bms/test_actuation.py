@@ -247,3 +247,32 @@ def test_the_feedforward_offset_is_what_the_settled_building_needs() -> None:
     plain.engage(P0)
     plain.reference.value_kw = P0 - 20.0
     assert_allclose(plain.update(P0 - 20.0, 0.0, H), 0.0)
+
+
+def test_the_feedforward_leaves_out_the_baselines_own_drift() -> None:
+    """A building seeded at 200 kW whose baseline (its power at offset 0) falls 25 kW over
+    the hour, asked to shed 20 kW below it: given the baseline, the feedforward asks for the
+    shed's 20/K_ss and the building follows P_ref within a fraction of a kW (what the PI
+    integrated while the lag caught up with the 20 kW step); from the seed alone it asks for
+    (25 + 20)/K_ss at the hour's end, the slow PI takes little of it back, and the building
+    sheds about 20 kW more than it is asked."""
+    actuator = SETPOINT.model_copy(update={"feedforward": K, "gain": 0.001,
+                                           "integral_time": 600.0})
+    ticks = int(3600 / H)
+    drift = np.linspace(0.0, -25.0, ticks)
+    results = {}
+    for given in (True, False):
+        loop = LocalLoop(actuator, 350.0, K_F)
+        loop.engage(P0, baseline_kw=P0 if given else None)
+        offset, meter = 0.0, P0
+        for shift in drift:
+            baseline = P0 + shift
+            loop.reference.value_kw = baseline - 20.0
+            offset = loop.update(meter, 0.0, H, baseline if given else None)
+            meter = baseline - K * offset  # settled at once: the feedforward's own building
+        results[given] = (offset, meter - (P0 + drift[-1] - 20.0), loop.pi.integral)
+    offset, error, integral = results[True]
+    assert_allclose(offset, 20.0 / K, rtol=0.02)
+    assert abs(error) < 0.5 and abs(integral) < 0.02
+    offset, error, _ = results[False]
+    assert offset > 20.0 / K + 0.5 and error < -15.0
