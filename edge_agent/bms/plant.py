@@ -26,6 +26,7 @@ from edge_agent.bms.device_io import DeviceError
 from edge_agent.bms.own_writes import OwnWrites, check_heartbeat, claim, commanded
 from edge_agent.bms.points import (
     BACNET_UNITS,
+    Actuator,
     OutdoorAir,
     Point,
     PointList,
@@ -173,6 +174,21 @@ def relinquish_commanded(io: BmsConnection, points: PointList, own: OwnWrites,
             log.info("closed: relinquished priority %d of %s", priority, obj)
 
 
+def baseline_kw(row: BuildingParameters, outdoor_c: float | None) -> float | None:
+    """The row's HVAC power without DR at the outdoor air last read (eq. (1), at most rated:
+    what the campus loop's baseline moves by, edge_agent/core/trajectory.py), whose drift the
+    setpoint's feedforward leaves out; None before the first reading."""
+    return None if outdoor_c is None else float(row.drawn_without_dr(outdoor_c)[0])
+
+
+def read_base(io: BmsConnection, actuator: Actuator) -> SetpointBase:
+    """What the BMS runs without our slot: its priority array less ours, or the default."""
+    obj, bac = actuator.object, io.bac
+    slots = io.call(bac.read_priority_array(obj))
+    default = io.call(bac.read_float(obj, "relinquish-default"))
+    return base_without(slots, actuator.priority, default)
+
+
 class BmsPlant:
     """The building of ``points`` through its BACnet/IP device and Modbus TCP meter."""
 
@@ -185,8 +201,7 @@ class BmsPlant:
         self.points = points
         self.ambient = ambient
         self.base_load = BaseLoad.of_building(building, ambient.calendar)  # lights, plugs, fans
-        # the row's HVAC baseline, whose drift the setpoint's feedforward leaves out
-        self.row = BuildingParameters.from_config([building])
+        self.row = BuildingParameters.from_config([building])  # baseline_kw's
         self.outdoor_c: float | None = None  # the last reading's outdoor air
         self.log = logger or logging.getLogger(f"edge_agent.bms.{points.building}")
         self.actuator = points.actuator
@@ -355,9 +370,10 @@ class BmsPlant:
                 self.local.reference.advance(ramp_kw_per_s, step_s)
                 return
             if self.setpoint is not None and self.setpoint.due(campus_time_s):
-                self.setpoint.rebase(self._read_base(), campus_time_s)
+                self.setpoint.rebase(read_base(self.io, self.actuator), campus_time_s)
             self.clamps.retest(campus_time_s, self.local)
-            output = self.local.update(power_kw, ramp_kw_per_s, step_s, self._baseline_kw())
+            output = self.local.update(power_kw, ramp_kw_per_s, step_s,
+                                       baseline_kw(self.row, self.outdoor_c))
             value = output if self.setpoint is None else self.setpoint.value(output, step_s)
             if value is None:
                 self.write_fault = "bad-value"
@@ -371,34 +387,21 @@ class BmsPlant:
             self.write_fault = exc.reason
             self.log.warning("%s: write failed (%s)", self.actuator.name, exc)
 
-    def _read_base(self) -> SetpointBase:
-        obj, bac = self.actuator.object, self._bac()
-        slots = self._call(bac.read_priority_array(obj))
-        default = self._call(bac.read_float(obj, "relinquish-default"))
-        return base_without(slots, self.actuator.priority, default)
-
     def _engage(self, power_kw: float, campus_time_s: float) -> bool:
         """Take the actuator: P_ref := meter; offsets are from what the BMS runs without our
         slot (:mod:`edge_agent.bms.setpoint_base`).  False, with a ``bad-value`` fault, if
         that is no setpoint."""
-        if self.setpoint is not None and not self.setpoint.engage(self._read_base(),
+        if self.setpoint is not None and not self.setpoint.engage(read_base(self.io, self.actuator),
                                                                   campus_time_s):
             self.write_fault = "bad-value"
             return False
         # a demand limit starts at the fleet's present draw (100·P/rated): binding from the
         # first write without moving the power; the BMS's own limit is usually 100 % (idle)
-        self.local.engage(power_kw, baseline_kw=self._baseline_kw())
+        self.local.engage(power_kw, baseline_kw=baseline_kw(self.row, self.outdoor_c))
         base = None if self.setpoint is None else self.setpoint.base
         self.log.info("%s: following, P_ref seeded at %.1f kW%s", self.actuator.name, power_kw,
                       "" if base is None else f", setpoint base {base.value:g} ({base.source})")
         return True
-
-    def _baseline_kw(self) -> float | None:
-        """The row's HVAC power without DR at the last outdoor air read (eq. (1), at most
-        rated: what the campus loop's baseline moves by, edge_agent/core/trajectory.py)."""
-        if self.outdoor_c is None:
-            return None
-        return float(self.row.drawn_without_dr(self.outdoor_c)[0])
 
     def release(self, ramp_kw_per_s: float, campus_time_s: float, step_s: float) -> None:
         if not (self.local.engaged or self.released_pending or self.write_fault):
