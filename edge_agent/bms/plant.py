@@ -391,8 +391,8 @@ class BmsPlant:
         """Take the actuator: P_ref := meter; offsets are from what the BMS runs without our
         slot (:mod:`edge_agent.bms.setpoint_base`).  False, with a ``bad-value`` fault, if
         that is no setpoint."""
-        if self.setpoint is not None and not self.setpoint.engage(read_base(self.io, self.actuator),
-                                                                  campus_time_s):
+        if self.setpoint is not None and not self.setpoint.engage(
+                read_base(self.io, self.actuator), campus_time_s):
             self.write_fault = "bad-value"
             return False
         # a demand limit starts at the fleet's present draw (100·P/rated): binding from the
