@@ -221,7 +221,8 @@ class LocalLoop:
         """The actuator's value for the coming period (offset in °C or limit in %).  In
         cascade P_ref does not follow a ramp that the actuator, pinned at its limit, cannot:
         the controller takes P_ref as the building's P, which must not run away from it.
-        ``baseline_kw``: the building's model baseline now (None: as seeded)."""
+        ``baseline_kw``: the building's model baseline now (None: not known this period, the
+        last move of it holds)."""
         if baseline_kw is not None and self.seed_baseline_kw is not None:
             self.baseline_shift_kw = baseline_kw - self.seed_baseline_kw
         if self.cascade and self.pinned(ramp_kw_per_s):
